@@ -1,0 +1,102 @@
+r"""Amplitude laws: the amplitude A [m] that makes a drone average x_bar_dot_d [m/s].
+
+Symbols: ``v`` [m/s] nominal speed, ``w`` [rad/s] oscillation frequency, ``k_a`` [1] the paper's
+fitted gain, ``a`` [m] amplitude, ``m = (a w / v)^2`` [1] the elliptic parameter.
+
+Under ideal tracking (phi = gamma = A sin(w t)) the path speed is
+``x_dot = sqrt(v^2 - A^2 w^2 cos^2(w t))`` (``eq: xidot``), whose average over one period is
+exactly (NOTES.md erratum 4; the printed ``eq: dot_bar_x`` is garbled):
+
+.. math:: \dot{\bar x} = \frac{2v}{\pi} E\!\left(m\right),\qquad m = (A w / v)^2
+
+with E the complete elliptic integral of the second kind (``scipy.special.ellipe``). It
+depends on A w / v only, and its minimum, at A = v/w, is 2v/pi.
+
+Two selectable laws map x_bar_dot_d to A:
+
+* ``k_a`` (paper ``A_i``): A = k_a sqrt(v^2 - x_bar_dot_d^2) / w, with
+  ``epsilon`` = v sqrt(k_a^2 - 1)/k_a the velocity at which A = v/w;
+* ``exact``: the inverse of the elliptic average (table + Newton), epsilon = 2v/pi.
+
+Both are then capped at ``a_max <= v/w``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.special import ellipe, ellipk
+
+AMPLITUDE_LAWS = ("k_a", "exact")
+
+
+def average_velocity(a, v: float, w: float) -> np.ndarray:
+    """Exact one-period average path speed [m/s] for amplitude ``a`` [m] (erratum 4)."""
+    m = np.clip((np.asarray(a, float) * w / v) ** 2, 0.0, 1.0)
+    return 2.0 * v / np.pi * ellipe(m)
+
+
+def amplitude_k_a(x_bar_dot_d, v: float, w: float, k_a: float) -> np.ndarray:
+    """Paper ``A_i``: A = k_a sqrt(v^2 - x_bar_dot_d^2) / w  [m]."""
+    xd = np.minimum(np.asarray(x_bar_dot_d, float), v)
+    return k_a * np.sqrt(v * v - xd * xd) / w
+
+
+def epsilon_k_a(v: float, k_a: float) -> float:
+    """Paper ``epsilon``: the x_bar_dot_d at which the k_a law asks A = v/w [m/s]."""
+    return v * np.sqrt(k_a * k_a - 1.0) / k_a
+
+
+# Table of E(m) on a grid dense near m = 1 (where E is steep in m) for the exact inverse.
+_M_GRID = 1.0 - np.linspace(1.0, 0.0, 4097) ** 2
+_E_GRID = ellipe(_M_GRID)  # decreasing from pi/2 to 1
+
+
+def _m_of_ratio(q: np.ndarray) -> np.ndarray:
+    """Solve E(m) = q for m in [0, 1], q in [1, pi/2]: table guess then Newton polish."""
+    q = np.clip(q, 1.0, np.pi / 2)
+    m = np.interp(q, _E_GRID[::-1], _M_GRID[::-1])
+    for _ in range(3):
+        inner = (m > 1e-12) & (m < 1.0 - 1e-12)
+        mm = np.where(inner, m, 0.5)
+        de_dm = (ellipe(mm) - ellipk(mm)) / (2.0 * mm)
+        step = np.where(inner, (ellipe(mm) - q) / de_dm, 0.0)
+        m = np.clip(m - step, 0.0, 1.0)
+    return m
+
+
+def amplitude_exact(x_bar_dot_d, v: float, w: float) -> np.ndarray:
+    """Exact inverse of the elliptic average: A with (2v/pi) E((A w/v)^2) = x_bar_dot_d [m]."""
+    q = np.asarray(x_bar_dot_d, float) * np.pi / (2.0 * v)
+    return np.sqrt(_m_of_ratio(q)) * v / w
+
+
+def epsilon_exact(v: float) -> float:
+    """Smallest average speed any amplitude up to v/w can give: 2v/pi [m/s]."""
+    return 2.0 * v / np.pi
+
+
+def amplitude(x_bar_dot_d, v: float, w: float, law: str, k_a: float, a_max: float):
+    """Desired amplitude A_d [m] by the selected law, capped at ``a_max``; also the cap mask."""
+    if law == "k_a":
+        a = amplitude_k_a(x_bar_dot_d, v, w, k_a)
+    elif law == "exact":
+        a = amplitude_exact(x_bar_dot_d, v, w)
+    else:
+        raise ValueError(f"unknown amplitude law {law!r}; expected one of {AMPLITUDE_LAWS}")
+    capped = a >= a_max
+    return np.minimum(a, a_max), capped
+
+
+def velocity_at_amplitude(a: float, v: float, w: float, law: str, k_a: float) -> float:
+    """The x_bar_dot_d at which the law asks amplitude ``a``: the law's own inverse [m/s]."""
+    if law == "k_a":
+        return float(np.sqrt(max(v * v - (a * w / k_a) ** 2, 0.0)))
+    return float(average_velocity(a, v, w))
+
+
+def fit_k_a(v: float, w: float, n: int = 201) -> float:
+    """Least-squares k_a of ``A_i`` against the exact average over A w/v in [0, 1]."""
+    a = np.linspace(0.0, v / w, n)
+    xd = average_velocity(a, v, w)
+    basis = np.sqrt(np.maximum(v * v - xd * xd, 0.0)) / w
+    return float(basis @ a / (basis @ basis))

@@ -1,0 +1,103 @@
+r"""Moving-window average x_bar of the path parameter (``eq: dot_bar_x``, ``x_consensus``).
+
+Symbols: ``x`` [m] path parameter, ``x_bar`` [m] its window average, ``x_bar_dot`` [m/s] the
+average's rate, ``window_s`` [s] the window (T = 2 pi / w for the paper's law), ``t_s`` [s].
+
+The paper prints x_bar := (1/T) int_0^T x dt; what is meant and flown is the moving window
+(NOTES.md erratum 5):
+
+.. math:: \bar x(t) = \frac{1}{T}\int_{t-T}^{t} x(\tau)\,d\tau,\qquad
+          \dot{\bar x}(t) = \frac{x(t) - x(t-T)}{T}.
+
+Samples may arrive at irregular times, so x is taken piecewise linear between samples and the
+integral is a running trapezoid sum I(t): each sample costs O(N), whatever the window length.
+The window start falls between two stored samples, where I is evaluated exactly for the
+piecewise-linear x. For regular samples this is exactly the trapezoid mean of the samples in the
+window. Until a full window has been seen, x_bar is the mean since the first sample and
+``full`` is False. A sample not later than the previous one is ignored (UDP reorders).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+class MovingAverage:
+    """Time-weighted moving average over ``window_s`` of N signals sampled at shared times."""
+
+    def __init__(self, n: int, window_s: float, capacity: int = 64) -> None:
+        if not window_s > 0:
+            raise ValueError(f"averaging window must be > 0 s, got {window_s}")
+        self.n, self.window_s = n, float(window_s)
+        self._cap = max(int(capacity), 4)
+        self._t = np.empty(self._cap)
+        self._x = np.empty((self._cap, n))
+        self._i = np.empty((self._cap, n))
+        self._head = 0  # index of the oldest stored sample
+        self._len = 0
+        self.full = False
+        self.x_bar = np.zeros(n)
+        self.x_bar_dot = np.zeros(n)
+
+    @classmethod
+    def for_rate(cls, n: int, window_s: float, dt_s: float) -> MovingAverage:
+        """Pre-size the ring for regular samples every ``dt_s`` (no growth while running)."""
+        return cls(n, window_s, capacity=math.ceil(window_s / dt_s) + 4)
+
+    def _grow(self) -> None:
+        order = (self._head + np.arange(self._len)) % self._cap
+        cap = 2 * self._cap
+        t, x, i = np.empty(cap), np.empty((cap, self.n)), np.empty((cap, self.n))
+        t[: self._len], x[: self._len], i[: self._len] = self._t[order], self._x[order], self._i[order]
+        self._t, self._x, self._i, self._cap, self._head = t, x, i, cap, 0
+
+    def update(self, t_s: float, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Add the sample x(t_s) (N,); return (x_bar, x_bar_dot) at t_s."""
+        cap = self._cap
+        if self._len == 0:
+            integral = np.zeros(self.n)
+        else:
+            last = (self._head + self._len - 1) % cap
+            t_last = self._t[last]
+            if not t_s > t_last:
+                return self.x_bar, self.x_bar_dot
+            integral = self._i[last] + 0.5 * (self._x[last] + x) * (t_s - t_last)
+            if self._len == cap:
+                self._grow()
+                cap = self._cap
+        slot = (self._head + self._len) % cap
+        self._t[slot] = t_s
+        self._x[slot] = x
+        self._i[slot] = integral
+        self._len += 1
+        start = t_s - self.window_s
+        # keep exactly one sample at or before the window start
+        while self._len >= 2 and self._t[(self._head + 1) % cap] <= start:
+            self._head = (self._head + 1) % cap
+            self._len -= 1
+        k = self._head
+        t_k = self._t[k]
+        if t_k <= start:
+            self.full = True
+            k1 = (k + 1) % cap
+            dt = self._t[k1] - t_k
+            tau = start - t_k
+            x_k = self._x[k]
+            slope = (self._x[k1] - x_k) / dt
+            x_start = x_k + slope * tau
+            i_start = self._i[k] + tau * (x_k + 0.5 * slope * tau)
+            inv_w = 1.0 / self.window_s
+            self.x_bar = (integral - i_start) * inv_w
+            self.x_bar_dot = (x - x_start) * inv_w
+        else:
+            self.full = False
+            span = t_s - t_k
+            if span > 0:
+                self.x_bar = (integral - self._i[k]) / span
+                self.x_bar_dot = (x - self._x[k]) / span
+            else:
+                self.x_bar = np.array(x, float)
+                self.x_bar_dot = np.zeros(self.n)
+        return self.x_bar, self.x_bar_dot

@@ -1,0 +1,149 @@
+r"""Consensus laws: from neighbours' relayed x_bar to each drone's desired average velocity.
+
+Symbols: ``x_bar`` [m] one drone's window average, ``e`` [m] consensus input, ``v`` [m/s]
+nominal speed, ``epsilon`` [m/s] the floor of x_bar_dot_d, ``slope`` [1/s] = d x_bar_dot_d / d e,
+``x_bar_dot_d`` [m/s] desired average parametric velocity (``eq: dot_x_d``).
+
+Every law is distributed: drone i sees only its own state and, for each neighbour entry of an
+``EdgeLayout``, the value that neighbour relayed (extrapolated to now by the caller) and whether
+it is fresh. Every law keeps epsilon <= x_bar_dot_d <= v (``xd_sat``).
+
+``paper`` -- the published law with the flown sign (NOTES.md erratum 3)::
+
+    e_i = sum_{j in N_i} (x_bar_i - x_bar_j)                 (x_consensus, sign as flown)
+    x_bar_dot_d = v - k_u sat(e_i)                            (eq: dot_x_d)
+    sat = semi_line(tau_l = 0, tau_h = (v - epsilon)/k_u, r)  (semi_line)
+
+so x_bar_dot_d = v - min(slope max(e_i, 0), v - epsilon) with slope = k_u tau_h / r; k_u only
+scales tau_h and cancels. The formation settles on its rearmost drone, which flies at v; the
+time constant is set by the graph's slowest mode (72 s to 266 s for the paper's tree).
+
+``rearmost`` -- this product's law. Each drone estimates the rearmost drone's x_bar by
+min-propagation over the graph and closes its *own* gap to it, so convergence no longer waits on
+the graph's eigenvalues::
+
+    (m_i, mdot_i, age_i) = argmin over {(x_bar_i, x_bar_dot_i, 0)} and fresh neighbours'
+                           (m_j, mdot_j, age_j), age_j < max_age, each advanced to now at
+                           max(mdot_j, v)                     (``advance_estimate``)
+    g_i = x_bar_i - m_i >= 0                                 (own gap to the rearmost)
+    x_bar_dot_d = clip(v - slope g_i - k_i int g_i dt, floor, v)
+
+The rearmost drone (g = 0) flies straight at v, as in the paper; feeding forward the rear's
+*measured* rate instead lets a slow transient of the rearmost become a fixed point in which every
+drone, the rearmost included, oscillates at the floor speed (seen in simulation). Copies are
+advanced at no less than v, the fastest any drone averages in still air, so a relayed copy can
+never undercut its source and no stale minimum can form below the truth.
+
+``floor`` is the average velocity at which the amplitude law reaches its cap A_max (>= epsilon).
+The age carried with each estimate bounds how long a value may circulate without being
+refreshed by its source (a min-propagation otherwise keeps stale minima forever). The integral
+term (conditional integration: frozen while saturated) removes the steady gap left by speed
+mismatch; it is off by default.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from guidance.graph import EdgeLayout
+
+CONSENSUS_LAWS = ("paper", "rearmost")
+
+
+def semi_line(s, tau_l: float, tau_h: float, r: float) -> np.ndarray:
+    """Non-negative linear saturation, paper ``semi_line`` (``tau_l`` <= output <= ``tau_h``)."""
+    return np.minimum(np.maximum((tau_h - tau_l) / r * np.asarray(s, float) + tau_l, tau_l), tau_h)
+
+
+class NeighbourValues(NamedTuple):
+    """What drone i knows of each neighbour entry, extrapolated to now (shape (E,))."""
+
+    x_bar: np.ndarray
+    fresh: np.ndarray | None = None  # bool; None means all fresh
+    rear: np.ndarray | None = None  # rearmost estimate [m] (rearmost law only)
+    rear_rate: np.ndarray | None = None  # [m/s]
+    rear_age: np.ndarray | None = None  # [s]
+
+
+class PaperConsensus:
+    """The published non-negative saturated consensus (``x_consensus`` + ``semi_line``)."""
+
+    name = "paper"
+
+    def __init__(self, layout: EdgeLayout, v: float, epsilon: float, slope: float,
+                 k_u: float = 1.0) -> None:
+        self.layout, self.v, self.epsilon = layout, v, epsilon
+        self.tau_h = (v - epsilon) / k_u
+        self.k_u = k_u
+        self.r = k_u * self.tau_h / slope
+        self.e = np.zeros(layout.n)
+
+    def desired(self, x_bar, x_bar_dot, nb: NeighbourValues, dt_s: float) -> np.ndarray:
+        diff = x_bar[self.layout.owner] - nb.x_bar
+        if nb.fresh is not None:
+            diff = np.where(nb.fresh, diff, 0.0)
+        self.e = self.layout.neighbour_sum(diff)
+        return self.v - self.k_u * semi_line(self.e, 0.0, self.tau_h, self.r)
+
+
+class RearmostConsensus:
+    """Track a distributed estimate of the rearmost drone's x_bar (see module docstring)."""
+
+    name = "rearmost"
+
+    def __init__(self, layout: EdgeLayout, v: float, floor: float, slope: float,
+                 k_i: float = 0.0, max_age_s: float = 5.0) -> None:
+        self.layout, self.v, self.floor = layout, v, floor
+        self.slope, self.k_i, self.max_age_s = slope, k_i, max_age_s
+        n = layout.n
+        self.rear = np.full(n, np.inf)
+        self.rear_rate = np.zeros(n)
+        self.rear_age = np.zeros(n)
+        self.integral = np.zeros(n)
+        self.e = np.zeros(n)  # own gap g_i [m]
+
+    def desired(self, x_bar, x_bar_dot, nb: NeighbourValues, dt_s: float) -> np.ndarray:
+        lay = self.layout
+        cand = nb.rear
+        ok = nb.rear_age < self.max_age_s
+        if nb.fresh is not None:
+            ok &= nb.fresh
+        cand = np.where(ok, cand, np.inf)
+        best = lay.neighbour_min(cand)
+        own = x_bar <= best
+        if lay.owner.size:
+            # entry holding each drone's minimum (ties: the last such entry wins; same value)
+            pick = np.zeros(lay.n, np.int64)
+            hit = np.flatnonzero(cand == best[lay.owner])
+            pick[lay.owner[hit]] = hit
+            src = np.where(own, 0, pick)
+            self.rear_rate = np.where(own, x_bar_dot, nb.rear_rate[src])
+            self.rear_age = np.where(own, 0.0, nb.rear_age[src])
+        else:
+            self.rear_rate, self.rear_age = x_bar_dot.copy(), np.zeros(lay.n)
+        self.rear = np.where(own, x_bar, best)
+        gap = x_bar - self.rear
+        self.e = gap
+        raw = self.v - self.slope * gap - self.k_i * self.integral
+        out = np.minimum(np.maximum(raw, self.floor), self.v)
+        if self.k_i:
+            free = (raw > self.floor) & (raw < self.v)
+            self.integral = np.where(free, self.integral + gap * dt_s, self.integral)
+        return out
+
+
+def advance_estimate(rear, rate, age, dt_s, v: float):
+    """A relayed rearmost estimate advanced by ``dt_s``: value at max(rate, v), age + dt."""
+    return rear + np.maximum(rate, v) * dt_s, age + dt_s
+
+
+def make_consensus(law: str, layout: EdgeLayout, v: float, epsilon: float, floor: float,
+                   slope: float, k_i: float = 0.0, max_age_s: float = 5.0):
+    """Construct a consensus law by name (``CONSENSUS_LAWS``)."""
+    if law == "paper":
+        return PaperConsensus(layout, v, epsilon, slope)
+    if law == "rearmost":
+        return RearmostConsensus(layout, v, floor, slope, k_i, max_age_s)
+    raise ValueError(f"unknown consensus law {law!r}; expected one of {CONSENSUS_LAWS}")

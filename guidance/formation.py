@@ -1,0 +1,129 @@
+r"""One control tick of the formation guidance for N drones (paper ``fig_control``).
+
+This is what both the batch simulator and an airborne agent call: the agent with N = 1 and the
+neighbour values it received, the simulator with all drones and their neighbours' current values.
+
+Per drone, each tick (time is passed in, never read from a clock):
+
+1. ``observe``: path parameter x [m] (unwrapped on closed paths), x_bar [m] and x_bar_dot [m/s]
+   over the law's window (``guidance.averaging``), phi and its derivatives at p;
+2. ``control``: consensus -> x_bar_dot_d [m/s] (``eq: dot_x_d``) -> A_d [m] (``A_i`` or exact,
+   capped) -> filtered A, A_dot, A_ddot -> gamma (``gamma_eq``) -> field f, f_dot (``gvf``) ->
+   omega [rad/s] (``heading_controller``).
+
+The window is ``window_periods`` T with T = 2 pi / w: one period is the paper's; half a period
+already removes the path speed's ripple, which is at 2w under ideal tracking, with half the lag.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from guidance import amplitude as amp
+from guidance.averaging import MovingAverage
+from guidance.consensus import NeighbourValues, make_consensus
+from guidance.graph import EdgeLayout
+from guidance.gvf import turn_rate
+from guidance.oscillation import AmplitudeFilter, oscillation
+from guidance.pathset import PathSet
+
+
+@dataclass(frozen=True)
+class Gains:
+    """Guidance gains in SI units (symbols as in the paper)."""
+
+    v: float  # nominal speed [m/s]
+    w: float  # oscillation frequency [rad/s]
+    k_e: float = 0.18  # [1/s]
+    k_n: float = 1.0  # [rad/s]
+    amplitude_law: str = "k_a"
+    k_a: float = 1.35
+    a_max: float | None = None  # [m]; None = 0.97 v/w
+    w_f: float = 2.0  # amplitude filter natural frequency [rad/s]
+    consensus_law: str = "paper"
+    slope: float = 0.07  # d x_bar_dot_d / d e [1/s]
+    k_i: float = 0.0  # [1/s^2]
+    max_age_s: float = 5.0  # rearmost estimate age limit [s]
+    window_periods: float = 1.0
+    omega_max: float | None = None  # controller clip [rad/s]
+
+    @property
+    def period_s(self) -> float:
+        return 2.0 * np.pi / self.w
+
+    @property
+    def amplitude_cap(self) -> float:
+        return 0.97 * self.v / self.w if self.a_max is None else self.a_max
+
+    @property
+    def epsilon(self) -> float:
+        """Paper ``epsilon``: x_bar_dot_d at which the amplitude law asks A = v/w [m/s]."""
+        if self.amplitude_law == "k_a":
+            return float(amp.epsilon_k_a(self.v, self.k_a))
+        return float(amp.epsilon_exact(self.v))
+
+    @property
+    def floor(self) -> float:
+        """x_bar_dot_d at which the amplitude law reaches its cap [m/s] (>= epsilon)."""
+        return max(self.epsilon, amp.velocity_at_amplitude(
+            self.amplitude_cap, self.v, self.w, self.amplitude_law, self.k_a))
+
+
+class FormationGuidance:
+    """Stateful guidance of N drones: moving averages, consensus state, amplitude filters."""
+
+    def __init__(self, paths: PathSet, layout: EdgeLayout, gains: Gains,
+                 dt_hint_s: float | None = None) -> None:
+        n = paths.n
+        self.paths, self.layout, self.gains = paths, layout, gains
+        window = gains.window_periods * gains.period_s
+        self.average = (MovingAverage.for_rate(n, window, dt_hint_s) if dt_hint_s
+                        else MovingAverage(n, window))
+        self.law = make_consensus(gains.consensus_law, layout, gains.v, gains.epsilon,
+                                  gains.floor, gains.slope, gains.k_i, gains.max_age_s)
+        self.filter = AmplitudeFilter(n, gains.w_f)
+        self.x: np.ndarray | None = None
+        self.x_bar = np.zeros(n)
+        self.x_bar_dot = np.zeros(n)
+        self.x_bar_dot_d = np.full(n, gains.v)
+        self.capped = np.zeros(n, bool)
+        self.ev = None
+        self.gamma = np.zeros(n)
+        self.omega = np.zeros(n)
+        self.inside = np.ones(n, bool)
+
+    @property
+    def amplitude(self) -> np.ndarray:
+        return self.filter.a
+
+    @property
+    def phi(self) -> np.ndarray:
+        return self.ev.phi
+
+    @property
+    def e(self) -> np.ndarray:
+        """The law's consensus input per drone [m] (e_i, or own gap g_i for ``rearmost``)."""
+        return self.law.e
+
+    def observe(self, t_s: float, px: np.ndarray, py: np.ndarray):
+        """Measure x, update x_bar; returns (x, x_bar, x_bar_dot)."""
+        self.x = self.paths.parameter(px, py, self.x)
+        self.ev = self.paths.evaluate(px, py)
+        self.x_bar, self.x_bar_dot = self.average.update(t_s, self.x)
+        return self.x, self.x_bar, self.x_bar_dot
+
+    def control(self, t_s: float, dt_s: float, vx: np.ndarray, vy: np.ndarray,
+                nb: NeighbourValues) -> np.ndarray:
+        """Heading-rate command [rad/s] given ground velocity p_dot [m/s] and neighbour values."""
+        g = self.gains
+        self.x_bar_dot_d = self.law.desired(self.x_bar, self.x_bar_dot, nb, dt_s)
+        a_d, self.capped = amp.amplitude(self.x_bar_dot_d, g.v, g.w, g.amplitude_law, g.k_a,
+                                         g.amplitude_cap)
+        a, a_dot, a_ddot = self.filter.step(a_d, dt_s)
+        osc = oscillation(a, a_dot, a_ddot, g.w, t_s)
+        self.gamma = osc.gamma
+        self.omega, self.inside = turn_rate(self.ev, vx, vy, osc.gamma, osc.gamma_dot,
+                                            osc.gamma_ddot, g.k_e, g.k_n, g.v, g.omega_max)
+        return self.omega

@@ -1,0 +1,71 @@
+"""Undirected communication graphs (paper ``graph``, Assumption 1): edge layout and checks.
+
+Drones are indexed 0..N-1 here; mapping to sysids is the caller's business. A graph is kept
+edge-wise (never as a dense N x N matrix): each undirected edge (i, j) becomes two directed
+entries, "i uses j" and "j uses i", sorted by the user, so per-drone sums and minima are one
+``bincount`` or ``reduceat`` over the entries.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+import numpy as np
+from scipy.sparse import coo_array
+from scipy.sparse.csgraph import connected_components
+
+
+class EdgeLayout:
+    """Directed neighbour entries of an undirected graph on ``n`` drones."""
+
+    def __init__(self, n: int, edges: Iterable[tuple[int, int]]) -> None:
+        e = np.asarray(list(edges), dtype=np.int64).reshape(-1, 2)
+        self.n = n
+        self.edges = e
+        owner = np.concatenate([e[:, 0], e[:, 1]])
+        other = np.concatenate([e[:, 1], e[:, 0]])
+        order = np.argsort(owner, kind="stable")
+        self.owner = owner[order]  # drone that uses the entry
+        self.other = other[order]  # neighbour whose value it is
+        self.degree = np.bincount(self.owner, minlength=n)
+        has = self.degree > 0
+        self.with_neighbours = np.flatnonzero(has)
+        self.starts = np.concatenate([[0], np.cumsum(self.degree)[:-1]])[has]
+
+    def neighbour_sum(self, values: np.ndarray) -> np.ndarray:
+        """Per drone, the sum of ``values`` (one per entry) over its entries."""
+        return np.bincount(self.owner, weights=values, minlength=self.n)
+
+    def neighbour_min(self, values: np.ndarray, fill: float = np.inf) -> np.ndarray:
+        """Per drone, the minimum of ``values`` over its entries (``fill`` with none)."""
+        out = np.full(self.n, fill)
+        if self.owner.size:
+            out[self.with_neighbours] = np.minimum.reduceat(values, self.starts)
+        return out
+
+
+def components(n: int, edges: Iterable[tuple[int, int]]) -> np.ndarray:
+    """Connected-component label of each drone (0..N-1)."""
+    e = np.asarray(list(edges), dtype=np.int64).reshape(-1, 2)
+    adj = coo_array((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n))
+    return connected_components(adj, directed=False)[1]
+
+
+def is_connected(n: int, edges: Iterable[tuple[int, int]]) -> bool:
+    return n <= 1 or len(set(components(n, edges).tolist())) == 1
+
+
+def has_cycle(n: int, edges: Iterable[tuple[int, int]]) -> bool:
+    """True if the graph is not a forest (more edges than a spanning forest has)."""
+    e = list(edges)
+    n_comp = len(set(components(n, e).tolist())) if n else 0
+    return len(e) > n - n_comp
+
+
+def laplacian(n: int, edges: Iterable[tuple[int, int]]):
+    """Sparse Laplacian L = B B^T (paper, Graph Theory), for analysis and tests."""
+    e = np.asarray(list(edges), dtype=np.int64).reshape(-1, 2)
+    i = np.concatenate([e[:, 0], e[:, 1], e[:, 0], e[:, 1]])
+    j = np.concatenate([e[:, 1], e[:, 0], e[:, 0], e[:, 1]])
+    val = np.concatenate([-np.ones(2 * len(e)), np.ones(2 * len(e))])
+    return coo_array((val, (i, j)), shape=(n, n)).tocsr()

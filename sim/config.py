@@ -1,0 +1,271 @@
+"""Formation config: drones, paths, graph, gains, simulation settings (YAML or JSON).
+
+Every model forbids unknown fields and carries units in its field names. ``load_config`` raises
+``ConfigError`` whose message lists each problem as ``field.path: message``; nothing partial is
+ever returned. The JSON Schema (``fgcs schema``) is ``FormationConfig.model_json_schema()``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+import warnings
+from pathlib import Path
+from typing import Annotated, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from guidance.formation import Gains
+from guidance.graph import components, has_cycle
+from guidance.pathset import EllipseSpec, LineSpec, PathSpec
+
+NonNeg = Annotated[float, Field(ge=0)]
+Pos = Annotated[float, Field(gt=0)]
+
+
+class Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class LinePath(Strict):
+    """Straight line through ``origin_m`` [east, north] with ``heading_rad`` from east, CCW."""
+
+    type: Literal["line"]
+    origin_m: tuple[float, float] = (0.0, 0.0)
+    heading_rad: float = 0.0
+
+    def spec(self) -> PathSpec:
+        return LineSpec(self.origin_m[0], self.origin_m[1], self.heading_rad)
+
+
+class EllipsePath(Strict):
+    """Ellipse: ``semi_x_m`` along its rotated x axis, ``semi_y_m`` along y; travel ccw or cw."""
+
+    type: Literal["ellipse"]
+    center_m: tuple[float, float] = (0.0, 0.0)
+    semi_x_m: Pos
+    semi_y_m: Pos
+    rotation_rad: float = 0.0
+    direction: Literal["ccw", "cw"] = "ccw"
+
+    def spec(self) -> PathSpec:
+        return EllipseSpec(self.center_m[0], self.center_m[1], self.semi_x_m, self.semi_y_m,
+                           self.rotation_rad, 1 if self.direction == "ccw" else -1)
+
+
+class CirclePath(Strict):
+    type: Literal["circle"]
+    center_m: tuple[float, float] = (0.0, 0.0)
+    radius_m: Pos
+    direction: Literal["ccw", "cw"] = "ccw"
+
+    def spec(self) -> PathSpec:
+        return EllipseSpec(self.center_m[0], self.center_m[1], self.radius_m, self.radius_m,
+                           0.0, 1 if self.direction == "ccw" else -1)
+
+
+Path_ = Annotated[LinePath | EllipsePath | CirclePath, Field(discriminator="type")]
+
+
+class Pose(Strict):
+    """Initial pose in local ENU: position [m] and heading [rad] from east, CCW."""
+
+    x_m: float
+    y_m: float
+    heading_rad: float = 0.0
+
+
+class Drone(Strict):
+    id: Annotated[int, Field(ge=1, le=250, description="MAVLink sysid")]
+    path: Path_
+    initial: Pose | None = None
+    airspeed_offset_mps: float = 0.0
+
+
+class Graph(Strict):
+    edges: list[tuple[int, int]] = Field(default_factory=list, description="undirected, by id")
+
+
+class AmplitudeGains(Strict):
+    law: Literal["k_a", "exact"] = "k_a"
+    k_a: Annotated[float, Field(gt=1, description="paper A_i gain (> 1)")] = 1.35
+    a_max_m: Pos | None = Field(None, description="amplitude cap (<= v/w); default 0.97 v/w")
+    filter_radps: Pos = Field(2.0, description="amplitude filter natural frequency")
+
+
+class ConsensusGains(Strict):
+    law: Literal["paper", "rearmost"] = "paper"
+    slope_mps_per_m: Pos = Field(0.07, description="d x_bar_dot_d / d e")
+    k_i_mps_per_m_s: NonNeg = Field(0.0, description="integral gain (rearmost law)")
+    max_age_s: Pos = Field(5.0, description="oldest rearmost estimate accepted (rearmost law)")
+    window_periods: Annotated[float, Field(gt=0, le=2)] = 1.0
+
+
+class GainsConfig(Strict):
+    v_mps: Pos
+    w_radps: Pos = 0.6
+    k_e_per_s: Pos = 0.18
+    k_n_radps: Pos = 1.0
+    omega_max_radps: Pos | None = None
+    amplitude: AmplitudeGains = AmplitudeGains()
+    consensus: ConsensusGains = ConsensusGains()
+
+    @model_validator(mode="after")
+    def _cap(self) -> GainsConfig:
+        limit = self.v_mps / self.w_radps
+        a = self.amplitude.a_max_m
+        if a is not None and a > limit:
+            raise ValueError(f"amplitude.a_max_m: {a} m exceeds v/w = {limit:.3f} m, an "
+                             "oscillation no drone at this speed can fly")
+        return self
+
+    def gains(self) -> Gains:
+        a, c = self.amplitude, self.consensus
+        return Gains(v=self.v_mps, w=self.w_radps, k_e=self.k_e_per_s, k_n=self.k_n_radps,
+                     amplitude_law=a.law, k_a=a.k_a, a_max=a.a_max_m, w_f=a.filter_radps,
+                     consensus_law=c.law, slope=c.slope_mps_per_m, k_i=c.k_i_mps_per_m_s,
+                     max_age_s=c.max_age_s, window_periods=c.window_periods,
+                     omega_max=self.omega_max_radps)
+
+
+class Wind(Strict):
+    east_mps: float = 0.0
+    north_mps: float = 0.0
+    gust_std_mps: NonNeg = 0.0
+    gust_tau_s: Pos = 3.0
+    gust_per_drone: bool = Field(False, description="independent gusts per drone (else shared)")
+
+
+class InitialSpread(Strict):
+    """Random initial poses in each path's frame, for drones without ``initial`` (seeded)."""
+
+    along_m: tuple[float, float] = (0.0, 100.0)
+    left_m: tuple[float, float] = (0.0, 20.0)
+    heading_rad: tuple[float, float] = (-math.pi / 2, math.pi / 2)
+
+
+class SimConfig(Strict):
+    dt_s: Pos = 0.01
+    duration_s: Pos = 120.0
+    seed: int = 0
+    integrator: Literal["euler", "rk4"] = "euler"
+    omega_limit_radps: Pos | None = Field(None, description="plant turn-rate limit")
+    wind: Wind = Wind()
+    airspeed_offset_std_mps: NonNeg = 0.0
+    initial: InitialSpread = InitialSpread()
+
+
+class Home(Strict):
+    lat_deg: Annotated[float, Field(ge=-90, le=90)] = 37.1773
+    lon_deg: Annotated[float, Field(ge=-180, le=180)] = -3.5986
+    alt_m: float = 720.0
+
+
+class FormationConfig(Strict):
+    name: str = "formation"
+    description: str = ""
+    home: Home = Home()
+    drones: Annotated[list[Drone], Field(min_length=1)]
+    graph: Graph = Graph()
+    gains: GainsConfig
+    sim: SimConfig = SimConfig()
+
+    @model_validator(mode="after")
+    def _topology(self) -> FormationConfig:
+        ids = [d.id for d in self.drones]
+        seen: set[int] = set()
+        for k, i in enumerate(ids):
+            if i in seen:
+                raise ValueError(f"drones[{k}].id: duplicate drone id {i}")
+            seen.add(i)
+        index = {i: k for k, i in enumerate(ids)}
+        pairs = set()
+        for k, (a, b) in enumerate(self.graph.edges):
+            for end in (a, b):
+                if end not in index:
+                    raise ValueError(f"graph.edges[{k}]: drone {end} is not in drones "
+                                     f"(ids {sorted(ids)})")
+            if a == b:
+                raise ValueError(f"graph.edges[{k}]: self-loop on drone {a}")
+            key = (min(a, b), max(a, b))
+            if key in pairs:
+                raise ValueError(f"graph.edges[{k}]: duplicate edge {a}-{b}")
+            pairs.add(key)
+        edges = self.edge_indices()
+        labels = components(len(ids), edges)
+        if len(set(labels.tolist())) > 1:
+            groups: dict[int, list[int]] = {}
+            for i, lab in zip(ids, labels.tolist(), strict=True):
+                groups.setdefault(lab, []).append(i)
+            parts = "; ".join(str(sorted(g)) for g in groups.values())
+            raise ValueError(f"graph.edges: graph is disconnected into {parts}")
+        if has_cycle(len(ids), edges):
+            warnings.warn("graph.edges: the graph has cycles; the paper's proof assumes a tree "
+                          "(Assumption 1), convergence is not guaranteed on closed paths",
+                          stacklevel=2)
+        return self
+
+    def edge_indices(self) -> list[tuple[int, int]]:
+        index = {d.id: k for k, d in enumerate(self.drones)}
+        return [(index[a], index[b]) for a, b in self.graph.edges]
+
+    @property
+    def ids(self) -> list[int]:
+        return [d.id for d in self.drones]
+
+
+class ConfigError(ValueError):
+    """An invalid formation config; ``problems`` is a list of (field path, message)."""
+
+    def __init__(self, source: str, problems: list[tuple[str, str]]) -> None:
+        self.source, self.problems = source, problems
+        lines = "\n".join(f"  {p}: {m}" if p else f"  {m}" for p, m in problems)
+        super().__init__(f"invalid formation config {source}:\n{lines}")
+
+
+_FIELD = re.compile(r"[a-z_][a-z0-9_]*(\[\d+\])?(\.[a-z_][a-z0-9_]*(\[\d+\])?)*")
+
+
+def _loc(loc: tuple) -> str:
+    out = ""
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        elif part in ("line", "ellipse", "circle", "function-after"):
+            continue  # discriminated-union tags are not fields
+        else:
+            out += ("." if out else "") + str(part)
+    return out
+
+
+def parse_config(data: object, source: str = "<data>") -> FormationConfig:
+    """Validate already-parsed data; raises ``ConfigError`` naming each bad field."""
+    try:
+        return FormationConfig.model_validate(data)
+    except ValidationError as exc:
+        problems = []
+        for err in exc.errors():
+            msg = err["msg"].removeprefix("Value error, ")
+            path = _loc(err["loc"])
+            head, sep, rest = msg.partition(": ")
+            if sep and _FIELD.fullmatch(head):  # model-level checks name their own field
+                path, msg = (f"{path}.{head}" if path else head), rest
+            problems.append((path, msg))
+        raise ConfigError(source, problems) from None
+
+
+def load_config(path: str | Path) -> FormationConfig:
+    """Read a YAML (.yaml/.yml) or JSON (.json) formation config file."""
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except OSError as exc:
+        raise ConfigError(str(p), [("", f"cannot read file: {exc.strerror}")]) from None
+    try:
+        data = json.loads(text) if p.suffix.lower() == ".json" else yaml.safe_load(text)
+    except (json.JSONDecodeError, yaml.YAMLError) as exc:
+        raise ConfigError(str(p), [("", f"not valid {p.suffix.lstrip('.') or 'YAML'}: {exc}")]) \
+            from None
+    return parse_config(data, str(p))

@@ -1,0 +1,97 @@
+r"""Fixed-wing unicycles (paper ``fixed-wing``) with wind, vectorised over N drones.
+
+.. math:: \dot p_i = v_i\,(\cos\theta_i, \sin\theta_i) + w(t),\qquad \dot\theta_i = \mathrm{sat}(\omega_i)
+
+``v_i`` [m/s] is each drone's true airspeed (nominal v plus its offset), ``w(t)`` [m/s] the wind:
+a steady part plus gusts, each axis an Ornstein-Uhlenbeck process with standard deviation
+``gust_std_mps`` and correlation time ``gust_tau_s``, drawn from the simulator's seeded
+generator; one gust shared by the formation (drones a few hundred metres apart feel mostly the
+same air), or one per drone with ``per_drone``. ``omega`` is held over each step (zero-order hold, as an autopilot does) and clipped to
+``omega_limit`` [rad/s] when set (the authors' plant used pi/4). Integrators: forward Euler (the
+authors') or RK4; with omega held, theta is exact and RK4 integrates position to O(dt^5).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class Wind:
+    """Steady wind plus per-drone OU gusts [m/s], advanced by ``step(dt_s)``."""
+
+    def __init__(self, n: int, east_mps: float, north_mps: float, gust_std_mps: float,
+                 gust_tau_s: float, rng: np.random.Generator, per_drone: bool = False) -> None:
+        self.steady = (float(east_mps), float(north_mps))
+        self.std, self.tau, self.rng = float(gust_std_mps), float(gust_tau_s), rng
+        self.n = n
+        k = n if per_drone else 1
+        self.gx = rng.normal(0.0, self.std, k) if self.std else np.zeros(k)
+        self.gy = rng.normal(0.0, self.std, k) if self.std else np.zeros(k)
+        self._sum()
+
+    def _sum(self) -> None:
+        self.wx = np.broadcast_to(self.steady[0] + self.gx, (self.n,))
+        self.wy = np.broadcast_to(self.steady[1] + self.gy, (self.n,))
+
+    def step(self, dt_s: float) -> None:
+        if not self.std:
+            return
+        a = np.exp(-dt_s / self.tau)
+        s = self.std * np.sqrt(1.0 - a * a)
+        k = self.gx.size
+        self.gx = a * self.gx + s * self.rng.standard_normal(k)
+        self.gy = a * self.gy + s * self.rng.standard_normal(k)
+        self._sum()
+
+
+class Unicycles:
+    """State (p_x, p_y, theta) of N fixed-wing unicycles."""
+
+    def __init__(self, px, py, theta, airspeed_mps, wind: Wind,
+                 omega_limit: float | None = None, integrator: str = "euler") -> None:
+        self.px, self.py = np.array(px, float), np.array(py, float)
+        self.theta = np.array(theta, float)
+        self.airspeed = np.broadcast_to(np.asarray(airspeed_mps, float), self.px.shape).copy()
+        self.wind = wind
+        self.omega_limit = omega_limit
+        if integrator not in ("euler", "rk4"):
+            raise ValueError(f"unknown integrator {integrator!r}; expected 'euler' or 'rk4'")
+        self.rk4 = integrator == "rk4"
+        self.saturated = np.zeros(self.px.size, bool)
+        self._cos = self._sin = self._theta_seen = None
+
+    def velocity(self) -> tuple[np.ndarray, np.ndarray]:
+        """Ground velocity p_dot [m/s] (air-relative velocity plus wind)."""
+        v = self.airspeed
+        self._theta_seen = self.theta
+        self._cos, self._sin = np.cos(self.theta), np.sin(self.theta)
+        return v * self._cos + self.wind.wx, v * self._sin + self.wind.wy
+
+    def _trig(self, th):
+        """cos, sin of theta, reusing those ``velocity`` computed for the same state."""
+        if self._cos is not None and self._theta_seen is th:
+            return self._cos, self._sin
+        return np.cos(th), np.sin(th)
+
+    def step(self, omega: np.ndarray, dt_s: float) -> None:
+        """Advance by ``dt_s`` with ``omega`` [rad/s] held (clipped to the plant limit)."""
+        lim = self.omega_limit
+        if lim is not None:
+            self.saturated = np.abs(omega) > lim
+            omega = np.minimum(np.maximum(omega, -lim), lim)
+        v, th = self.airspeed, self.theta
+        wx, wy = self.wind.wx, self.wind.wy
+        if self.rk4:
+            half = th + 0.5 * dt_s * omega
+            end = th + dt_s * omega
+            c = (np.cos(th) + 4.0 * np.cos(half) + np.cos(end)) / 6.0
+            s = (np.sin(th) + 4.0 * np.sin(half) + np.sin(end)) / 6.0
+            self.px = self.px + dt_s * (v * c + wx)
+            self.py = self.py + dt_s * (v * s + wy)
+            self.theta = end
+        else:
+            c, s = self._trig(th)
+            self.px = self.px + dt_s * (v * c + wx)
+            self.py = self.py + dt_s * (v * s + wy)
+            self.theta = th + dt_s * omega
+        self.wind.step(dt_s)

@@ -1,0 +1,45 @@
+"""What ``fgcs simulate`` writes: the per-drone CSV and the printed summary."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from sim.simulator import LOG_FIELDS, Result
+
+CSV_COLUMNS = ("t_s", "drone") + LOG_FIELDS
+
+
+def write_csv(res: Result, path: str | Path) -> int:
+    """One row per drone per logged step, SI units; returns the number of rows written."""
+    n_t, n = res.logs["x"].shape
+    cols = [np.repeat(res.t_s, n), np.tile(np.asarray(res.ids, float), n_t)]
+    cols += [res.logs[name].reshape(-1) for name in LOG_FIELDS]
+    table = np.column_stack(cols)
+    fmt = ["%.6f", "%d"] + ["%.10g"] * len(LOG_FIELDS)
+    np.savetxt(path, table, delimiter=",", header=",".join(CSV_COLUMNS), comments="", fmt=fmt)
+    return table.shape[0]
+
+
+def read_csv(path: str | Path) -> dict[str, np.ndarray]:
+    """Read a CSV written by ``write_csv`` back as columns (for checks and reports)."""
+    data = np.genfromtxt(path, delimiter=",", names=True)
+    return {name: np.asarray(data[name]) for name in data.dtype.names}
+
+
+def format_summary(name: str, seed: int, s: dict) -> str:
+    conv = s["converged_below_1m_at_s"]
+    conv_txt = (f"{conv:.2f} s" if conv is not None
+                else f"not within {s['duration_s']:.0f} s")
+    gaps = ", ".join(f"{k}: {v:.3f}" for k, v in s["final_gaps_m"].items())
+    lines = [
+        f"scenario {name}  seed {seed}  drones {s['drones']}  simulated {s['duration_s']:.1f} s",
+        f"  all neighbour gaps |x_bar_i - x_bar_j| < 1 m for good after: {conv_txt}",
+        f"  final largest gap: {s['final_max_gap_m']:.3f} m",
+        f"  final gaps [m]: {gaps}" if gaps else "  no edges",
+        f"  max |omega| commanded: {s['max_abs_omega_radps']:.3f} rad/s",
+        f"  time at the plant's omega limit: {s['omega_saturated_s_per_drone']:.2f} s per drone,"
+        f" {s['omega_saturated_any_s']:.2f} s with any drone",
+    ]
+    return "\n".join(lines)

@@ -1,0 +1,164 @@
+"""Batch simulation of a formation: N unicycles under the same guidance an agent runs.
+
+The simulator is headless and deterministic from ``sim.seed``: initial poses, airspeed offsets
+and gusts all draw from one ``numpy.random.Generator``. Neighbour exchange is ideal: each drone
+reads its neighbours' x_bar of the same tick (a zero-delay relay) and their law state of the
+previous tick, advanced by one step. Time is a step counter times dt, never a clock.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from guidance.consensus import NeighbourValues, advance_estimate
+from guidance.formation import FormationGuidance
+from guidance.graph import EdgeLayout
+from guidance.pathset import PathSet
+from sim.config import FormationConfig
+from sim.dynamics import Unicycles, Wind
+
+LOG_FIELDS = ("x_m", "y_m", "heading_rad", "x", "x_bar", "phi", "gamma", "amplitude", "e",
+              "x_bar_dot_d", "omega")  # the CSV's columns after t_s, drone
+EXTRA_FIELDS = ("x_bar_dot",)  # logged for figures, not in the CSV
+CONVERGED_GAP_M = 1.0
+
+
+@dataclass
+class Result:
+    """Logged trajectories (``logs[name]`` is (steps, N)) and per-step metrics."""
+
+    ids: list[int]
+    edges: np.ndarray  # (E, 2) drone indices
+    dt_s: float
+    t_s: np.ndarray  # logged times
+    logs: dict[str, np.ndarray]
+    max_gap_m: np.ndarray  # every step: max over edges of |x_bar_i - x_bar_j|
+    step_t_s: np.ndarray
+    max_abs_omega: float
+    saturated_drone_s: float
+    any_saturated_s: float
+    final_gaps_m: np.ndarray
+    summary: dict = field(default_factory=dict)
+
+    def converged_at(self, gap_m: float = CONVERGED_GAP_M) -> float | None:
+        """First time after which the largest neighbour gap stays below ``gap_m`` [s]."""
+        above = np.flatnonzero(~(self.max_gap_m < gap_m))  # NaN counts as above
+        if above.size == 0:
+            return float(self.step_t_s[0])
+        if above[-1] == self.max_gap_m.size - 1:
+            return None
+        return float(self.step_t_s[above[-1] + 1])
+
+
+def initial_poses(cfg: FormationConfig, paths: PathSet, rng: np.random.Generator):
+    """Configured poses, else drawn in each path's frame from ``sim.initial`` (paper recipe)."""
+    n = len(cfg.drones)
+    spread = cfg.sim.initial
+    along = rng.uniform(*spread.along_m, n)
+    left = rng.uniform(*spread.left_m, n)
+    rel = rng.uniform(*spread.heading_rad, n)
+    bx, by = paths.point(along)
+    tx, ty = paths.tangent(along)
+    px, py = bx - left * ty, by + left * tx
+    theta = np.arctan2(ty, tx) + rel
+    for k, d in enumerate(cfg.drones):
+        if d.initial is not None:
+            px[k], py[k], theta[k] = d.initial.x_m, d.initial.y_m, d.initial.heading_rad
+    return px, py, theta
+
+
+class Simulation:
+    """A formation config made runnable: paths, graph, guidance and plant."""
+
+    def __init__(self, cfg: FormationConfig, seed: int | None = None) -> None:
+        self.cfg = cfg
+        sim = cfg.sim
+        self.seed = sim.seed if seed is None else seed
+        rng = np.random.default_rng(self.seed)
+        n = len(cfg.drones)
+        self.paths = PathSet([d.path.spec() for d in cfg.drones])
+        self.layout = EdgeLayout(n, cfg.edge_indices())
+        self.gains = cfg.gains.gains()
+        self.dt = sim.dt_s
+        self.guidance = FormationGuidance(self.paths, self.layout, self.gains, self.dt)
+        px, py, theta = initial_poses(cfg, self.paths, rng)
+        offsets = np.array([d.airspeed_offset_mps for d in cfg.drones])
+        if sim.airspeed_offset_std_mps:
+            offsets = offsets + rng.normal(0.0, sim.airspeed_offset_std_mps, n)
+        w = sim.wind
+        wind = Wind(n, w.east_mps, w.north_mps, w.gust_std_mps, w.gust_tau_s, rng, w.gust_per_drone)
+        self.plant = Unicycles(px, py, theta, self.gains.v + offsets, wind,
+                               sim.omega_limit_radps, sim.integrator)
+
+    def _neighbours(self) -> NeighbourValues:
+        g, lay = self.guidance, self.layout
+        other = lay.other
+        law = g.law
+        if law.name == "paper":
+            return NeighbourValues(g.x_bar[other])
+        rate = law.rear_rate[other]
+        rear, age = advance_estimate(law.rear[other], rate, law.rear_age[other], self.dt,
+                                     self.gains.v)
+        return NeighbourValues(g.x_bar[other], None, rear, rate, age)
+
+    def run(self, duration_s: float | None = None, log_every: int = 10) -> Result:
+        """Simulate ``duration_s`` (default: the config's) logging every ``log_every`` steps."""
+        duration = self.cfg.sim.duration_s if duration_s is None else duration_s
+        steps = int(round(duration / self.dt)) + 1
+        n = self.paths.n
+        n_log = (steps - 1) // log_every + 1
+        logs = {k: np.empty((n_log, n)) for k in LOG_FIELDS + EXTRA_FIELDS}
+        t_log = np.empty(n_log)
+        max_gap = np.empty(steps)
+        e0, e1 = self.layout.edges[:, 0], self.layout.edges[:, 1]
+        g, plant, dt = self.guidance, self.plant, self.dt
+        max_omega, sat_steps, any_sat = 0.0, 0, 0
+        for k in range(steps):
+            t = k * dt
+            x, x_bar, x_bar_dot = g.observe(t, plant.px, plant.py)
+            vx, vy = plant.velocity()
+            omega = g.control(t, dt, vx, vy, self._neighbours())
+            max_gap[k] = np.abs(x_bar[e0] - x_bar[e1]).max() if e0.size else 0.0
+            if k % log_every == 0:
+                j = k // log_every
+                t_log[j] = t
+                for name, val in (("x_m", plant.px), ("y_m", plant.py), ("heading_rad",
+                                  plant.theta), ("x", x), ("x_bar", x_bar), ("phi", g.phi),
+                                  ("gamma", g.gamma), ("amplitude", g.amplitude), ("e", g.e),
+                                  ("x_bar_dot_d", g.x_bar_dot_d), ("omega", omega),
+                                  ("x_bar_dot", x_bar_dot)):
+                    logs[name][j] = val
+            if k == steps - 1:
+                break
+            plant.step(omega, dt)
+            m = float(np.abs(omega).max())
+            max_omega = m if m > max_omega else max_omega
+            if plant.omega_limit is not None:
+                s = int(np.count_nonzero(plant.saturated))
+                sat_steps += s
+                any_sat += s > 0
+        final_gaps = np.abs(g.x_bar[e0] - g.x_bar[e1])
+        res = Result(self.cfg.ids, self.layout.edges, dt, t_log, logs, max_gap,
+                     np.arange(steps) * dt, max_omega, sat_steps * dt, any_sat * dt, final_gaps)
+        res.summary = summarise(res)
+        return res
+
+
+def summarise(res: Result) -> dict:
+    """The figures ``fgcs simulate`` prints (all honest functions of the run)."""
+    conv = res.converged_at()
+    ids = res.ids
+    n = len(ids)
+    return {
+        "drones": n,
+        "duration_s": float(res.step_t_s[-1]),
+        "converged_below_1m_at_s": conv,
+        "final_max_gap_m": float(res.final_gaps_m.max()) if res.final_gaps_m.size else 0.0,
+        "final_gaps_m": {f"{ids[a]}-{ids[b]}": float(gap)
+                         for (a, b), gap in zip(res.edges, res.final_gaps_m, strict=True)},
+        "max_abs_omega_radps": res.max_abs_omega,
+        "omega_saturated_s_per_drone": res.saturated_drone_s / n,
+        "omega_saturated_any_s": res.any_saturated_s,
+    }
