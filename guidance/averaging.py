@@ -50,7 +50,9 @@ class MovingAverage:
         order = (self._head + np.arange(self._len)) % self._cap
         cap = 2 * self._cap
         t, x, i = np.empty(cap), np.empty((cap, self.n)), np.empty((cap, self.n))
-        t[: self._len], x[: self._len], i[: self._len] = self._t[order], self._x[order], self._i[order]
+        t[: self._len] = self._t[order]
+        x[: self._len] = self._x[order]
+        i[: self._len] = self._i[order]
         self._t, self._x, self._i, self._cap, self._head = t, x, i, cap, 0
 
     def update(self, t_s: float, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -2,8 +2,10 @@ r"""Inverse-kinematics guiding vector field with oscillation, and the heading co
 
 Symbols (all arrays of shape (N,), one entry per drone):
 
-* ``phi`` [m] level-set error of the drone's own path, ``grad`` its gradient, ``H`` its Hessian [1/m];
-* ``gamma`` [m], ``gamma_dot`` [m/s], ``gamma_ddot`` [m/s^2] the oscillation (``gamma_eq``, ``dotgamma``);
+* ``phi`` [m] level-set error of the drone's own path, ``grad`` its gradient, ``H`` its
+  Hessian [1/m];
+* ``gamma`` [m], ``gamma_dot`` [m/s], ``gamma_ddot`` [m/s^2] the oscillation (``gamma_eq``,
+  ``dotgamma``);
 * ``k_e`` [1/s] convergence gain, ``k_n`` [rad/s] alignment gain, ``v`` [m/s] nominal speed;
 * ``u_phi`` [m/s] virtual input, ``zeta = grad/||grad||^2`` [1], ``beta = zeta u_phi`` [m/s];
 * ``f`` [m/s] the field, ``f_dot`` [m/s^2] its derivative along the motion ``p_dot`` [m/s];
@@ -16,17 +18,18 @@ Equations (paper labels):
   alpha = sqrt(v^2 - ||beta||^2) (printed without the square, NOTES.md erratum 2);
 * ``f_2``: outside, f = v beta/||beta||. Both branches use the same beta, which includes gamma,
   so the field is continuous across the boundary (erratum 7: the authors' code drops gamma here);
-* ``heading_controller``: omega = (f x f_dot)/v^2 - k_n (f x p_dot)/v^2, with a x b = a_x b_y - a_y b_x.
+* ``heading_controller``: omega = (f x f_dot)/v^2 - k_n (f x p_dot)/v^2, with
+  a x b = a_x b_y - a_y b_x.
 
 The derivative f_dot is derived here rather than copied from the paper (whose printed zeta_dot is
 garbled): n_dot = H p_dot, zeta_dot = n_dot/||n||^2 - 2 n (n . n_dot)/||n||^4,
 u_phi_dot = -k_e (phi_dot - gamma_dot) + gamma_ddot, beta_dot = zeta_dot u_phi + zeta u_phi_dot,
 d(v_T/||v_T||)/dt = v_T_dot/||v_T|| - v_T (v_T . v_T_dot)/||v_T||^3 (erratum 8),
 alpha_dot = -(beta . beta_dot)/alpha. gamma_ddot carries the A_dot and A_ddot terms (erratum 6),
-see ``guidance.oscillation``. alpha_dot is evaluated with alpha floored at ``ALPHA_FLOOR`` v: at the boundary the angle of f
-from the tangent, asin(||beta||/v), has an unbounded derivative (one-step turn-rate spikes of
->100 rad/s were seen at 1e-3 v); the floor changes f_dot only within 3 deg of the normal,
-where the field is continuous but not differentiable.
+see ``guidance.oscillation``. alpha_dot is evaluated with alpha floored at ``ALPHA_FLOOR`` v:
+at the boundary the angle of f from the tangent, asin(||beta||/v), has an unbounded derivative
+(one-step turn-rate spikes of >100 rad/s were seen with a floor of 1e-3 v). The floor changes
+f_dot only within 3 deg of the normal, where the field is continuous but not differentiable.
 """
 
 from __future__ import annotations

@@ -46,7 +46,7 @@ class AmplitudeFilter:
         self._dt, self._decay = None, 1.0
 
     def step(self, a_d: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Advance by ``dt_s`` towards ``a_d`` (held); returns (A, A_dot, A_ddot) at the new time."""
+        """Advance ``dt_s`` towards ``a_d`` (held); returns (A, A_dot, A_ddot) at the new time."""
         w = self.w_f
         e0 = self.a - a_d
         c2 = self.a_dot + w * e0

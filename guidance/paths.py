@@ -128,7 +128,8 @@ class Ellipses:
         xl, yl = self._local(px, py)
         ia2, ib2 = 1.0 / self.a**2, 1.0 / self.b**2
         g = xl * xl * ia2 + yl * yl * ib2 - 1.0
-        nx, ny = 2.0 * xl * ia2, 2.0 * yl * ib2  # grad g (local frame); Hessian of g = diag(2/a^2, 2/b^2)
+        # grad g (local frame); the Hessian of g is diag(2/a^2, 2/b^2)
+        nx, ny = 2.0 * xl * ia2, 2.0 * yl * ib2
         hx, hy = 2.0 * ia2, 2.0 * ib2
         s2 = nx * nx + ny * ny
         s = np.sqrt(s2)

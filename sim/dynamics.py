@@ -1,12 +1,14 @@
 r"""Fixed-wing unicycles (paper ``fixed-wing``) with wind, vectorised over N drones.
 
-.. math:: \dot p_i = v_i\,(\cos\theta_i, \sin\theta_i) + w(t),\qquad \dot\theta_i = \mathrm{sat}(\omega_i)
+.. math:: \dot p_i = v_i\,(\cos\theta_i, \sin\theta_i) + w(t),\qquad
+          \dot\theta_i = \mathrm{sat}(\omega_i)
 
 ``v_i`` [m/s] is each drone's true airspeed (nominal v plus its offset), ``w(t)`` [m/s] the wind:
 a steady part plus gusts, each axis an Ornstein-Uhlenbeck process with standard deviation
 ``gust_std_mps`` and correlation time ``gust_tau_s``, drawn from the simulator's seeded
 generator; one gust shared by the formation (drones a few hundred metres apart feel mostly the
-same air), or one per drone with ``per_drone``. ``omega`` is held over each step (zero-order hold, as an autopilot does) and clipped to
+same air), or one per drone with ``per_drone``. ``omega`` is held over each step (zero-order
+hold, as an autopilot does) and clipped to
 ``omega_limit`` [rad/s] when set (the authors' plant used pi/4). Integrators: forward Euler (the
 authors') or RK4; with omega held, theta is exact and RK4 integrates position to O(dt^5).
 """

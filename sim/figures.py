@@ -7,12 +7,12 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from guidance import amplitude as amp  # noqa: E402
-from sim.config import load_config  # noqa: E402
-from sim.simulator import Result, Simulation  # noqa: E402
+from guidance import amplitude as amp
+from sim.config import load_config
+from sim.simulator import Result, Simulation
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 

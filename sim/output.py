@@ -8,7 +8,7 @@ import numpy as np
 
 from sim.simulator import LOG_FIELDS, Result
 
-CSV_COLUMNS = ("t_s", "drone") + LOG_FIELDS
+CSV_COLUMNS = ("t_s", "drone", *LOG_FIELDS)
 
 
 def write_csv(res: Result, path: str | Path) -> int:
@@ -17,7 +17,7 @@ def write_csv(res: Result, path: str | Path) -> int:
     cols = [np.repeat(res.t_s, n), np.tile(np.asarray(res.ids, float), n_t)]
     cols += [res.logs[name].reshape(-1) for name in LOG_FIELDS]
     table = np.column_stack(cols)
-    fmt = ["%.6f", "%d"] + ["%.10g"] * len(LOG_FIELDS)
+    fmt = ["%.6f", "%d"] + ["%.12g"] * len(LOG_FIELDS)  # 1e-7 m at 100 km
     np.savetxt(path, table, delimiter=",", header=",".join(CSV_COLUMNS), comments="", fmt=fmt)
     return table.shape[0]
 

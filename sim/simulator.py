@@ -106,7 +106,7 @@ class Simulation:
     def run(self, duration_s: float | None = None, log_every: int = 10) -> Result:
         """Simulate ``duration_s`` (default: the config's) logging every ``log_every`` steps."""
         duration = self.cfg.sim.duration_s if duration_s is None else duration_s
-        steps = int(round(duration / self.dt)) + 1
+        steps = round(duration / self.dt) + 1
         n = self.paths.n
         n_log = (steps - 1) // log_every + 1
         logs = {k: np.empty((n_log, n)) for k in LOG_FIELDS + EXTRA_FIELDS}

@@ -1,0 +1,77 @@
+"""`fgcs` as a user runs it: the installed console script, real files, real exit codes."""
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+FGCS = shutil.which("fgcs") or str(Path(sys.executable).with_name("fgcs"))
+
+
+def fgcs(*args, cwd=ROOT):
+    return subprocess.run([FGCS, *args], cwd=cwd, capture_output=True, text=True, timeout=300)
+
+
+def test_simulate_prints_summary_and_writes_csv(tmp_path):
+    out = tmp_path / "run.csv"
+    r = fgcs("simulate", "configs/delta_3.yaml", "--duration", "60", "--seed", "2",
+             "--output", str(out), "--log-every", "5")
+    assert r.returncode == 0, r.stderr
+    assert "scenario delta_3  seed 2  drones 3" in r.stdout
+    assert "for good after:" in r.stdout and "max |omega|" in r.stdout
+    lines = out.read_text().splitlines()
+    assert lines[0] == "t_s,drone,x_m,y_m,heading_rad,x,x_bar,phi,gamma,amplitude,e," \
+                       "x_bar_dot_d,omega"
+    assert len(lines) == 1 + 3 * (6000 // 5 + 1)
+
+
+def test_simulate_json_summary():
+    r = fgcs("simulate", "configs/default_8.yaml", "--duration", "100", "--json")
+    assert r.returncode == 0, r.stderr
+    s = json.loads(r.stdout)
+    assert s["drones"] == 8 and s["converged_below_1m_at_s"] < 100
+
+
+def test_invalid_config_exits_2_naming_the_field(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text((ROOT / "configs/delta_3.yaml").read_text().replace(
+        "edges: [[1, 2], [2, 3]]", "edges: [[1, 2], [2, 7]]"))
+    r = fgcs("simulate", str(bad))
+    assert r.returncode == 2
+    assert "graph.edges[1]: drone 7 is not in drones" in r.stderr
+    assert r.stdout == ""  # nothing ran
+
+
+@pytest.mark.parametrize("args", [["--log-every", "0"], ["--duration", "-5"]])
+def test_bad_arguments_exit_2(args):
+    r = fgcs("simulate", "configs/delta_3.yaml", *args)
+    assert r.returncode == 2 and "error:" in r.stderr
+
+
+def test_cycle_warning_is_printed(tmp_path):
+    cyc = tmp_path / "cyc.yaml"
+    cyc.write_text((ROOT / "configs/delta_3.yaml").read_text().replace(
+        "edges: [[1, 2], [2, 3]]", "edges: [[1, 2], [2, 3], [3, 1]]"))
+    r = fgcs("simulate", str(cyc), "--duration", "5")
+    assert r.returncode == 0 and "warning: graph.edges: the graph has cycles" in r.stderr
+
+
+def test_schema_command(tmp_path):
+    r = fgcs("schema")
+    assert r.returncode == 0
+    schema = json.loads(r.stdout)
+    assert schema["title"] == "FormationConfig"
+    r = fgcs("schema", "--output", str(tmp_path / "s.json"))
+    assert json.loads((tmp_path / "s.json").read_text()) == schema
+
+
+def test_reproduce_writes_the_figures(tmp_path):
+    r = fgcs("reproduce", "--out", str(tmp_path / "figs"))
+    assert r.returncode == 0, r.stderr
+    for name in ("fig_A", "fig_sim_paper", "fig_sim_default", "problem_fig"):
+        png = tmp_path / "figs" / f"{name}.png"
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20000

@@ -1,0 +1,160 @@
+"""Consensus: Theorem 1 on single integrators, the flown sign, and the rearmost law."""
+
+import numpy as np
+import pytest
+
+from guidance.consensus import (
+    NeighbourValues,
+    PaperConsensus,
+    RearmostConsensus,
+    advance_estimate,
+    make_consensus,
+    semi_line,
+)
+from guidance.graph import EdgeLayout, has_cycle, is_connected, laplacian
+
+TREE = [(0, 1), (1, 2), (2, 3), (2, 4), (3, 5), (4, 6), (5, 7)]  # the paper's tree, 0-based
+
+
+def test_semi_line_matches_definition():
+    s = np.array([-3.0, 0.0, 0.5, 1.0, 2.0, 9.0])
+    out = semi_line(s, 0.5, 2.5, 2.0)
+    ref = [0.5 if x <= 0 else 2.5 if x >= 2.0 else (2.5 - 0.5) / 2.0 * x + 0.5 for x in s]
+    assert np.allclose(out, ref)
+
+
+def test_theorem_1_single_integrators_printed_sign_converge_to_max():
+    # mas: x_dot = sat(-L x) (printed sign, single-integrator frame): all reach x_max(0), u -> 0
+    rng = np.random.default_rng(2)
+    lap = laplacian(8, TREE)
+    x = rng.uniform(0, 100, 8)
+    x_max = x.max()
+    dt = 0.01
+    for _ in range(60000):
+        u = semi_line(-(lap @ x), 0.0, 2.0, 5.0)
+        x = x + dt * u
+    assert np.ptp(x) < 1e-3
+    assert x.mean() == pytest.approx(x_max, abs=1e-3)  # Remark rem_ustar
+    assert np.abs(u).max() < 1e-3
+
+
+def test_flown_sign_converges_on_the_rearmost():
+    # eq: dot_x_d with e = sum(x_i - x_j): the drone ahead slows; consensus on the minimum
+    rng = np.random.default_rng(5)
+    lay = EdgeLayout(8, TREE)
+    v, eps = 8.0, 5.4
+    law = PaperConsensus(lay, v, eps, slope=0.07)
+    xb = rng.uniform(0, 100, 8)
+    x_min0 = xb.min()
+    dt, steps = 0.1, 40000  # 4000 s: the tree's slowest mode is a few hundred seconds
+    for _ in range(steps):
+        xd = law.desired(xb, None, NeighbourValues(xb[lay.other]), dt)
+        assert np.all(xd >= eps - 1e-12) and np.all(xd <= v + 1e-12)  # xd_sat
+        xb = xb + dt * xd
+    assert np.ptp(xb) < 1e-3
+    # the rearmost flew at v throughout
+    assert xb.min() == pytest.approx(x_min0 + v * steps * dt, abs=1e-6)
+
+
+def test_printed_sign_diverges_in_the_flown_frame():
+    # NOTES erratum 3: feeding sum(x_j - x_i) into eq: dot_x_d slows the drones behind
+    lap = laplacian(8, TREE)
+    rng = np.random.default_rng(1)
+    xb = rng.uniform(0, 10, 8)
+    spread0 = np.ptp(xb)
+    for _ in range(2000):
+        xb = xb + 0.05 * (8.0 - semi_line(-(lap @ xb), 0.0, 8.0 - 5.4, (8.0 - 5.4) / 0.07))
+    assert np.ptp(xb) > 5 * spread0
+
+
+def _slow_paper_law(xb, edges, v, eps, slope):
+    """Per-drone version written from the paper (x_consensus, eq: dot_x_d, semi_line)."""
+    out = []
+    for i in range(len(xb)):
+        e = sum(xb[i] - xb[j] for a, b in edges for (s, j) in ((a, b), (b, a)) if s == i)
+        tau_h = v - eps  # k_u = 1
+        r = tau_h / slope
+        sat = 0.0 if e <= 0 else tau_h if e >= r else tau_h / r * e
+        out.append(v - sat)
+    return np.array(out)
+
+
+def test_paper_law_vectorised_matches_per_drone_version():
+    rng = np.random.default_rng(4)
+    lay = EdgeLayout(8, TREE)
+    law = PaperConsensus(lay, 8.0, 5.37, 0.07)
+    for _ in range(20):
+        xb = rng.uniform(0, 80, 8)
+        got = law.desired(xb, None, NeighbourValues(xb[lay.other]), 0.01)
+        assert np.allclose(got, _slow_paper_law(xb, TREE, 8.0, 5.37, 0.07))
+
+
+def test_stale_neighbours_are_left_out_of_e():
+    lay = EdgeLayout(3, [(0, 1), (0, 2)])
+    law = PaperConsensus(lay, 8.0, 5.4, 0.07)
+    xb = np.array([10.0, 0.0, 5.0])
+    fresh = np.array([True, False, True, True])  # drone 0's entry for drone 2 is stale
+    law.desired(xb, None, NeighbourValues(xb[lay.other], fresh), 0.01)
+    assert law.e[0] == pytest.approx(10.0)  # only the fresh neighbour 1
+
+
+def _run_rearmost(lay, xb, ticks, dt=0.01, v=8.0, rate=None):
+    law = RearmostConsensus(lay, v, 5.5, 0.12)
+    rate = np.full(lay.n, v) if rate is None else rate
+    for _ in range(ticks):
+        rear, age = advance_estimate(law.rear[lay.other], law.rear_rate[lay.other],
+                                     law.rear_age[lay.other], dt, v)
+        nb = NeighbourValues(xb[lay.other], None, rear, law.rear_rate[lay.other], age)
+        xd = law.desired(xb, rate, nb, dt)
+        last = xb
+        xb = xb + rate * dt
+    return law, last, xd
+
+
+def test_rearmost_estimate_reaches_every_drone_within_the_diameter():
+    lay = EdgeLayout(8, TREE)
+    xb = np.array([50.0, 40.0, 30.0, 20.0, 60.0, 70.0, 80.0, 10.0])  # drone 7 is rearmost
+    law, xb, xd = _run_rearmost(lay, xb, ticks=8)
+    assert np.allclose(law.rear, xb[7], atol=1e-9)
+    assert np.allclose(law.e, xb - xb[7])
+    assert xd[7] == 8.0  # the rearmost flies at v
+    assert np.all(xd[:7] < 8.0)
+
+
+def test_rearmost_law_stays_within_bounds():
+    lay = EdgeLayout(8, TREE)
+    rng = np.random.default_rng(0)
+    _, _, xd = _run_rearmost(lay, rng.uniform(0, 100, 8), ticks=20)
+    assert np.all(xd >= 5.5) and np.all(xd <= 8.0)
+
+
+def test_old_estimates_are_dropped_after_max_age():
+    lay = EdgeLayout(2, [(0, 1)])
+    law = RearmostConsensus(lay, 8.0, 5.5, 0.12, max_age_s=1.0)
+    xb = np.array([10.0, 20.0])
+    phantom = NeighbourValues(xb[lay.other], None, np.array([0.0, 0.0]), np.full(2, 8.0),
+                              np.array([1.5, 0.5]))  # entry k belongs to drone k here
+    law.desired(xb, np.full(2, 8.0), phantom, 0.01)
+    assert law.rear[1] == 0.0  # drone 1 accepts the 0.5 s-old value
+    assert law.rear[0] == 10.0  # drone 0 drops the 1.5 s-old one and uses its own
+
+
+def test_copies_advance_at_least_at_v():
+    rear, age = advance_estimate(np.array([10.0]), np.array([5.0]), np.array([0.2]), 0.5, 8.0)
+    assert rear[0] == 14.0 and age[0] == pytest.approx(0.7)
+    rear, _ = advance_estimate(np.array([10.0]), np.array([9.0]), np.array([0.0]), 0.5, 8.0)
+    assert rear[0] == 14.5
+
+
+def test_graph_checks():
+    assert is_connected(8, TREE) and not has_cycle(8, TREE)
+    assert not is_connected(4, [(0, 1), (2, 3)])
+    assert has_cycle(3, [(0, 1), (1, 2), (2, 0)])
+    lay = EdgeLayout(3, [(0, 1), (1, 2)])
+    assert lay.neighbour_min(np.array([5.0, 1.0, 7.0, 2.0])).tolist() == [5.0, 1.0, 2.0]
+    assert lay.neighbour_sum(np.ones(4)).tolist() == [1.0, 2.0, 1.0]
+
+
+def test_unknown_law_is_refused():
+    with pytest.raises(ValueError, match="unknown consensus law 'pid'"):
+        make_consensus("pid", EdgeLayout(1, []), 8.0, 5.0, 5.0, 0.1)
