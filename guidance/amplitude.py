@@ -16,7 +16,7 @@ Two selectable laws map x_bar_dot_d to A:
 
 * ``k_a`` (paper ``A_i``): A = k_a sqrt(v^2 - x_bar_dot_d^2) / w, with
   ``epsilon`` = v sqrt(k_a^2 - 1)/k_a the velocity at which A = v/w;
-* ``exact``: the inverse of the elliptic average (table + Newton), epsilon = 2v/pi.
+* ``exact``: the inverse of the elliptic average (dense table), epsilon = 2v/pi.
 
 Both are then capped at ``a_max <= v/w``.
 """
@@ -24,7 +24,7 @@ Both are then capped at ``a_max <= v/w``.
 from __future__ import annotations
 
 import numpy as np
-from scipy.special import ellipe, ellipk
+from scipy.special import ellipe
 
 AMPLITUDE_LAWS = ("k_a", "exact")
 
@@ -46,22 +46,18 @@ def epsilon_k_a(v: float, k_a: float) -> float:
     return v * np.sqrt(k_a * k_a - 1.0) / k_a
 
 
-# Table of E(m) on a grid dense near m = 1 (where E is steep in m) for the exact inverse.
-_M_GRID = 1.0 - np.linspace(1.0, 0.0, 4097) ** 2
-_E_GRID = ellipe(_M_GRID)  # decreasing from pi/2 to 1
+# Table of E(m) on a grid dense near m = 1, where E is steep in m. Linear interpolation of
+# its inverse gives A to better than 1e-8 v/w over the whole range (checked against
+# scipy.special.ellipe in the tests), with no root finding at run time.
+_M_GRID = 1.0 - np.linspace(1.0, 0.0, 65537) ** 2
+_E_REV = np.ascontiguousarray(ellipe(_M_GRID)[::-1])  # increasing 1 .. pi/2; contiguous, or
+# np.interp copies the whole table on every call
+_M_REV = np.ascontiguousarray(_M_GRID[::-1])
 
 
 def _m_of_ratio(q: np.ndarray) -> np.ndarray:
-    """Solve E(m) = q for m in [0, 1], q in [1, pi/2]: table guess then Newton polish."""
-    q = np.clip(q, 1.0, np.pi / 2)
-    m = np.interp(q, _E_GRID[::-1], _M_GRID[::-1])
-    for _ in range(3):
-        inner = (m > 1e-12) & (m < 1.0 - 1e-12)
-        mm = np.where(inner, m, 0.5)
-        de_dm = (ellipe(mm) - ellipk(mm)) / (2.0 * mm)
-        step = np.where(inner, (ellipe(mm) - q) / de_dm, 0.0)
-        m = np.clip(m - step, 0.0, 1.0)
-    return m
+    """Solve E(m) = q for m in [0, 1], q clipped to [1, pi/2]."""
+    return np.interp(q, _E_REV, _M_REV)
 
 
 def amplitude_exact(x_bar_dot_d, v: float, w: float) -> np.ndarray:

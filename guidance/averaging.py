@@ -31,10 +31,11 @@ class MovingAverage:
         if not window_s > 0:
             raise ValueError(f"averaging window must be > 0 s, got {window_s}")
         self.n, self.window_s = n, float(window_s)
+        self._inv_w = 1.0 / self.window_s
         self._cap = max(int(capacity), 4)
-        self._t = np.empty(self._cap)
+        self._t = [0.0] * self._cap  # sample times: Python floats, cheap to compare
         self._x = np.empty((self._cap, n))
-        self._i = np.empty((self._cap, n))
+        self._i = np.empty((self._cap, n))  # running trapezoid integral of x
         self._head = 0  # index of the oldest stored sample
         self._len = 0
         self.full = False
@@ -47,58 +48,56 @@ class MovingAverage:
         return cls(n, window_s, capacity=math.ceil(window_s / dt_s) + 4)
 
     def _grow(self) -> None:
-        order = (self._head + np.arange(self._len)) % self._cap
+        order = [(self._head + k) % self._cap for k in range(self._len)]
         cap = 2 * self._cap
-        t, x, i = np.empty(cap), np.empty((cap, self.n)), np.empty((cap, self.n))
-        t[: self._len] = self._t[order]
+        x, i = np.empty((cap, self.n)), np.empty((cap, self.n))
         x[: self._len] = self._x[order]
         i[: self._len] = self._i[order]
-        self._t, self._x, self._i, self._cap, self._head = t, x, i, cap, 0
+        self._t = [self._t[k] for k in order] + [0.0] * (cap - self._len)
+        self._x, self._i, self._cap, self._head = x, i, cap, 0
 
     def update(self, t_s: float, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Add the sample x(t_s) (N,); return (x_bar, x_bar_dot) at t_s."""
-        cap = self._cap
+        t_s = float(t_s)
+        ts, cap = self._t, self._cap
         if self._len == 0:
             integral = np.zeros(self.n)
         else:
             last = (self._head + self._len - 1) % cap
-            t_last = self._t[last]
-            if not t_s > t_last:
+            if not t_s > ts[last]:
                 return self.x_bar, self.x_bar_dot
-            integral = self._i[last] + 0.5 * (self._x[last] + x) * (t_s - t_last)
+            integral = self._i[last] + (0.5 * (t_s - ts[last])) * (self._x[last] + x)
             if self._len == cap:
                 self._grow()
-                cap = self._cap
+                ts, cap = self._t, self._cap
         slot = (self._head + self._len) % cap
-        self._t[slot] = t_s
+        ts[slot] = t_s
         self._x[slot] = x
         self._i[slot] = integral
         self._len += 1
         start = t_s - self.window_s
+        head = self._head
         # keep exactly one sample at or before the window start
-        while self._len >= 2 and self._t[(self._head + 1) % cap] <= start:
-            self._head = (self._head + 1) % cap
+        while self._len >= 2 and ts[(head + 1) % cap] <= start:
+            head = (head + 1) % cap
             self._len -= 1
-        k = self._head
-        t_k = self._t[k]
+        self._head = head
+        t_k = ts[head]
         if t_k <= start:
             self.full = True
-            k1 = (k + 1) % cap
-            dt = self._t[k1] - t_k
+            k1 = (head + 1) % cap
             tau = start - t_k
-            x_k = self._x[k]
-            slope = (self._x[k1] - x_k) / dt
-            x_start = x_k + slope * tau
-            i_start = self._i[k] + tau * (x_k + 0.5 * slope * tau)
-            inv_w = 1.0 / self.window_s
-            self.x_bar = (integral - i_start) * inv_w
-            self.x_bar_dot = (x - x_start) * inv_w
+            x_k = self._x[head]
+            slope = (self._x[k1] - x_k) * (1.0 / (ts[k1] - t_k))
+            self.x_bar = (integral - self._i[head] - tau * (x_k + (0.5 * tau) * slope)) * \
+                self._inv_w
+            self.x_bar_dot = (x - x_k - tau * slope) * self._inv_w
         else:
             self.full = False
             span = t_s - t_k
             if span > 0:
-                self.x_bar = (integral - self._i[k]) / span
-                self.x_bar_dot = (x - self._x[k]) / span
+                self.x_bar = (integral - self._i[head]) * (1.0 / span)
+                self.x_bar_dot = (x - self._x[head]) * (1.0 / span)
             else:
                 self.x_bar = np.array(x, float)
                 self.x_bar_dot = np.zeros(self.n)

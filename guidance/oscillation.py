@@ -48,16 +48,17 @@ class AmplitudeFilter:
     def step(self, a_d: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Advance ``dt_s`` towards ``a_d`` (held); returns (A, A_dot, A_ddot) at the new time."""
         w = self.w_f
-        e0 = self.a - a_d
-        c2 = self.a_dot + w * e0
         if dt_s != self._dt:
             self._dt, self._decay = dt_s, float(np.exp(-w * dt_s))
         decay = self._decay
-        e = (e0 + c2 * dt_s) * decay
-        e_dot = (c2 - w * (e0 + c2 * dt_s)) * decay
+        e0 = self.a - a_d
+        c2 = self.a_dot + w * e0
+        q = e0 + c2 * dt_s
+        e = q * decay
+        e_dot = (c2 - w * q) * decay
         self.a = a_d + e
         self.a_dot = e_dot
-        self.a_ddot = -w * w * e - 2.0 * w * e_dot
+        self.a_ddot = (-w * w) * e - (2.0 * w) * e_dot
         return self.a, self.a_dot, self.a_ddot
 
 
@@ -65,4 +66,5 @@ def oscillation(a, a_dot, a_ddot, w: float, t_s: float) -> Gamma:
     """gamma, gamma_dot, gamma_ddot at time ``t_s`` (``gamma_eq``, ``dotgamma``)."""
     s, c = math.sin(w * t_s), math.cos(w * t_s)
     gamma = a * s
-    return Gamma(gamma, a_dot * s + a * w * c, a_ddot * s + 2.0 * w * a_dot * c - w * w * gamma)
+    return Gamma(gamma, a_dot * s + a * (w * c),
+                 a_ddot * s + a_dot * (2.0 * w * c) - (w * w) * gamma)

@@ -15,7 +15,7 @@ import numpy as np
 from guidance.consensus import NeighbourValues, advance_estimate
 from guidance.formation import FormationGuidance
 from guidance.graph import EdgeLayout
-from guidance.pathset import PathSet
+from guidance.pathset import PathSet, PathSpec
 from sim.config import FormationConfig
 from sim.dynamics import Unicycles, Wind
 
@@ -34,8 +34,8 @@ class Result:
     dt_s: float
     t_s: np.ndarray  # logged times
     logs: dict[str, np.ndarray]
-    max_gap_m: np.ndarray  # every step: max over edges of |x_bar_i - x_bar_j|
-    step_t_s: np.ndarray
+    max_gap_m: np.ndarray  # at every logged step and the last: max over edges |x_bar_i - x_bar_j|
+    gap_t_s: np.ndarray  # the times of max_gap_m
     max_abs_omega: float
     saturated_drone_s: float
     any_saturated_s: float
@@ -43,18 +43,20 @@ class Result:
     summary: dict = field(default_factory=dict)
 
     def converged_at(self, gap_m: float = CONVERGED_GAP_M) -> float | None:
-        """First time after which the largest neighbour gap stays below ``gap_m`` [s]."""
+        """First time after which the largest neighbour gap stays below ``gap_m`` [s], resolved
+        to the log interval (gaps are taken at the logged steps and the last one, so the
+        summary can be recomputed from the CSV); None if it is not below at the end."""
         above = np.flatnonzero(~(self.max_gap_m < gap_m))  # NaN counts as above
         if above.size == 0:
-            return float(self.step_t_s[0])
+            return float(self.gap_t_s[0])
         if above[-1] == self.max_gap_m.size - 1:
             return None
-        return float(self.step_t_s[above[-1] + 1])
+        return float(self.gap_t_s[above[-1] + 1])
 
 
 def initial_poses(cfg: FormationConfig, paths: PathSet, rng: np.random.Generator):
     """Configured poses, else drawn in each path's frame from ``sim.initial`` (paper recipe)."""
-    n = len(cfg.drones)
+    n = paths.n
     spread = cfg.sim.initial
     along = rng.uniform(*spread.along_m, n)
     left = rng.uniform(*spread.left_m, n)
@@ -63,7 +65,7 @@ def initial_poses(cfg: FormationConfig, paths: PathSet, rng: np.random.Generator
     tx, ty = paths.tangent(along)
     px, py = bx - left * ty, by + left * tx
     theta = np.arctan2(ty, tx) + rel
-    for k, d in enumerate(cfg.drones):
+    for k, d in enumerate(cfg.drones[:n] if n == len(cfg.drones) else []):
         if d.initial is not None:
             px[k], py[k], theta[k] = d.initial.x_m, d.initial.y_m, d.initial.heading_rad
     return px, py, theta
@@ -73,22 +75,36 @@ class Simulation:
     """A formation config made runnable: paths, graph, guidance and plant."""
 
     def __init__(self, cfg: FormationConfig, seed: int | None = None) -> None:
-        self.cfg = cfg
+        specs = [d.path.spec() for d in cfg.drones]
+        offsets = np.array([d.airspeed_offset_mps for d in cfg.drones])
+        self._setup(cfg, seed, specs, cfg.edge_indices(), offsets, cfg.ids)
+
+    @classmethod
+    def fleet(cls, template: FormationConfig, specs: list[PathSpec],
+              edges: list[tuple[int, int]], seed: int | None = None) -> Simulation:
+        """A synthetic fleet of any size (beyond the 250 sysids a config can name) that takes
+        gains and sim settings from ``template``; drones are indexed 0..N-1. For benchmarks."""
+        sim = cls.__new__(cls)
+        sim._setup(template, seed, specs, edges, np.zeros(len(specs)), list(range(len(specs))))
+        return sim
+
+    def _setup(self, cfg, seed, specs, edges, offsets, ids) -> None:
+        self.cfg, self.ids = cfg, ids
         sim = cfg.sim
         self.seed = sim.seed if seed is None else seed
         rng = np.random.default_rng(self.seed)
-        n = len(cfg.drones)
-        self.paths = PathSet([d.path.spec() for d in cfg.drones])
-        self.layout = EdgeLayout(n, cfg.edge_indices())
+        n = len(specs)
+        self.paths = PathSet(specs)
+        self.layout = EdgeLayout(n, edges)
         self.gains = cfg.gains.gains()
         self.dt = sim.dt_s
         self.guidance = FormationGuidance(self.paths, self.layout, self.gains, self.dt)
         px, py, theta = initial_poses(cfg, self.paths, rng)
-        offsets = np.array([d.airspeed_offset_mps for d in cfg.drones])
         if sim.airspeed_offset_std_mps:
             offsets = offsets + rng.normal(0.0, sim.airspeed_offset_std_mps, n)
         w = sim.wind
-        wind = Wind(n, w.east_mps, w.north_mps, w.gust_std_mps, w.gust_tau_s, rng, w.gust_per_drone)
+        wind = Wind(n, w.east_mps, w.north_mps, w.gust_std_mps, w.gust_tau_s, rng,
+                    w.gust_per_drone)
         self.plant = Unicycles(px, py, theta, self.gains.v + offsets, wind,
                                sim.omega_limit_radps, sim.integrator)
 
@@ -111,7 +127,7 @@ class Simulation:
         n_log = (steps - 1) // log_every + 1
         logs = {k: np.empty((n_log, n)) for k in LOG_FIELDS + EXTRA_FIELDS}
         t_log = np.empty(n_log)
-        max_gap = np.empty(steps)
+        max_gap = np.zeros(n_log + 1)  # gaps at the logged steps, plus the last step
         e0, e1 = self.layout.edges[:, 0], self.layout.edges[:, 1]
         g, plant, dt = self.guidance, self.plant, self.dt
         max_omega, sat_steps, any_sat = 0.0, 0, 0
@@ -120,10 +136,11 @@ class Simulation:
             x, x_bar, x_bar_dot = g.observe(t, plant.px, plant.py)
             vx, vy = plant.velocity()
             omega = g.control(t, dt, vx, vy, self._neighbours())
-            max_gap[k] = np.abs(x_bar[e0] - x_bar[e1]).max() if e0.size else 0.0
             if k % log_every == 0:
                 j = k // log_every
                 t_log[j] = t
+                if e0.size:
+                    max_gap[j] = np.abs(x_bar[e0] - x_bar[e1]).max()
                 for name, val in (("x_m", plant.px), ("y_m", plant.py), ("heading_rad",
                                   plant.theta), ("x", x), ("x_bar", x_bar), ("phi", g.phi),
                                   ("gamma", g.gamma), ("amplitude", g.amplitude), ("e", g.e),
@@ -140,8 +157,12 @@ class Simulation:
                 sat_steps += s
                 any_sat += s > 0
         final_gaps = np.abs(g.x_bar[e0] - g.x_bar[e1])
-        res = Result(self.cfg.ids, self.layout.edges, dt, t_log, logs, max_gap,
-                     np.arange(steps) * dt, max_omega, sat_steps * dt, any_sat * dt, final_gaps)
+        gap_t = np.append(t_log, (steps - 1) * dt)
+        max_gap[-1] = final_gaps.max() if e0.size else 0.0
+        if t_log[-1] == gap_t[-1]:  # the last step was logged already
+            max_gap, gap_t = max_gap[:-1], gap_t[:-1]
+        res = Result(self.ids, self.layout.edges, dt, t_log, logs, max_gap, gap_t, max_omega,
+                     sat_steps * dt, any_sat * dt, final_gaps)
         res.summary = summarise(res)
         return res
 
@@ -153,7 +174,7 @@ def summarise(res: Result) -> dict:
     n = len(ids)
     return {
         "drones": n,
-        "duration_s": float(res.step_t_s[-1]),
+        "duration_s": float(res.gap_t_s[-1]),
         "converged_below_1m_at_s": conv,
         "final_max_gap_m": float(res.final_gaps_m.max()) if res.final_gaps_m.size else 0.0,
         "final_gaps_m": {f"{ids[a]}-{ids[b]}": float(gap)

@@ -34,9 +34,13 @@ def test_exact_inverse_round_trip():
     v, w = 16.0, 0.6
     a = np.linspace(0.0, v / w, 301)
     back = amp.amplitude_exact(amp.average_velocity(a, v, w), v, w)
-    assert np.allclose(back, a, atol=1e-6 * v / w)
+    assert np.allclose(back, a, atol=1e-8 * v / w)
     xd = np.linspace(2 * v / np.pi, v, 301)
     assert np.allclose(amp.average_velocity(amp.amplitude_exact(xd, v, w), v, w), xd, atol=1e-9)
+    m = np.r_[np.random.default_rng(0).uniform(0, 1, 100000), 1 - np.logspace(-12, -1, 500),
+              np.logspace(-12, -1, 500)]
+    a = np.sqrt(m) * v / w
+    assert np.abs(amp.amplitude_exact(amp.average_velocity(a, v, w), v, w) - a).max() < 1e-8 * v / w
 
 
 def test_k_a_fit_is_independent_of_v_and_w_and_near_paper_value():
