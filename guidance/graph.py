@@ -38,6 +38,8 @@ class EdgeLayout:
 
     def neighbour_min(self, values: np.ndarray, fill: float = np.inf) -> np.ndarray:
         """Per drone, the minimum of ``values`` over its entries (``fill`` with none)."""
+        if self.with_neighbours.size == self.n:  # connected: every drone has an entry
+            return np.minimum.reduceat(values, self.starts)
         out = np.full(self.n, fill)
         if self.owner.size:
             out[self.with_neighbours] = np.minimum.reduceat(values, self.starts)

@@ -107,6 +107,7 @@ class Simulation:
                     w.gust_per_drone)
         self.plant = Unicycles(px, py, theta, self.gains.v + offsets, wind,
                                sim.omega_limit_radps, sim.integrator)
+        self._k = 0  # index of the next tick
 
     def _neighbours(self) -> NeighbourValues:
         g, lay = self.guidance, self.layout
@@ -119,10 +120,17 @@ class Simulation:
                                      self.gains.v)
         return NeighbourValues(g.x_bar[other], None, rear, rate, age)
 
+    @property
+    def t_s(self) -> float:
+        """Simulated time of the next tick [s]."""
+        return self._k * self.dt
+
     def run(self, duration_s: float | None = None, log_every: int = 10) -> Result:
-        """Simulate ``duration_s`` (default: the config's) logging every ``log_every`` steps."""
+        """Simulate ``duration_s`` more seconds (default: the config's), logging every
+        ``log_every`` ticks. A fresh simulation ticks at t = 0, dt, ..., duration; a further
+        call continues the same clock (state and time both carry on)."""
         duration = self.cfg.sim.duration_s if duration_s is None else duration_s
-        steps = round(duration / self.dt) + 1
+        steps = round(duration / self.dt) + (1 if self._k == 0 else 0)
         n = self.paths.n
         n_log = (steps - 1) // log_every + 1
         logs = {k: np.empty((n_log, n)) for k in LOG_FIELDS + EXTRA_FIELDS}
@@ -131,8 +139,9 @@ class Simulation:
         e0, e1 = self.layout.edges[:, 0], self.layout.edges[:, 1]
         g, plant, dt = self.guidance, self.plant, self.dt
         max_omega, sat_steps, any_sat = 0.0, 0, 0
+        k0 = self._k
         for k in range(steps):
-            t = k * dt
+            t = (k0 + k) * dt
             x, x_bar, x_bar_dot = g.observe(t, plant.px, plant.py)
             vx, vy = plant.velocity()
             omega = g.control(t, dt, vx, vy, self._neighbours())
@@ -147,17 +156,16 @@ class Simulation:
                                   ("x_bar_dot_d", g.x_bar_dot_d), ("omega", omega),
                                   ("x_bar_dot", x_bar_dot)):
                     logs[name][j] = val
-            if k == steps - 1:
-                break
-            plant.step(omega, dt)
+            plant.step(omega, dt)  # after the last tick too: the state is ready for the next
             m = float(np.abs(omega).max())
             max_omega = m if m > max_omega else max_omega
             if plant.omega_limit is not None:
                 s = int(np.count_nonzero(plant.saturated))
                 sat_steps += s
                 any_sat += s > 0
+        self._k = k0 + steps
         final_gaps = np.abs(g.x_bar[e0] - g.x_bar[e1])
-        gap_t = np.append(t_log, (steps - 1) * dt)
+        gap_t = np.append(t_log, (k0 + steps - 1) * dt)
         max_gap[-1] = final_gaps.max() if e0.size else 0.0
         if t_log[-1] == gap_t[-1]:  # the last step was logged already
             max_gap, gap_t = max_gap[:-1], gap_t[:-1]

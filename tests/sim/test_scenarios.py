@@ -81,3 +81,16 @@ def test_simulation_is_deterministic_from_seed():
     b = Simulation(cfg, 3).run(20.0, log_every=50).logs["x_m"]
     c = Simulation(cfg, 4).run(20.0, log_every=50).logs["x_m"]
     assert np.array_equal(a, b) and not np.array_equal(a, c)
+
+
+def test_a_second_run_continues_the_same_clock():
+    cfg = load_config(CONFIGS / "delta_3.yaml")
+    whole = Simulation(cfg, 1).run(30.0, log_every=1)
+    split = Simulation(cfg, 1)
+    first = split.run(10.0, log_every=1)
+    second = split.run(20.0, log_every=1)
+    assert first.t_s[-1] == pytest.approx(10.0) and second.t_s[0] == pytest.approx(10.01)
+    assert split.t_s == pytest.approx(30.01)
+    for name in ("x_m", "x_bar", "amplitude", "omega"):
+        joined = np.vstack([first.logs[name], second.logs[name]])
+        assert np.array_equal(joined, whole.logs[name]), name
