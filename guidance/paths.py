@@ -89,13 +89,15 @@ class Ellipses:
         rot = np.asarray(rot_rad, float)
         self.cr, self.sr = np.cos(rot), np.sin(rot)
         self.kappa = np.asarray(kappa, float)
-        # Arc length of eccentric angle t: L(t) = int_0^t sqrt(a^2 sin^2 + b^2 cos^2).
-        self._major_x = self.a >= self.b
+        # Arc length of eccentric angle t: L(t) = int_0^t sqrt(a^2 sin^2 + b^2 cos^2)
+        #   = big [E(t - t0 | m) + E(t0 | m)], m = 1 - (small/big)^2, where t0 = pi/2 when the
+        # major axis is x' (the integrand is big sqrt(1 - m cos^2)) and 0 when it is y'.
         big = np.maximum(self.a, self.b)
         self._m = 1.0 - (np.minimum(self.a, self.b) / big) ** 2
         self._big = big
-        self._quarter = big * ellipe(self._m)
-        self.period_m = 4.0 * self._quarter
+        self._t0 = np.where(self.a >= self.b, np.pi / 2, 0.0)
+        self._l0 = ellipeinc(self._t0, self._m)
+        self.period_m = 4.0 * big * ellipe(self._m)
 
     # -- frame helpers ---------------------------------------------------------------------
     def _local(self, px, py):
@@ -104,11 +106,7 @@ class Ellipses:
 
     def _arc(self, t):
         """L(t) for unbounded t (odd, L(t + 2 pi) = L(t) + period)."""
-        return np.where(
-            self._major_x,
-            self._big * (ellipeinc(t - np.pi / 2, self._m) + ellipe(self._m)) - self._quarter,
-            self._big * ellipeinc(t, self._m),
-        )
+        return self._big * (ellipeinc(t - self._t0, self._m) + self._l0)
 
     def _arc_rate(self, t):
         return np.sqrt((self.a * np.sin(t)) ** 2 + (self.b * np.cos(t)) ** 2)

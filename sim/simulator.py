@@ -54,8 +54,10 @@ class Result:
         return float(self.gap_t_s[above[-1] + 1])
 
 
-def initial_poses(cfg: FormationConfig, paths: PathSet, rng: np.random.Generator):
-    """Configured poses, else drawn in each path's frame from ``sim.initial`` (paper recipe)."""
+def initial_poses(cfg: FormationConfig, paths: PathSet, rng: np.random.Generator,
+                  configured: bool = True):
+    """Drawn in each path's frame from ``sim.initial`` (the paper's recipe), then replaced by
+    the drones' own ``initial`` poses where given (``configured``)."""
     n = paths.n
     spread = cfg.sim.initial
     along = rng.uniform(*spread.along_m, n)
@@ -65,7 +67,7 @@ def initial_poses(cfg: FormationConfig, paths: PathSet, rng: np.random.Generator
     tx, ty = paths.tangent(along)
     px, py = bx - left * ty, by + left * tx
     theta = np.arctan2(ty, tx) + rel
-    for k, d in enumerate(cfg.drones[:n] if n == len(cfg.drones) else []):
+    for k, d in enumerate(cfg.drones if configured else []):
         if d.initial is not None:
             px[k], py[k], theta[k] = d.initial.x_m, d.initial.y_m, d.initial.heading_rad
     return px, py, theta
@@ -77,7 +79,7 @@ class Simulation:
     def __init__(self, cfg: FormationConfig, seed: int | None = None) -> None:
         specs = [d.path.spec() for d in cfg.drones]
         offsets = np.array([d.airspeed_offset_mps for d in cfg.drones])
-        self._setup(cfg, seed, specs, cfg.edge_indices(), offsets, cfg.ids)
+        self._setup(cfg, seed, specs, cfg.edge_indices(), offsets, cfg.ids, configured=True)
 
     @classmethod
     def fleet(cls, template: FormationConfig, specs: list[PathSpec],
@@ -85,10 +87,11 @@ class Simulation:
         """A synthetic fleet of any size (beyond the 250 sysids a config can name) that takes
         gains and sim settings from ``template``; drones are indexed 0..N-1. For benchmarks."""
         sim = cls.__new__(cls)
-        sim._setup(template, seed, specs, edges, np.zeros(len(specs)), list(range(len(specs))))
+        sim._setup(template, seed, specs, edges, np.zeros(len(specs)), list(range(len(specs))),
+                   configured=False)
         return sim
 
-    def _setup(self, cfg, seed, specs, edges, offsets, ids) -> None:
+    def _setup(self, cfg, seed, specs, edges, offsets, ids, configured: bool) -> None:
         self.cfg, self.ids = cfg, ids
         sim = cfg.sim
         self.seed = sim.seed if seed is None else seed
@@ -99,7 +102,7 @@ class Simulation:
         self.gains = cfg.gains.gains()
         self.dt = sim.dt_s
         self.guidance = FormationGuidance(self.paths, self.layout, self.gains, self.dt)
-        px, py, theta = initial_poses(cfg, self.paths, rng)
+        px, py, theta = initial_poses(cfg, self.paths, rng, configured)
         if sim.airspeed_offset_std_mps:
             offsets = offsets + rng.normal(0.0, sim.airspeed_offset_std_mps, n)
         w = sim.wind

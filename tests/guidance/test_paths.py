@@ -107,3 +107,16 @@ def test_point_moves_in_direction_of_travel():
     cw = PathSet([EllipseSpec(0, 0, 50, 30, 0, -1)])
     _px, py = cw.point(np.array([1.0]))
     assert py[0] < 0  # clockwise from (a, 0) goes south first
+
+
+@pytest.mark.parametrize(("a", "b"), [(80.0, 50.0), (50.0, 80.0), (60.0, 60.0)])
+def test_ellipse_parameter_zero_is_eccentric_angle_zero(a, b):
+    # x = 0 at the end of the rotated x' semi-axis, a quarter perimeter at the end of y'
+    rot, c = 0.6, (4.0, -2.0)
+    ps = PathSet([EllipseSpec(c[0], c[1], a, b, rot, 1)])
+    px, py = ps.point(np.array([0.0]))
+    assert px[0] == pytest.approx(c[0] + a * np.cos(rot))
+    assert py[0] == pytest.approx(c[1] + a * np.sin(rot))
+    quarter = quad(lambda t: np.hypot(a * np.sin(t), b * np.cos(t)), 0, np.pi / 2)[0]
+    ex, ey = c[0] - b * np.sin(rot), c[1] + b * np.cos(rot)
+    assert ps.parameter(np.array([ex]), np.array([ey]))[0] == pytest.approx(quarter, rel=1e-12)
