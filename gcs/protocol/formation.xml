@@ -1,0 +1,119 @@
+<?xml version="1.0"?>
+<!--
+  formation-gcs dialect: what standard MAVLink has no message for.
+  Travels station <-> formation agent only (ArduPilot drops unknown ids: never rely on an
+  autopilot forwarding these). Gains travel by the standard parameter protocol (FORM_*).
+  Message ids 36200-36299: a private block that no dialect bundled with pymavlink uses
+  (checked at generation: mavgen refuses duplicate ids across includes). Not registered
+  with the MAVLink project.
+  Regenerate the Python module with:  python -m gcs.protocol.generate
+-->
+<mavlink>
+  <include>ardupilotmega.xml</include>
+  <version>3</version>
+  <dialect>0</dialect>
+  <enums>
+    <enum name="FORMATION_STATUS_FLAGS" bitmask="true">
+      <description>State bits of a drone's formation guidance.</description>
+      <entry value="1" name="FORMATION_STATUS_FLAGS_WINDOW_FULL">
+        <description>x_bar averages a full window (else the mean since the start).</description>
+      </entry>
+      <entry value="2" name="FORMATION_STATUS_FLAGS_STALE_NEIGHBOR">
+        <description>At least one neighbour is stale and left out of the consensus.</description>
+      </entry>
+      <entry value="4" name="FORMATION_STATUS_FLAGS_AMPLITUDE_CAPPED">
+        <description>The amplitude law asks more than A_max: the cap applies.</description>
+      </entry>
+      <entry value="8" name="FORMATION_STATUS_FLAGS_OUTSIDE_OMEGA_B">
+        <description>The drone is outside Omega_b (the field points along the normal).</description>
+      </entry>
+      <entry value="16" name="FORMATION_STATUS_FLAGS_ENGAGED">
+        <description>Formation guidance is engaged (the agent commands the vehicle).</description>
+      </entry>
+      <entry value="32" name="FORMATION_STATUS_FLAGS_ALL_STALE">
+        <description>Every neighbour is stale: the amplitude is held.</description>
+      </entry>
+    </enum>
+    <enum name="FORMATION_PATH_TYPE">
+      <description>Path of an assignment; the meaning of param[0..5] follows the type.</description>
+      <entry value="1" name="FORMATION_PATH_TYPE_LINE">
+        <description>param: origin east [m], origin north [m], heading [rad] from east CCW.</description>
+      </entry>
+      <entry value="2" name="FORMATION_PATH_TYPE_ELLIPSE">
+        <description>param: centre east [m], centre north [m], semi-axis x' [m], semi-axis y' [m], rotation [rad], direction (+1 CCW, -1 CW).</description>
+      </entry>
+    </enum>
+    <enum name="FORMATION_LAW">
+      <description>Consensus law a drone runs.</description>
+      <entry value="0" name="FORMATION_LAW_PAPER">
+        <description>The published saturated consensus (flown sign).</description>
+      </entry>
+      <entry value="1" name="FORMATION_LAW_REARMOST">
+        <description>Track a distributed estimate of the rearmost drone's x_bar.</description>
+      </entry>
+    </enum>
+    <enum name="FORMATION_ASSIGNMENT_RESULT">
+      <description>Answer of a drone to an assignment.</description>
+      <entry value="0" name="FORMATION_ASSIGNMENT_RESULT_ACCEPTED">
+        <description>Applied whole, atomically.</description>
+      </entry>
+      <entry value="1" name="FORMATION_ASSIGNMENT_RESULT_INVALID">
+        <description>Refused: a parameter is out of range; nothing changed.</description>
+      </entry>
+      <entry value="2" name="FORMATION_ASSIGNMENT_RESULT_OLD_REVISION">
+        <description>Refused: older than the revision in force; nothing changed.</description>
+      </entry>
+    </enum>
+  </enums>
+  <messages>
+    <message id="36200" name="FORMATION_STATUS">
+      <description>Formation guidance state of one drone, drone to station, at 5 Hz or more.</description>
+      <field type="uint32_t" name="time_boot_ms" units="ms">Drone clock at the measurement.</field>
+      <field type="uint32_t" name="revision">Config revision in force.</field>
+      <field type="double" name="x" units="m">Path parameter (unwrapped arc length).</field>
+      <field type="double" name="x_bar" units="m">Window average of x.</field>
+      <field type="float" name="x_bar_dot" units="m/s">Rate of x_bar.</field>
+      <field type="float" name="phi" units="m">Level-set error.</field>
+      <field type="float" name="gamma" units="m">Oscillation gamma = A sin(w t).</field>
+      <field type="float" name="amplitude" units="m">Amplitude A.</field>
+      <field type="float" name="e" units="m">Consensus input (e_i, or own gap to the rearmost).</field>
+      <field type="float" name="x_bar_dot_d" units="m/s">Desired average parametric velocity.</field>
+      <field type="double" name="rear" units="m">Rearmost estimate (REARMOST law; NaN otherwise).</field>
+      <field type="float" name="rear_rate" units="m/s">Rate carried with the rearmost estimate.</field>
+      <field type="float" name="rear_age" units="s">Age of the rearmost estimate.</field>
+      <field type="uint8_t" name="law" enum="FORMATION_LAW">Consensus law.</field>
+      <field type="uint8_t" name="flags" enum="FORMATION_STATUS_FLAGS" display="bitmask">State bits.</field>
+    </message>
+    <message id="36201" name="FORMATION_NEIGHBOR">
+      <description>One neighbour's state, station to the one drone that uses it (never broadcast).</description>
+      <field type="uint8_t" name="target_system">Drone that uses this value.</field>
+      <field type="uint8_t" name="target_component">Its formation agent's component.</field>
+      <field type="uint8_t" name="neighbor_sysid">Drone whose state this is.</field>
+      <field type="uint32_t" name="revision">Config revision the neighbour reported.</field>
+      <field type="uint32_t" name="measured_time_boot_ms" units="ms">Neighbour's clock at the measurement.</field>
+      <field type="uint16_t" name="held_ms" units="ms">How long the station held the value before sending.</field>
+      <field type="double" name="x_bar" units="m">Neighbour's x_bar.</field>
+      <field type="float" name="x_bar_dot" units="m/s">Its rate, for extrapolation to now.</field>
+      <field type="double" name="rear" units="m">Neighbour's rearmost estimate (NaN if none).</field>
+      <field type="float" name="rear_rate" units="m/s">Rate carried with it.</field>
+      <field type="float" name="rear_age" units="s">Its age at the measurement.</field>
+    </message>
+    <message id="36202" name="FORMATION_ASSIGNMENT">
+      <description>Path and neighbour set of one drone, station to drone; answered by FORMATION_ASSIGNMENT_ACK and applied atomically.</description>
+      <field type="uint8_t" name="target_system">Drone.</field>
+      <field type="uint8_t" name="target_component">Its formation agent's component.</field>
+      <field type="uint32_t" name="revision">Config revision this assignment belongs to.</field>
+      <field type="uint8_t" name="path_type" enum="FORMATION_PATH_TYPE">Path type.</field>
+      <field type="float[6]" name="param">Path parameters, by path_type.</field>
+      <field type="uint8_t" name="neighbor_count">Number of valid entries in neighbors.</field>
+      <field type="uint8_t[32]" name="neighbors">Neighbour sysids (first neighbor_count entries).</field>
+    </message>
+    <message id="36203" name="FORMATION_ASSIGNMENT_ACK">
+      <description>A drone's answer to FORMATION_ASSIGNMENT.</description>
+      <field type="uint8_t" name="target_system">Station.</field>
+      <field type="uint8_t" name="target_component">Station component.</field>
+      <field type="uint32_t" name="revision">Revision answered.</field>
+      <field type="uint8_t" name="result" enum="FORMATION_ASSIGNMENT_RESULT">Result.</field>
+    </message>
+  </messages>
+</mavlink>
