@@ -7,7 +7,8 @@
 #    period removes exactly, with half the lag (use a whole period on curved paths);
 #  - the exact elliptic amplitude law (no fitted k_a);
 #  - slope 0.12 (1/s): fastest of 0.08 / 0.10 / 0.12 / 0.15 in the sweep.
-# Result: all neighbour gaps below 1 m within 31-45 s for seeds 0-9 (paper law: 150-395 s).
+# Result: all neighbour gaps below 1 m within 31-45 s for seeds 0-9 (paper law: 139-395 s,
+# three seeds not within 450 s).
 name: default_8
 description: Recommended settings, 8 drones on the paper's lines and tree.
 home: {lat_deg: 37.1773, lon_deg: -3.5986, alt_m: 720.0}

@@ -28,6 +28,13 @@ the graph's eigenvalues::
     g_i = x_bar_i - m_i >= 0                                 (own gap to the rearmost)
     x_bar_dot_d = clip(v - slope g_i - k_i int g_i dt, floor, v)
 
+Split horizon (as in distance-vector routing): each estimate carries the neighbour it was
+taken from, and a drone ignores a neighbour's estimate that was taken from itself. Without it,
+when transport delay is not fully accounted, a drone's own value comes back from a neighbour a
+little older, hence lower; the drone adopts its own echo and the pair freeze on a phantom whose
+age never grows (seen with in-memory agents). On a tree this removes every such loop; on graphs
+with cycles longer loops are bounded by ``max_age_s``.
+
 The rearmost drone (g = 0) flies straight at v, as in the paper; feeding forward the rear's
 *measured* rate instead lets a slow transient of the rearmost become a fixed point in which every
 drone, the rearmost included, oscillates at the floor speed (seen in simulation). Copies are
@@ -65,6 +72,7 @@ class NeighbourValues(NamedTuple):
     rear: np.ndarray | None = None  # rearmost estimate [m] (rearmost law only)
     rear_rate: np.ndarray | None = None  # [m/s]
     rear_age: np.ndarray | None = None  # [s]
+    rear_echo: np.ndarray | None = None  # bool: that neighbour took its estimate from us
 
 
 class PaperConsensus:
@@ -101,6 +109,7 @@ class RearmostConsensus:
         self.rear = np.full(n, np.inf)
         self.rear_rate = np.zeros(n)
         self.rear_age = np.zeros(n)
+        self.via = np.full(n, -1)  # entry each estimate was taken from (-1: own x_bar)
         self.integral = np.zeros(n)
         self.e = np.zeros(n)  # own gap g_i [m]
 
@@ -110,6 +119,8 @@ class RearmostConsensus:
         ok = nb.rear_age < self.max_age_s
         if nb.fresh is not None:
             ok &= nb.fresh
+        if nb.rear_echo is not None:
+            ok &= ~nb.rear_echo  # split horizon
         cand = np.where(ok, cand, np.inf)
         best = lay.neighbour_min(cand)
         own = x_bar <= best
@@ -119,10 +130,12 @@ class RearmostConsensus:
             hit = np.flatnonzero(cand == best[lay.owner])
             pick[lay.owner[hit]] = hit
             src = np.where(own, 0, pick)
+            self.via = np.where(own, -1, pick)
             self.rear_rate = np.where(own, x_bar_dot, nb.rear_rate[src])
             self.rear_age = np.where(own, 0.0, nb.rear_age[src])
         else:
             self.rear_rate, self.rear_age = x_bar_dot.copy(), np.zeros(lay.n)
+            self.via = np.full(lay.n, -1)
         self.rear = np.where(own, x_bar, best)
         gap = x_bar - self.rear
         self.e = gap

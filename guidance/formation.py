@@ -115,10 +115,14 @@ class FormationGuidance:
         return self.x, self.x_bar, self.x_bar_dot
 
     def control(self, t_s: float, dt_s: float, vx: np.ndarray, vy: np.ndarray,
-                nb: NeighbourValues) -> np.ndarray:
-        """Heading-rate command [rad/s] given ground velocity p_dot [m/s] and neighbour values."""
+                nb: NeighbourValues | None, hold: bool = False) -> np.ndarray:
+        """Heading-rate command [rad/s] given ground velocity p_dot [m/s] and neighbour values.
+
+        ``hold`` (with every neighbour stale) keeps the last x_bar_dot_d, so the amplitude is
+        held rather than driven by a consensus that has no input."""
         g = self.gains
-        self.x_bar_dot_d = self.law.desired(self.x_bar, self.x_bar_dot, nb, dt_s)
+        if not hold:
+            self.x_bar_dot_d = self.law.desired(self.x_bar, self.x_bar_dot, nb, dt_s)
         a_d, self.capped = amp.amplitude(self.x_bar_dot_d, g.v, g.w, g.amplitude_law, g.k_a,
                                          g.amplitude_cap)
         a, a_dot, a_ddot = self.filter.step(a_d, dt_s)

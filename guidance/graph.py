@@ -32,6 +32,17 @@ class EdgeLayout:
         self.with_neighbours = np.flatnonzero(has)
         self.starts = np.concatenate([[0], np.cumsum(self.degree)[:-1]])[has]
 
+    @classmethod
+    def single(cls, k: int) -> EdgeLayout:
+        """One drone (an airborne agent) with ``k`` neighbour entries, values in its order."""
+        lay = cls(1, [])
+        lay.owner = np.zeros(k, np.int64)
+        lay.other = np.arange(k, dtype=np.int64)  # index into the agent's neighbour list
+        lay.degree = np.array([k])
+        lay.with_neighbours = np.array([0]) if k else np.array([], np.int64)
+        lay.starts = np.array([0]) if k else np.array([], np.int64)
+        return lay
+
     def neighbour_sum(self, values: np.ndarray) -> np.ndarray:
         """Per drone, the sum of ``values`` (one per entry) over its entries."""
         return np.bincount(self.owner, weights=values, minlength=self.n)

@@ -81,6 +81,7 @@
       <field type="double" name="rear" units="m">Rearmost estimate (REARMOST law; NaN otherwise).</field>
       <field type="float" name="rear_rate" units="m/s">Rate carried with the rearmost estimate.</field>
       <field type="float" name="rear_age" units="s">Age of the rearmost estimate.</field>
+      <field type="uint8_t" name="rear_via">Neighbour the estimate was taken from (0: own x_bar); a neighbour ignores an estimate that came from itself (split horizon).</field>
       <field type="uint8_t" name="law" enum="FORMATION_LAW">Consensus law.</field>
       <field type="uint8_t" name="flags" enum="FORMATION_STATUS_FLAGS" display="bitmask">State bits.</field>
     </message>
@@ -97,6 +98,7 @@
       <field type="double" name="rear" units="m">Neighbour's rearmost estimate (NaN if none).</field>
       <field type="float" name="rear_rate" units="m/s">Rate carried with it.</field>
       <field type="float" name="rear_age" units="s">Its age at the measurement.</field>
+      <field type="uint8_t" name="rear_via">Neighbour the estimate was taken from (0: its own x_bar).</field>
     </message>
     <message id="36202" name="FORMATION_ASSIGNMENT">
       <description>Path and neighbour set of one drone, station to drone; answered by FORMATION_ASSIGNMENT_ACK and applied atomically.</description>

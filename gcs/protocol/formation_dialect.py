@@ -8252,22 +8252,22 @@ class MAVLink_formation_status_message(MAVLink_message):
 
     id = MAVLINK_MSG_ID_FORMATION_STATUS
     msgname = "FORMATION_STATUS"
-    fieldnames = ["time_boot_ms", "revision", "x", "x_bar", "x_bar_dot", "phi", "gamma", "amplitude", "e", "x_bar_dot_d", "rear", "rear_rate", "rear_age", "law", "flags"]
-    ordered_fieldnames = ["x", "x_bar", "rear", "time_boot_ms", "revision", "x_bar_dot", "phi", "gamma", "amplitude", "e", "x_bar_dot_d", "rear_rate", "rear_age", "law", "flags"]
-    fieldtypes = ["uint32_t", "uint32_t", "double", "double", "float", "float", "float", "float", "float", "float", "double", "float", "float", "uint8_t", "uint8_t"]
+    fieldnames = ["time_boot_ms", "revision", "x", "x_bar", "x_bar_dot", "phi", "gamma", "amplitude", "e", "x_bar_dot_d", "rear", "rear_rate", "rear_age", "rear_via", "law", "flags"]
+    ordered_fieldnames = ["x", "x_bar", "rear", "time_boot_ms", "revision", "x_bar_dot", "phi", "gamma", "amplitude", "e", "x_bar_dot_d", "rear_rate", "rear_age", "rear_via", "law", "flags"]
+    fieldtypes = ["uint32_t", "uint32_t", "double", "double", "float", "float", "float", "float", "float", "float", "double", "float", "float", "uint8_t", "uint8_t", "uint8_t"]
     fielddisplays_by_name: Dict[str, str] = {"flags": "bitmask"}
     fieldenums_by_name: Dict[str, str] = {"law": "FORMATION_LAW", "flags": "FORMATION_STATUS_FLAGS"}
     fieldunits_by_name: Dict[str, str] = {"time_boot_ms": "ms", "x": "m", "x_bar": "m", "x_bar_dot": "m/s", "phi": "m", "gamma": "m", "amplitude": "m", "e": "m", "x_bar_dot_d": "m/s", "rear": "m", "rear_rate": "m/s", "rear_age": "s"}
-    native_format = bytearray(b"<dddIIffffffffBB")
-    orders = [3, 4, 0, 1, 5, 6, 7, 8, 9, 10, 2, 11, 12, 13, 14]
-    lengths = [1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1]
-    array_lengths = [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0]
-    crc_extra = 198
-    unpacker = struct.Struct("<dddIIffffffffBB")
+    native_format = bytearray(b"<dddIIffffffffBBB")
+    orders = [3, 4, 0, 1, 5, 6, 7, 8, 9, 10, 2, 11, 12, 13, 14, 15]
+    lengths = [1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1]
+    array_lengths = [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0]
+    crc_extra = 147
+    unpacker = struct.Struct("<dddIIffffffffBBB")
     instance_field = None
     instance_offset = -1
 
-    def __init__(self, time_boot_ms: int, revision: int, x: float, x_bar: float, x_bar_dot: float, phi: float, gamma: float, amplitude: float, e: float, x_bar_dot_d: float, rear: float, rear_rate: float, rear_age: float, law: int, flags: int):
+    def __init__(self, time_boot_ms: int, revision: int, x: float, x_bar: float, x_bar_dot: float, phi: float, gamma: float, amplitude: float, e: float, x_bar_dot_d: float, rear: float, rear_rate: float, rear_age: float, rear_via: int, law: int, flags: int):
         MAVLink_message.__init__(self, MAVLink_formation_status_message.id, MAVLink_formation_status_message.msgname)
         self._fieldnames = MAVLink_formation_status_message.fieldnames
         self._instance_field = MAVLink_formation_status_message.instance_field
@@ -8285,11 +8285,12 @@ class MAVLink_formation_status_message(MAVLink_message):
         self.rear = rear
         self.rear_rate = rear_rate
         self.rear_age = rear_age
+        self.rear_via = rear_via
         self.law = law
         self.flags = flags
 
     def pack(self, mav: "MAVLink", force_mavlink1: bool = False) -> bytes:
-        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.x, self.x_bar, self.rear, self.time_boot_ms, self.revision, self.x_bar_dot, self.phi, self.gamma, self.amplitude, self.e, self.x_bar_dot_d, self.rear_rate, self.rear_age, self.law, self.flags), force_mavlink1=force_mavlink1)
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.x, self.x_bar, self.rear, self.time_boot_ms, self.revision, self.x_bar_dot, self.phi, self.gamma, self.amplitude, self.e, self.x_bar_dot_d, self.rear_rate, self.rear_age, self.rear_via, self.law, self.flags), force_mavlink1=force_mavlink1)
 
 
 # Define name on the class for backwards compatibility (it is now msgname).
@@ -8305,22 +8306,22 @@ class MAVLink_formation_neighbor_message(MAVLink_message):
 
     id = MAVLINK_MSG_ID_FORMATION_NEIGHBOR
     msgname = "FORMATION_NEIGHBOR"
-    fieldnames = ["target_system", "target_component", "neighbor_sysid", "revision", "measured_time_boot_ms", "held_ms", "x_bar", "x_bar_dot", "rear", "rear_rate", "rear_age"]
-    ordered_fieldnames = ["x_bar", "rear", "revision", "measured_time_boot_ms", "x_bar_dot", "rear_rate", "rear_age", "held_ms", "target_system", "target_component", "neighbor_sysid"]
-    fieldtypes = ["uint8_t", "uint8_t", "uint8_t", "uint32_t", "uint32_t", "uint16_t", "double", "float", "double", "float", "float"]
+    fieldnames = ["target_system", "target_component", "neighbor_sysid", "revision", "measured_time_boot_ms", "held_ms", "x_bar", "x_bar_dot", "rear", "rear_rate", "rear_age", "rear_via"]
+    ordered_fieldnames = ["x_bar", "rear", "revision", "measured_time_boot_ms", "x_bar_dot", "rear_rate", "rear_age", "held_ms", "target_system", "target_component", "neighbor_sysid", "rear_via"]
+    fieldtypes = ["uint8_t", "uint8_t", "uint8_t", "uint32_t", "uint32_t", "uint16_t", "double", "float", "double", "float", "float", "uint8_t"]
     fielddisplays_by_name: Dict[str, str] = {}
     fieldenums_by_name: Dict[str, str] = {}
     fieldunits_by_name: Dict[str, str] = {"measured_time_boot_ms": "ms", "held_ms": "ms", "x_bar": "m", "x_bar_dot": "m/s", "rear": "m", "rear_rate": "m/s", "rear_age": "s"}
-    native_format = bytearray(b"<ddIIfffHBBB")
-    orders = [8, 9, 10, 2, 3, 7, 0, 4, 1, 5, 6]
-    lengths = [1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1]
-    array_lengths = [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0]
-    crc_extra = 236
-    unpacker = struct.Struct("<ddIIfffHBBB")
+    native_format = bytearray(b"<ddIIfffHBBBB")
+    orders = [8, 9, 10, 2, 3, 7, 0, 4, 1, 5, 6, 11]
+    lengths = [1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1]
+    array_lengths = [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0]
+    crc_extra = 47
+    unpacker = struct.Struct("<ddIIfffHBBBB")
     instance_field = None
     instance_offset = -1
 
-    def __init__(self, target_system: int, target_component: int, neighbor_sysid: int, revision: int, measured_time_boot_ms: int, held_ms: int, x_bar: float, x_bar_dot: float, rear: float, rear_rate: float, rear_age: float):
+    def __init__(self, target_system: int, target_component: int, neighbor_sysid: int, revision: int, measured_time_boot_ms: int, held_ms: int, x_bar: float, x_bar_dot: float, rear: float, rear_rate: float, rear_age: float, rear_via: int):
         MAVLink_message.__init__(self, MAVLink_formation_neighbor_message.id, MAVLink_formation_neighbor_message.msgname)
         self._fieldnames = MAVLink_formation_neighbor_message.fieldnames
         self._instance_field = MAVLink_formation_neighbor_message.instance_field
@@ -8336,9 +8337,10 @@ class MAVLink_formation_neighbor_message(MAVLink_message):
         self.rear = rear
         self.rear_rate = rear_rate
         self.rear_age = rear_age
+        self.rear_via = rear_via
 
     def pack(self, mav: "MAVLink", force_mavlink1: bool = False) -> bytes:
-        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.x_bar, self.rear, self.revision, self.measured_time_boot_ms, self.x_bar_dot, self.rear_rate, self.rear_age, self.held_ms, self.target_system, self.target_component, self.neighbor_sysid), force_mavlink1=force_mavlink1)
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.x_bar, self.rear, self.revision, self.measured_time_boot_ms, self.x_bar_dot, self.rear_rate, self.rear_age, self.held_ms, self.target_system, self.target_component, self.neighbor_sysid, self.rear_via), force_mavlink1=force_mavlink1)
 
 
 # Define name on the class for backwards compatibility (it is now msgname).
@@ -23177,7 +23179,7 @@ class MAVLink(object):
         m._header = MAVLink_header(msgId, incompat_flags, compat_flags, mlen, seq, srcSystem, srcComponent)
         return m
 
-    def formation_status_encode(self, time_boot_ms: int, revision: int, x: float, x_bar: float, x_bar_dot: float, phi: float, gamma: float, amplitude: float, e: float, x_bar_dot_d: float, rear: float, rear_rate: float, rear_age: float, law: int, flags: int) -> MAVLink_formation_status_message:
+    def formation_status_encode(self, time_boot_ms: int, revision: int, x: float, x_bar: float, x_bar_dot: float, phi: float, gamma: float, amplitude: float, e: float, x_bar_dot_d: float, rear: float, rear_rate: float, rear_age: float, rear_via: int, law: int, flags: int) -> MAVLink_formation_status_message:
         """
         Formation guidance state of one drone, drone to station, at 5 Hz or
         more.
@@ -23195,13 +23197,14 @@ class MAVLink(object):
         rear                      : Rearmost estimate (REARMOST law; NaN otherwise). [m] (type:double)
         rear_rate                 : Rate carried with the rearmost estimate. [m/s] (type:float)
         rear_age                  : Age of the rearmost estimate. [s] (type:float)
+        rear_via                  : Neighbour the estimate was taken from (0: own x_bar); a neighbour ignores an estimate that came from itself (split horizon). (type:uint8_t)
         law                       : Consensus law. (type:uint8_t, values:FORMATION_LAW)
         flags                     : State bits. (type:uint8_t, values:FORMATION_STATUS_FLAGS)
 
         """
-        return MAVLink_formation_status_message(time_boot_ms, revision, x, x_bar, x_bar_dot, phi, gamma, amplitude, e, x_bar_dot_d, rear, rear_rate, rear_age, law, flags)
+        return MAVLink_formation_status_message(time_boot_ms, revision, x, x_bar, x_bar_dot, phi, gamma, amplitude, e, x_bar_dot_d, rear, rear_rate, rear_age, rear_via, law, flags)
 
-    def formation_status_send(self, time_boot_ms: int, revision: int, x: float, x_bar: float, x_bar_dot: float, phi: float, gamma: float, amplitude: float, e: float, x_bar_dot_d: float, rear: float, rear_rate: float, rear_age: float, law: int, flags: int, force_mavlink1: bool = False) -> None:
+    def formation_status_send(self, time_boot_ms: int, revision: int, x: float, x_bar: float, x_bar_dot: float, phi: float, gamma: float, amplitude: float, e: float, x_bar_dot_d: float, rear: float, rear_rate: float, rear_age: float, rear_via: int, law: int, flags: int, force_mavlink1: bool = False) -> None:
         """
         Formation guidance state of one drone, drone to station, at 5 Hz or
         more.
@@ -23219,13 +23222,14 @@ class MAVLink(object):
         rear                      : Rearmost estimate (REARMOST law; NaN otherwise). [m] (type:double)
         rear_rate                 : Rate carried with the rearmost estimate. [m/s] (type:float)
         rear_age                  : Age of the rearmost estimate. [s] (type:float)
+        rear_via                  : Neighbour the estimate was taken from (0: own x_bar); a neighbour ignores an estimate that came from itself (split horizon). (type:uint8_t)
         law                       : Consensus law. (type:uint8_t, values:FORMATION_LAW)
         flags                     : State bits. (type:uint8_t, values:FORMATION_STATUS_FLAGS)
 
         """
-        self.send(self.formation_status_encode(time_boot_ms, revision, x, x_bar, x_bar_dot, phi, gamma, amplitude, e, x_bar_dot_d, rear, rear_rate, rear_age, law, flags), force_mavlink1=force_mavlink1)
+        self.send(self.formation_status_encode(time_boot_ms, revision, x, x_bar, x_bar_dot, phi, gamma, amplitude, e, x_bar_dot_d, rear, rear_rate, rear_age, rear_via, law, flags), force_mavlink1=force_mavlink1)
 
-    def formation_neighbor_encode(self, target_system: int, target_component: int, neighbor_sysid: int, revision: int, measured_time_boot_ms: int, held_ms: int, x_bar: float, x_bar_dot: float, rear: float, rear_rate: float, rear_age: float) -> MAVLink_formation_neighbor_message:
+    def formation_neighbor_encode(self, target_system: int, target_component: int, neighbor_sysid: int, revision: int, measured_time_boot_ms: int, held_ms: int, x_bar: float, x_bar_dot: float, rear: float, rear_rate: float, rear_age: float, rear_via: int) -> MAVLink_formation_neighbor_message:
         """
         One neighbour's state, station to the one drone that uses it (never
         broadcast).
@@ -23241,11 +23245,12 @@ class MAVLink(object):
         rear                      : Neighbour's rearmost estimate (NaN if none). [m] (type:double)
         rear_rate                 : Rate carried with it. [m/s] (type:float)
         rear_age                  : Its age at the measurement. [s] (type:float)
+        rear_via                  : Neighbour the estimate was taken from (0: its own x_bar). (type:uint8_t)
 
         """
-        return MAVLink_formation_neighbor_message(target_system, target_component, neighbor_sysid, revision, measured_time_boot_ms, held_ms, x_bar, x_bar_dot, rear, rear_rate, rear_age)
+        return MAVLink_formation_neighbor_message(target_system, target_component, neighbor_sysid, revision, measured_time_boot_ms, held_ms, x_bar, x_bar_dot, rear, rear_rate, rear_age, rear_via)
 
-    def formation_neighbor_send(self, target_system: int, target_component: int, neighbor_sysid: int, revision: int, measured_time_boot_ms: int, held_ms: int, x_bar: float, x_bar_dot: float, rear: float, rear_rate: float, rear_age: float, force_mavlink1: bool = False) -> None:
+    def formation_neighbor_send(self, target_system: int, target_component: int, neighbor_sysid: int, revision: int, measured_time_boot_ms: int, held_ms: int, x_bar: float, x_bar_dot: float, rear: float, rear_rate: float, rear_age: float, rear_via: int, force_mavlink1: bool = False) -> None:
         """
         One neighbour's state, station to the one drone that uses it (never
         broadcast).
@@ -23261,9 +23266,10 @@ class MAVLink(object):
         rear                      : Neighbour's rearmost estimate (NaN if none). [m] (type:double)
         rear_rate                 : Rate carried with it. [m/s] (type:float)
         rear_age                  : Its age at the measurement. [s] (type:float)
+        rear_via                  : Neighbour the estimate was taken from (0: its own x_bar). (type:uint8_t)
 
         """
-        self.send(self.formation_neighbor_encode(target_system, target_component, neighbor_sysid, revision, measured_time_boot_ms, held_ms, x_bar, x_bar_dot, rear, rear_rate, rear_age), force_mavlink1=force_mavlink1)
+        self.send(self.formation_neighbor_encode(target_system, target_component, neighbor_sysid, revision, measured_time_boot_ms, held_ms, x_bar, x_bar_dot, rear, rear_rate, rear_age, rear_via), force_mavlink1=force_mavlink1)
 
     def formation_assignment_encode(self, target_system: int, target_component: int, revision: int, path_type: int, param: Sequence[float], neighbor_count: int, neighbors: Sequence[int]) -> MAVLink_formation_assignment_message:
         """

@@ -58,6 +58,7 @@ class FormationStatus:
     rear_m: float = math.nan
     rear_rate_mps: float = 0.0
     rear_age_s: float = 0.0
+    rear_via: int = 0  # sysid the estimate was taken from, 0 = own x_bar
     law: str = "paper"
     flags: int = 0
 
@@ -65,7 +66,8 @@ class FormationStatus:
         return mavlink.MAVLink_formation_status_message(
             self.time_boot_ms, self.revision, self.x_m, self.x_bar_m, self.x_bar_dot_mps,
             self.phi_m, self.gamma_m, self.amplitude_m, self.e_m, self.x_bar_dot_d_mps,
-            self.rear_m, self.rear_rate_mps, self.rear_age_s, LAWS[self.law], self.flags)
+            self.rear_m, self.rear_rate_mps, self.rear_age_s, self.rear_via, LAWS[self.law],
+            self.flags)
 
     @classmethod
     def from_message(cls, m) -> FormationStatus:
@@ -73,7 +75,7 @@ class FormationStatus:
             raise ValueError(f"FORMATION_STATUS.law: unknown law {m.law}")
         return cls(m.time_boot_ms, m.revision, m.x, m.x_bar, m.x_bar_dot, m.phi, m.gamma,
                    m.amplitude, m.e, m.x_bar_dot_d, m.rear, m.rear_rate, m.rear_age,
-                   LAW_NAMES[m.law], m.flags)
+                   m.rear_via, LAW_NAMES[m.law], m.flags)
 
 
 @dataclass(frozen=True)
@@ -90,19 +92,20 @@ class NeighbourState:
     rear_m: float = math.nan
     rear_rate_mps: float = 0.0
     rear_age_s: float = 0.0
+    rear_via: int = 0
     target_compid: int = AGENT_COMPID
 
     def to_message(self) -> mavlink.MAVLink_formation_neighbor_message:
         return mavlink.MAVLink_formation_neighbor_message(
             self.target_sysid, self.target_compid, self.neighbour_sysid, self.revision,
             self.measured_time_boot_ms, min(max(self.held_ms, 0), 65535), self.x_bar_m,
-            self.x_bar_dot_mps, self.rear_m, self.rear_rate_mps, self.rear_age_s)
+            self.x_bar_dot_mps, self.rear_m, self.rear_rate_mps, self.rear_age_s, self.rear_via)
 
     @classmethod
     def from_message(cls, m) -> NeighbourState:
         return cls(m.target_system, m.neighbor_sysid, m.revision, m.measured_time_boot_ms,
                    m.held_ms, m.x_bar, m.x_bar_dot, m.rear, m.rear_rate, m.rear_age,
-                   m.target_component)
+                   m.rear_via, m.target_component)
 
 
 def encode_path(path: PathSpec) -> tuple[int, list[float]]:

@@ -22,11 +22,11 @@ from gcs.protocol.messages import (
 from guidance.pathset import EllipseSpec, LineSpec
 
 STATUS = FormationStatus(123456, 7, 1234.5, 1200.25, 7.5, -1.5, 2.0, 3.25, 0.5, 7.75, 1100.0,
-                         8.0, 0.25, "rearmost", Flags.WINDOW_FULL | Flags.ENGAGED)
-# FORMATION_STATUS from sysid 3, compid 191, seq 0: magic fd, len 0x42, msgid 0x008d68 = 36200
+                         8.0, 0.25, 2, "rearmost", Flags.WINDOW_FULL | Flags.ENGAGED)
+# FORMATION_STATUS from sysid 3, compid 191, seq 0: magic fd, len 0x43, msgid 0x008d68 = 36200
 STATUS_FRAME = bytes.fromhex(
-    "fd4200000003bf688d0000000000004a93400000000000c19240000000000030914040e2010007000000"
-    "0000f0400000c0bf00000040000050400000003f0000f840000000410000803e01114efe")
+    "fd4300000003bf688d0000000000004a93400000000000c19240000000000030914040e2010007000000"
+    "0000f0400000c0bf00000040000050400000003f0000f840000000410000803e0201118f8d")
 # HEARTBEAT of a ground station (sysid 255, compid 190), seq 0
 HEARTBEAT_FRAME = bytes.fromhex("fd09000000ffbe0000000000000006080004033d48")
 
@@ -111,11 +111,11 @@ def test_invalid_assignment_names_the_field(change, words):
 
 
 def test_neighbour_and_ack_round_trip():
-    n = NeighbourState(3, 5, 2, 40000, 70000, 501.5, 7.9, 480.0, 8.0, 0.4)
+    n = NeighbourState(3, 5, 2, 40000, 70000, 501.5, 7.9, 480.0, 8.0, 0.4, 3)
     (m,) = Codec(3, AGENT_COMPID).decode(Codec(255, 190).encode(n.to_message()))
     got = NeighbourState.from_message(m)
     assert got.held_ms == 65535  # clamped to the field
-    assert (got.x_bar_m, got.rear_m, got.neighbour_sysid) == (501.5, 480.0, 5)
+    assert (got.x_bar_m, got.rear_m, got.neighbour_sysid, got.rear_via) == (501.5, 480.0, 5, 3)
     ack = AssignmentAck(255, 9, "old_revision")
     (m,) = Codec(255, 190).decode(Codec(3, AGENT_COMPID).encode(ack.to_message()))
     assert AssignmentAck.from_message(m) == ack

@@ -1,0 +1,141 @@
+"""The airborne formation agent: one drone's guidance from its own state and relayed values.
+
+It knows only what a real drone knows: its own position and velocity, and for each neighbour
+the last FORMATION_NEIGHBOR the station relayed. Synchronous and socket-free; time is passed
+in (``t_s``, the drone's own clock), so tests run it faster than real time.
+
+Neighbour values are extrapolated to now before use (without it, 0.1 s of relay delay at 20 m/s
+is a 2 m bias on every gap): the age of a value is the station's hold time plus the time since
+it arrived here, and x_bar advances at its relayed rate (the rearmost estimate at no less than
+v, ``guidance.consensus.advance_estimate``). Clocks of different drones are never compared:
+a neighbour's ``measured_time_boot_ms`` only orders its own values (older ones are dropped). A
+neighbour silent for ``stale_after_s`` is stale: left out of the consensus and flagged; with
+every neighbour stale the amplitude is held. An assignment is validated, then applied whole
+(new path, neighbour set and guidance state) or not at all.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from gcs.protocol.messages import Assignment, AssignmentAck, Flags, FormationStatus, NeighbourState
+from guidance.consensus import NeighbourValues, advance_estimate
+from guidance.formation import FormationGuidance, Gains
+from guidance.graph import EdgeLayout
+from guidance.pathset import PathSet, PathSpec
+
+DEFAULT_STALE_AFTER_S = 1.5
+
+
+@dataclass
+class _Heard:
+    state: NeighbourState
+    received_s: float  # own clock
+
+
+class FormationAgent:
+    """Guidance of drone ``sysid`` (N = 1) fed by relayed neighbour states."""
+
+    def __init__(self, sysid: int, gains: Gains, path: PathSpec, neighbours: tuple[int, ...],
+                 revision: int = 0, stale_after_s: float = DEFAULT_STALE_AFTER_S,
+                 dt_hint_s: float | None = None) -> None:
+        self.sysid, self.gains, self.stale_after_s = sysid, gains, stale_after_s
+        self._dt_hint = dt_hint_s
+        self.heard: dict[int, _Heard] = {}
+        self._install(path, tuple(neighbours), revision)
+        self.engaged = True
+        self.stale: tuple[int, ...] = ()
+
+    def _install(self, path: PathSpec, neighbours: tuple[int, ...], revision: int) -> None:
+        guidance = FormationGuidance(PathSet([path]), EdgeLayout.single(len(neighbours)),
+                                     self.gains, self._dt_hint)
+        # built completely before anything is swapped in: never half a formation
+        self.path, self.neighbours, self.revision, self.guidance = (path, neighbours, revision,
+                                                                    guidance)
+        self.heard = {k: v for k, v in self.heard.items() if k in neighbours}
+
+    # -- from the station --------------------------------------------------------------------
+    def on_neighbour(self, ns: NeighbourState, now_s: float) -> bool:
+        """Store a relayed value; False if it is not for us, not a neighbour, or older."""
+        if ns.target_sysid != self.sysid or ns.neighbour_sysid not in self.neighbours:
+            return False
+        old = self.heard.get(ns.neighbour_sysid)
+        if old is not None and ns.measured_time_boot_ms < old.state.measured_time_boot_ms:
+            return False  # reordered on the way: keep the newer one
+        self.heard[ns.neighbour_sysid] = _Heard(ns, now_s)
+        return True
+
+    def on_assignment(self, a: Assignment, station_sysid: int) -> AssignmentAck:
+        """Apply a new path and neighbour set atomically, or refuse it whole."""
+        if a.revision < self.revision:
+            return AssignmentAck(station_sysid, a.revision, "old_revision")
+        try:
+            PathSet([a.path]).evaluate(np.zeros(1), np.zeros(1))
+        except (ValueError, ZeroDivisionError, FloatingPointError):
+            return AssignmentAck(station_sysid, a.revision, "invalid")
+        if a.revision > self.revision or a.path != self.path or a.neighbours != self.neighbours:
+            self._install(a.path, a.neighbours, a.revision)
+        return AssignmentAck(station_sysid, a.revision, "accepted")
+
+    # -- each control tick -------------------------------------------------------------------
+    def _neighbour_values(self, now_s: float):
+        k = len(self.neighbours)
+        x_bar, fresh = np.zeros(k), np.zeros(k, bool)
+        rear, rate, age = np.full(k, np.inf), np.zeros(k), np.zeros(k)
+        echo = np.zeros(k, bool)
+        v = self.gains.v
+        for j, sysid in enumerate(self.neighbours):
+            h = self.heard.get(sysid)
+            if h is None:
+                continue
+            s = h.state
+            dt = s.held_ms / 1000.0 + (now_s - h.received_s)
+            fresh[j] = now_s - h.received_s < self.stale_after_s
+            x_bar[j] = s.x_bar_m + s.x_bar_dot_mps * dt
+            if np.isfinite(s.rear_m):
+                r, a = advance_estimate(np.array([s.rear_m]), np.array([s.rear_rate_mps]),
+                                        np.array([s.rear_age_s]), dt, v)
+                rear[j], rate[j], age[j] = r[0], s.rear_rate_mps, a[0]
+                echo[j] = s.rear_via == self.sysid
+        self.stale = tuple(n for n, f in zip(self.neighbours, fresh, strict=True) if not f)
+        return NeighbourValues(x_bar, fresh, rear, rate, age, echo), bool(fresh.any())
+
+    def step(self, t_s: float, dt_s: float, px: float, py: float, vx: float,
+             vy: float) -> float:
+        """Heading-rate command [rad/s] at the drone's time ``t_s`` [s]."""
+        g = self.guidance
+        g.observe(t_s, np.array([px]), np.array([py]))
+        nb, any_fresh = self._neighbour_values(t_s)
+        hold = bool(self.neighbours) and not any_fresh
+        omega = g.control(t_s, dt_s, np.array([vx]), np.array([vy]), nb, hold=hold)
+        return float(omega[0])
+
+    def status(self, time_boot_ms: int) -> FormationStatus:
+        """FORMATION_STATUS of the last tick."""
+        g = self.guidance
+        flags = Flags.ENGAGED if self.engaged else 0
+        if g.average.full:
+            flags |= Flags.WINDOW_FULL
+        if self.stale:
+            flags |= Flags.STALE_NEIGHBOUR
+        if self.neighbours and len(self.stale) == len(self.neighbours):
+            flags |= Flags.ALL_STALE
+        if bool(g.capped[0]):
+            flags |= Flags.AMPLITUDE_CAPPED
+        if not bool(g.inside[0]):
+            flags |= Flags.OUTSIDE_OMEGA_B
+        law = g.law
+        rear = float(getattr(law, "rear", [np.nan])[0])
+        return FormationStatus(
+            time_boot_ms, self.revision, float(g.x[0]), float(g.x_bar[0]),
+            float(g.x_bar_dot[0]), float(g.phi[0]), float(g.gamma[0]), float(g.amplitude[0]),
+            float(g.e[0]), float(g.x_bar_dot_d[0]),
+            rear if np.isfinite(rear) else float("nan"),
+            float(getattr(law, "rear_rate", [0.0])[0]), float(getattr(law, "rear_age", [0.0])[0]),
+            self._via_sysid(), law.name, flags)
+
+    def _via_sysid(self) -> int:
+        via = int(getattr(self.guidance.law, "via", [-1])[0])
+        return 0 if via < 0 else self.neighbours[via]
