@@ -1,0 +1,188 @@
+"""The station's MAVLink core, first cut: a UDP link, the vehicle registry and the relay.
+
+Relay (the paper's ground relay): for every graph edge (i, j), j's latest FORMATION_STATUS is
+sent to i alone as FORMATION_NEIGHBOR, at ``relay_hz`` of the drones' own clocks, stamped with
+how long the station held it. Drone clocks may run faster than the wall clock (a swarm with
+``--speedup``): each vehicle's clock rate is measured from its time_boot_ms against the wall,
+and both the relay period and the hold stamps are converted with it.
+
+Not yet here (issue 3 continues): tcp/serial/udpout links, per-link signing, tlogs, forwarding,
+link statistics, fault injection, the ground-side monitor and ``fgcs station``.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import statistics
+import time
+from dataclasses import dataclass, field
+
+from gcs.protocol import formation_dialect as mavlink
+from gcs.protocol.codec import Codec
+from gcs.protocol.messages import (
+    STATION_COMPID,
+    STATION_SYSID,
+    FormationStatus,
+    NeighbourState,
+)
+from sim.config import FormationConfig
+
+Addr = tuple[str, int]
+
+
+@dataclass
+class Vehicle:
+    """What the station knows of one sysid."""
+
+    sysid: int
+    addr: Addr
+    heartbeat_wall_s: float | None = None
+    status: FormationStatus | None = None
+    status_wall_s: float = 0.0
+    first_clock: tuple[int, float] | None = None  # (time_boot_ms, wall s) of the first status
+    clock_rate: float = 1.0  # drone seconds per wall second
+    other_addrs: set[Addr] = field(default_factory=set)  # same sysid seen elsewhere
+    messages_in: int = 0
+
+    def held_ms(self, now_wall_s: float) -> int:
+        return round((now_wall_s - self.status_wall_s) * self.clock_rate * 1000)
+
+
+class _UdpIn(asyncio.DatagramProtocol):
+    def __init__(self, station: Station) -> None:
+        self.station = station
+        self.rx: dict[Addr, Codec] = {}  # one parser per peer
+        self.tx: dict[Addr, Codec] = {}
+        self.transport: asyncio.DatagramTransport | None = None
+
+    def connection_made(self, transport) -> None:
+        self.transport = transport
+
+    def datagram_received(self, data: bytes, addr: Addr) -> None:
+        codec = self.rx.get(addr)
+        if codec is None:
+            codec = self.rx[addr] = Codec(self.station.sysid, STATION_COMPID)
+        now = time.monotonic()
+        for msg in codec.decode(data):
+            self.station.on_message(msg, addr, now)
+
+    def send(self, msg, addr: Addr) -> None:
+        codec = self.tx.get(addr)
+        if codec is None:
+            codec = self.tx[addr] = Codec(self.station.sysid, STATION_COMPID)
+        if self.transport is not None and not self.transport.is_closing():
+            self.transport.sendto(codec.encode(msg), addr)
+
+
+class Station:
+    """Registry + relay over one ``udpin`` link (loopback only unless told otherwise)."""
+
+    def __init__(self, cfg: FormationConfig, relay_hz: float = 5.0,
+                 sysid: int = STATION_SYSID) -> None:
+        if not relay_hz > 0:
+            raise ValueError(f"relay rate must be > 0 Hz, got {relay_hz}")
+        self.cfg, self.relay_hz, self.sysid = cfg, relay_hz, sysid
+        ids = cfg.ids
+        self.edges = [(ids[a], ids[b]) for a, b in cfg.edge_indices()]
+        self.vehicles: dict[int, Vehicle] = {}
+        self.relayed = 0
+        self.gap_history: list[tuple[float, float]] = []  # (drone time s, max edge gap m)
+        self._link: _UdpIn | None = None
+        self._handlers = {
+            "HEARTBEAT": self._on_heartbeat,
+            "FORMATION_STATUS": self._on_status,
+        }
+
+    # -- incoming ----------------------------------------------------------------------------
+    def on_message(self, msg, addr: Addr, now_s: float) -> None:
+        sysid = msg.get_srcSystem()
+        v = self.vehicles.get(sysid)
+        if v is None:
+            v = self.vehicles[sysid] = Vehicle(sysid, addr)
+        elif addr != v.addr:
+            v.other_addrs.add(addr)
+        v.messages_in += 1
+        fn = self._handlers.get(msg.get_type())
+        if fn is not None:
+            fn(v, msg, now_s)
+
+    def _on_heartbeat(self, v: Vehicle, msg, now_s: float) -> None:
+        v.heartbeat_wall_s = now_s
+
+    def _on_status(self, v: Vehicle, msg, now_s: float) -> None:
+        v.status = FormationStatus.from_message(msg)
+        v.status_wall_s = now_s
+        if v.first_clock is None:
+            v.first_clock = (v.status.time_boot_ms, now_s)
+        else:
+            tb0, w0 = v.first_clock
+            if now_s - w0 > 0.5:
+                v.clock_rate = (v.status.time_boot_ms - tb0) / 1000.0 / (now_s - w0)
+
+    # -- relay -------------------------------------------------------------------------------
+    def fleet_clock_rate(self) -> float:
+        rates = [v.clock_rate for v in self.vehicles.values() if v.status is not None]
+        return statistics.median(rates) if rates else 1.0
+
+    def relay_once(self, now_s: float) -> int:
+        """Send every edge's neighbour state, each to its one user; returns messages sent."""
+        sent = 0
+        for a, b in self.edges:
+            for i, j in ((a, b), (b, a)):
+                vi, vj = self.vehicles.get(i), self.vehicles.get(j)
+                if vi is None or vj is None or vj.status is None or self._link is None:
+                    continue
+                s = vj.status
+                ns = NeighbourState(i, j, s.revision, s.time_boot_ms, vj.held_ms(now_s),
+                                    s.x_bar_m, s.x_bar_dot_mps, s.rear_m, s.rear_rate_mps,
+                                    s.rear_age_s, s.rear_via)
+                self._link.send(ns.to_message(), vi.addr)
+                sent += 1
+        self.relayed += sent
+        self._record_gap(now_s)
+        return sent
+
+    def _record_gap(self, now_s: float) -> None:
+        """Largest edge gap with every x_bar extrapolated to the newest drone time."""
+        st = {i: v.status for i, v in self.vehicles.items() if v.status is not None}
+        if not self.edges or any(i not in st or j not in st for i, j in self.edges):
+            return
+
+        def at(i: int, t_s: float) -> float:
+            s = st[i]
+            return s.x_bar_m + s.x_bar_dot_mps * (t_s - s.time_boot_ms / 1000.0)
+        t = max(s.time_boot_ms for s in st.values()) / 1000.0
+        self.gap_history.append((t, max(abs(at(i, t) - at(j, t)) for i, j in self.edges)))
+
+    def max_gap_m(self) -> float | None:
+        return self.gap_history[-1][1] if self.gap_history else None
+
+    # -- running -----------------------------------------------------------------------------
+    async def start(self, host: str = "127.0.0.1", port: int = 14550) -> Addr:
+        """Listen (udpin); returns the bound address (port 0 picks a free one)."""
+        loop = asyncio.get_running_loop()
+        transport, self._link = await loop.create_datagram_endpoint(
+            lambda: _UdpIn(self), local_addr=(host, port))
+        return transport.get_extra_info("sockname")[:2]
+
+    async def run(self, stop: asyncio.Event) -> None:
+        """Relay at ``relay_hz`` of the drones' clocks, heartbeat at 1 Hz wall, until ``stop``."""
+        next_hb = 0.0
+        while not stop.is_set():
+            now = time.monotonic()
+            self.relay_once(now)
+            if now >= next_hb and self._link is not None:
+                hb = mavlink.MAVLink_heartbeat_message(
+                    mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
+                    mavlink.MAV_STATE_ACTIVE, 3)
+                for v in self.vehicles.values():
+                    self._link.send(hb, v.addr)
+                next_hb = now + 1.0
+            try:
+                await asyncio.wait_for(stop.wait(), 1.0 / self.relay_hz / self.fleet_clock_rate())
+            except TimeoutError:
+                pass
+
+    def close(self) -> None:
+        if self._link is not None and self._link.transport is not None:
+            self._link.transport.close()

@@ -1,0 +1,106 @@
+"""A swarm of simulated drones on one asyncio loop, each its own MAVLink vehicle over UDP.
+
+Every drone owns a UDP socket on 127.0.0.1 (its "radio") connected to the station, and one
+codec per component (autopilot 1, agent 191), so each sequence stream is its own. One ticker
+steps all drones in simulated time: tick k is due at wall ``start + k dt / speedup``; a late
+ticker catches up tick by tick, so the simulation stays exact whatever the wall clock does.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from gcs.protocol.codec import Codec
+from gcs.protocol.messages import AGENT_COMPID
+from sim.agent import FormationAgent
+from sim.config import FormationConfig
+from sim.dynamics import Unicycles, Wind
+from sim.simulator import Simulation
+from sim.vehicle import AUTOPILOT_COMPID, SimulatedDrone
+
+
+def build_drones(cfg: FormationConfig, seed: int | None = None,
+                 only: set[int] | None = None) -> list[SimulatedDrone]:
+    """The config's drones (or those in ``only``) with the batch simulator's initial poses."""
+    sim = Simulation(cfg, seed)  # seeded poses, offsets and gains exactly as the batch run
+    ids = cfg.ids
+    edges = cfg.edge_indices()
+    home = (cfg.home.lat_deg, cfg.home.lon_deg, cfg.home.alt_m)
+    w = cfg.sim.wind
+    rng = np.random.default_rng(sim.seed + 1)
+    drones = []
+    for k, d in enumerate(cfg.drones):
+        if only is not None and d.id not in only:
+            continue
+        nbrs = tuple(sorted({ids[b] for a, b in edges if a == k} |
+                            {ids[a] for a, b in edges if b == k}))
+        agent = FormationAgent(d.id, sim.gains, d.path.spec(), nbrs, dt_hint_s=sim.dt)
+        wind = Wind(1, w.east_mps, w.north_mps, w.gust_std_mps, w.gust_tau_s, rng)
+        p = sim.plant
+        plant = Unicycles(p.px[k:k + 1], p.py[k:k + 1], p.theta[k:k + 1], p.airspeed[k:k + 1],
+                          wind, cfg.sim.omega_limit_radps, cfg.sim.integrator)
+        drones.append(SimulatedDrone(d.id, agent, plant, home))
+    return drones
+
+
+class _Radio(asyncio.DatagramProtocol):
+    def __init__(self, swarm: Swarm, drone: SimulatedDrone) -> None:
+        self.swarm, self.drone = swarm, drone
+        self.rx = Codec(drone.sysid, AUTOPILOT_COMPID)
+        self.tx = {AUTOPILOT_COMPID: Codec(drone.sysid, AUTOPILOT_COMPID),
+                   AGENT_COMPID: Codec(drone.sysid, AGENT_COMPID)}
+        self.transport: asyncio.DatagramTransport | None = None
+
+    def connection_made(self, transport) -> None:
+        self.transport = transport
+
+    def datagram_received(self, data: bytes, addr) -> None:
+        for msg in self.rx.decode(data):
+            self.send(self.drone.handle(msg, self.swarm.t_s))
+
+    def error_received(self, exc) -> None:  # e.g. ICMP port unreachable: station not up yet
+        self.swarm.errors += 1
+
+    def send(self, items) -> None:
+        if self.transport is None or self.transport.is_closing():
+            return
+        for comp, msg in items:
+            self.transport.sendto(self.tx[comp].encode(msg))
+
+
+@dataclass
+class Swarm:
+    drones: list[SimulatedDrone]
+    dt_s: float
+    t_s: float = 0.0
+    errors: int = 0
+    radios: list[_Radio] = field(default_factory=list)
+
+    async def run(self, station: tuple[str, int], duration_s: float, speedup: float = 1.0,
+                  stop: asyncio.Event | None = None) -> None:
+        """Fly for ``duration_s`` simulated seconds (or until ``stop``), ``speedup`` x real time."""
+        loop = asyncio.get_running_loop()
+        for d in self.drones:
+            _, radio = await loop.create_datagram_endpoint(
+                lambda d=d: _Radio(self, d), local_addr=("127.0.0.1", 0), remote_addr=station)
+            self.radios.append(radio)
+        try:
+            start = time.monotonic()
+            k = 0
+            steps = round(duration_s / self.dt_s)
+            while k <= steps and not (stop is not None and stop.is_set()):
+                self.t_s = k * self.dt_s
+                for d, radio in zip(self.drones, self.radios, strict=True):
+                    d.step(self.t_s, self.dt_s)
+                    radio.send(d.due(self.t_s))
+                k += 1
+                delay = start + k * self.dt_s / speedup - time.monotonic()
+                await asyncio.sleep(max(delay, 0.0))  # yields to the radios every tick
+        finally:
+            for radio in self.radios:
+                if radio.transport is not None:
+                    radio.transport.close()

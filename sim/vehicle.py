@@ -1,0 +1,156 @@
+"""A simulated fixed-wing drone as a MAVLink vehicle: autopilot (component 1) + formation agent.
+
+Synchronous: ``step(t_s, dt_s)`` advances the plant under the agent's turn command, ``due(t_s)``
+lists the telemetry whose interval has elapsed, ``handle(msg, t_s)`` answers what the station
+sends. The asyncio transport is elsewhere (``sim.swarm``). Its clock is simulated time:
+``time_boot_ms`` = t, so a swarm run faster than real time stays self-consistent.
+
+Telemetry, MAVLink units at the edge: GLOBAL_POSITION_INT (geodetic from local ENU around the
+config's home via pymap3d; hdg and velocities NED), ATTITUDE (yaw from north, clockwise),
+VFR_HUD, SYS_STATUS, HEARTBEAT (MAV_TYPE_FIXED_WING) at 1 Hz, FORMATION_STATUS from the agent.
+Rates follow MAV_CMD_SET_MESSAGE_INTERVAL (interval us; -1 stops, 0 restores the default),
+answered with COMMAND_ACK.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pymap3d
+
+from gcs.protocol import formation_dialect as mavlink
+from gcs.protocol.messages import AGENT_COMPID, Assignment, NeighbourState
+from sim.agent import FormationAgent
+from sim.dynamics import Unicycles
+
+AUTOPILOT_COMPID = 1
+DEFAULT_INTERVALS_S = {
+    "HEARTBEAT": 1.0,
+    "GLOBAL_POSITION_INT": 0.1,
+    "ATTITUDE": 0.1,
+    "VFR_HUD": 0.25,
+    "SYS_STATUS": 1.0,
+    "FORMATION_STATUS": 0.1,
+}
+MSG_IDS = {name: getattr(mavlink, f"MAVLINK_MSG_ID_{name}") for name in DEFAULT_INTERVALS_S}
+
+
+class SimulatedDrone:
+    """One drone: plant (N = 1 unicycle), formation agent, telemetry schedule."""
+
+    def __init__(self, sysid: int, agent: FormationAgent, plant: Unicycles,
+                 home: tuple[float, float, float]) -> None:
+        if plant.px.size != 1:
+            raise ValueError("a SimulatedDrone flies one unicycle")
+        self.sysid, self.agent, self.plant = sysid, agent, plant
+        self.home = home  # lat_deg, lon_deg, alt_m
+        self.intervals_s = dict(DEFAULT_INTERVALS_S)
+        self._next_s = dict.fromkeys(self.intervals_s, 0.0)
+        self.omega = 0.0
+        self.t_s = 0.0
+        self._handlers = {
+            "FORMATION_NEIGHBOR": self._on_neighbour,
+            "FORMATION_ASSIGNMENT": self._on_assignment,
+            "COMMAND_LONG": self._on_command,
+        }
+
+    # -- simulation --------------------------------------------------------------------------
+    def step(self, t_s: float, dt_s: float) -> None:
+        """Guidance at ``t_s``, then advance the plant by ``dt_s``."""
+        p = self.plant
+        vx, vy = p.velocity()
+        self.t_s = t_s
+        self.omega = self.agent.step(t_s, dt_s, float(p.px[0]), float(p.py[0]), float(vx[0]),
+                                     float(vy[0]))
+        p.step(np.array([self.omega]), dt_s)
+
+    # -- telemetry ---------------------------------------------------------------------------
+    def due(self, t_s: float) -> list[tuple[int, mavlink.MAVLink_message]]:
+        """(component, message) pairs whose interval elapsed at ``t_s``."""
+        out = []
+        for name, interval in self.intervals_s.items():
+            if interval is None or t_s < self._next_s[name]:
+                continue
+            self._next_s[name] = max(self._next_s[name] + interval, t_s)
+            comp = AGENT_COMPID if name == "FORMATION_STATUS" else AUTOPILOT_COMPID
+            out.append((comp, self.message(name, t_s)))
+        return out
+
+    def message(self, name: str, t_s: float) -> mavlink.MAVLink_message:
+        p = self.plant
+        ms = int(t_s * 1000) & 0xFFFFFFFF
+        vx, vy = (float(v[0]) for v in p.velocity())
+        yaw_rad = (math.pi / 2 - float(p.theta[0])) % (2 * math.pi)  # from north, clockwise
+        if name == "HEARTBEAT":
+            return mavlink.MAVLink_heartbeat_message(
+                mavlink.MAV_TYPE_FIXED_WING, mavlink.MAV_AUTOPILOT_GENERIC,
+                mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+                | mavlink.MAV_MODE_FLAG_GUIDED_ENABLED, 0, mavlink.MAV_STATE_ACTIVE, 3)
+        if name == "GLOBAL_POSITION_INT":
+            lat_deg, lon_deg, alt_m = pymap3d.enu2geodetic(float(p.px[0]), float(p.py[0]), 0.0,
+                                                           *self.home)
+            course_deg = math.degrees(math.atan2(vx, vy)) % 360.0
+            return mavlink.MAVLink_global_position_int_message(
+                ms, round(float(lat_deg) * 1e7), round(float(lon_deg) * 1e7),
+                round(float(alt_m) * 1000), 0, round(vy * 100), round(vx * 100), 0,
+                round(course_deg * 100) % 36000)
+        if name == "ATTITUDE":
+            return mavlink.MAVLink_attitude_message(ms, 0.0, 0.0, yaw_rad, 0.0, 0.0, -self.omega)
+        if name == "VFR_HUD":
+            ground = math.hypot(vx, vy)
+            return mavlink.MAVLink_vfr_hud_message(
+                float(p.airspeed[0]), ground, round(math.degrees(yaw_rad)) % 360, 50,
+                self.home[2], 0.0)
+        if name == "SYS_STATUS":
+            return mavlink.MAVLink_sys_status_message(0, 0, 0, 500, 12000, -1, -1, 0, 0, 0, 0,
+                                                      0, 0)
+        if name == "FORMATION_STATUS":
+            return self.agent.status(ms).to_message()
+        raise ValueError(f"no telemetry message {name!r}")
+
+    # -- from the station --------------------------------------------------------------------
+    def handle(self, msg, t_s: float) -> list[tuple[int, mavlink.MAVLink_message]]:
+        """React to one message for this drone; returns replies (component, message)."""
+        target = getattr(msg, "target_system", self.sysid)
+        if target not in (0, self.sysid):
+            return []
+        fn = self._handlers.get(msg.get_type())
+        return fn(msg, t_s) if fn else []
+
+    def _on_neighbour(self, msg, t_s):
+        self.agent.on_neighbour(NeighbourState.from_message(msg), t_s)
+        return []
+
+    def _on_assignment(self, msg, t_s):
+        try:
+            a = Assignment.from_message(msg)
+        except ValueError:
+            a = None
+        if a is None:
+            ack = mavlink.MAVLink_formation_assignment_ack_message(
+                msg.get_srcSystem(), msg.get_srcComponent(), msg.revision,
+                mavlink.FORMATION_ASSIGNMENT_RESULT_INVALID)
+        else:
+            ack = self.agent.on_assignment(a, msg.get_srcSystem()).to_message()
+            ack.target_component = msg.get_srcComponent()
+        return [(AGENT_COMPID, ack)]
+
+    def _on_command(self, msg, t_s):
+        ok = mavlink.MAV_RESULT_UNSUPPORTED
+        if msg.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
+            name = next((n for n, i in MSG_IDS.items() if i == int(msg.param1)), None)
+            ok = mavlink.MAV_RESULT_DENIED
+            if name is not None:
+                us = msg.param2
+                if us == -1:
+                    self.intervals_s[name] = None
+                elif us == 0:
+                    self.intervals_s[name] = DEFAULT_INTERVALS_S[name]
+                elif us > 0:
+                    self.intervals_s[name] = us / 1e6
+                    self._next_s[name] = t_s
+                ok = mavlink.MAV_RESULT_ACCEPTED if us >= -1 else mavlink.MAV_RESULT_DENIED
+        ack = mavlink.MAVLink_command_ack_message(msg.command, ok, 0, 0, msg.get_srcSystem(),
+                                                  msg.get_srcComponent())
+        return [(AUTOPILOT_COMPID, ack)]
