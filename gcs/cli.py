@@ -1,6 +1,7 @@
 """``fgcs``: the formation-gcs command line.
 
 Subcommands: ``simulate`` (batch simulation of a config), ``reproduce`` (the paper's figures),
+``station`` (headless station: registry and relay), ``sim swarm`` (simulated MAVLink drones),
 ``schema`` (JSON Schema of the formation config). Exit codes: 0 success, 2 invalid input
 (config, arguments), 1 anything else.
 """
@@ -46,6 +47,48 @@ def _reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def _station(args: argparse.Namespace) -> int:
+    import asyncio
+
+    from gcs.station import serve
+    from gcs.urls import parse_link
+
+    cfg = load_config(args.config)
+    try:
+        link = parse_link(args.link)
+        if link.scheme != "udpin":
+            raise ValueError(f"link {args.link!r}: the station listens: use udpin:HOST:PORT")
+    except ValueError as exc:
+        raise ConfigError("--link", [("--link", str(exc))]) from None
+    if not args.relay_hz > 0:
+        raise ConfigError("--relay-hz", [("--relay-hz", "must be > 0 Hz")])
+    asyncio.run(serve(cfg, link.host, link.port, args.relay_hz, args.duration,
+                      out=lambda s: print(s, flush=True)))
+    return 0
+
+
+def _swarm(args: argparse.Namespace) -> int:
+    from gcs.urls import parse_drones, parse_link
+    from sim.swarm import run_swarm
+
+    cfg = load_config(args.config)
+    try:
+        link = parse_link(args.gcs)
+        only = parse_drones(args.drones) if args.drones else None
+    except ValueError as exc:
+        raise ConfigError("arguments", [("", str(exc))]) from None
+    if not args.speedup > 0:
+        raise ConfigError("--speedup", [("--speedup", "must be > 0")])
+    duration = args.duration if args.duration is not None else cfg.sim.duration_s
+    try:
+        n = run_swarm(cfg, (link.host, link.port), duration, args.speedup, only, args.seed,
+                      args.processes)
+    except ValueError as exc:
+        raise ConfigError("--drones", [("--drones", str(exc))]) from None
+    print(f"swarm done: {n} drones flew {duration:g} s of simulated time", flush=True)
+    return 0
+
+
 def _schema(args: argparse.Namespace) -> int:
     text = json.dumps(FormationConfig.model_json_schema(), indent=2)
     if args.output:
@@ -74,6 +117,25 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--out", default="figures", help="output folder (default: figures)")
     r.add_argument("--seed", type=int, default=0, help="seed of the simulated scenarios")
     r.set_defaults(func=_reproduce)
+
+    st = sub.add_parser("station", help="run the station headless: registry and relay")
+    st.add_argument("--config", required=True, help="formation config")
+    st.add_argument("--link", default="udpin:127.0.0.1:14550", help="udpin:HOST:PORT")
+    st.add_argument("--relay-hz", type=float, default=5.0, help="relay rate (drone clock)")
+    st.add_argument("--duration", type=float, help="stop after this many wall seconds")
+    st.set_defaults(func=_station)
+
+    simp = sub.add_parser("sim", help="simulated drones")
+    simsub = simp.add_subparsers(dest="sim_command", required=True)
+    sw = simsub.add_parser("swarm", help="fly a config's drones as MAVLink vehicles over UDP")
+    sw.add_argument("config", help="formation config")
+    sw.add_argument("--gcs", default="udp:127.0.0.1:14550", help="station udp:HOST:PORT")
+    sw.add_argument("--speedup", type=float, default=1.0, help="simulated time x wall time")
+    sw.add_argument("--drones", help="subset of sysids, e.g. 1-4,7")
+    sw.add_argument("--processes", type=int, default=1, help="spread drones over P processes")
+    sw.add_argument("--duration", type=float, help="simulated seconds (default: the config's)")
+    sw.add_argument("--seed", type=int, help="initial-pose seed (default: the config's)")
+    sw.set_defaults(func=_swarm)
 
     c = sub.add_parser("schema", help="print the formation config's JSON Schema")
     c.add_argument("--output", help="write it to this file instead")

@@ -43,6 +43,9 @@ class Vehicle:
     clock_rate: float = 1.0  # drone seconds per wall second
     other_addrs: set[Addr] = field(default_factory=set)  # same sysid seen elsewhere
     messages_in: int = 0
+    last_wall_s: float = 0.0  # last message of any kind
+    lost: bool = False
+    rejoins: int = 0
 
     def held_ms(self, now_wall_s: float) -> int:
         return round((now_wall_s - self.status_wall_s) * self.clock_rate * 1000)
@@ -78,10 +81,11 @@ class Station:
     """Registry + relay over one ``udpin`` link (loopback only unless told otherwise)."""
 
     def __init__(self, cfg: FormationConfig, relay_hz: float = 5.0,
-                 sysid: int = STATION_SYSID) -> None:
+                 sysid: int = STATION_SYSID, lost_after_s: float = 3.0) -> None:
         if not relay_hz > 0:
             raise ValueError(f"relay rate must be > 0 Hz, got {relay_hz}")
         self.cfg, self.relay_hz, self.sysid = cfg, relay_hz, sysid
+        self.lost_after_s = lost_after_s  # of drone time
         ids = cfg.ids
         self.edges = [(ids[a], ids[b]) for a, b in cfg.edge_indices()]
         self.vehicles: dict[int, Vehicle] = {}
@@ -100,7 +104,14 @@ class Station:
         if v is None:
             v = self.vehicles[sysid] = Vehicle(sysid, addr)
         elif addr != v.addr:
-            v.other_addrs.add(addr)
+            if v.lost:  # the drone came back on a new socket (restart): follow it
+                v.addr, v.first_clock, v.status = addr, None, None
+            else:
+                v.other_addrs.add(addr)
+        if v.lost:
+            v.lost = False
+            v.rejoins += 1
+        v.last_wall_s = now_s
         v.messages_in += 1
         fn = self._handlers.get(msg.get_type())
         if fn is not None:
@@ -124,13 +135,26 @@ class Station:
         rates = [v.clock_rate for v in self.vehicles.values() if v.status is not None]
         return statistics.median(rates) if rates else 1.0
 
+    def check_lost(self, now_s: float) -> list[int]:
+        """Mark vehicles silent for ``lost_after_s`` of drone time as lost; returns new ones."""
+        limit = self.lost_after_s / self.fleet_clock_rate()
+        newly = []
+        for v in self.vehicles.values():
+            if not v.lost and now_s - v.last_wall_s > limit:
+                v.lost = True
+                newly.append(v.sysid)
+        return newly
+
     def relay_once(self, now_s: float) -> int:
-        """Send every edge's neighbour state, each to its one user; returns messages sent."""
+        """Send every edge's neighbour state, each to its one user; returns messages sent.
+        A lost drone's last state is not relayed: its neighbours see it go stale."""
+        self.check_lost(now_s)
         sent = 0
         for a, b in self.edges:
             for i, j in ((a, b), (b, a)):
                 vi, vj = self.vehicles.get(i), self.vehicles.get(j)
-                if vi is None or vj is None or vj.status is None or self._link is None:
+                if (vi is None or vj is None or vj.status is None or self._link is None
+                        or vi.lost or vj.lost):
                     continue
                 s = vj.status
                 ns = NeighbourState(i, j, s.revision, s.time_boot_ms, vj.held_ms(now_s),
@@ -143,19 +167,38 @@ class Station:
         return sent
 
     def _record_gap(self, now_s: float) -> None:
-        """Largest edge gap with every x_bar extrapolated to the newest drone time."""
-        st = {i: v.status for i, v in self.vehicles.items() if v.status is not None}
-        if not self.edges or any(i not in st or j not in st for i, j in self.edges):
-            return
+        """Largest edge gap now, each x_bar extrapolated from when the station received it.
 
-        def at(i: int, t_s: float) -> float:
-            s = st[i]
-            return s.x_bar_m + s.x_bar_dot_mps * (t_s - s.time_boot_ms / 1000.0)
-        t = max(s.time_boot_ms for s in st.values()) / 1000.0
-        self.gap_history.append((t, max(abs(at(i, t) - at(j, t)) for i, j in self.edges)))
+        Drone clocks are never compared with each other (two swarm processes, or two real
+        autopilots, boot at different times): a value's age is the station's own time since
+        it arrived, in that drone's clock rate. The time recorded is the median of the drones'
+        clocks extrapolated to now."""
+        vs = {i: v for i, v in self.vehicles.items() if v.status is not None and not v.lost}
+        if not self.edges or any(i not in vs or j not in vs for i, j in self.edges):
+            return
+        x, t = {}, []
+        for i, v in vs.items():
+            age_s = (now_s - v.status_wall_s) * v.clock_rate
+            x[i] = v.status.x_bar_m + v.status.x_bar_dot_mps * age_s
+            t.append(v.status.time_boot_ms / 1000.0 + age_s)
+        self.gap_history.append((statistics.median(t),
+                                 max(abs(x[i] - x[j]) for i, j in self.edges)))
 
     def max_gap_m(self) -> float | None:
         return self.gap_history[-1][1] if self.gap_history else None
+
+    def status_line(self, elapsed_s: float) -> str:
+        """One line a second for ``fgcs station``."""
+        seen = sum(1 for i in self.cfg.ids if i in self.vehicles and not self.vehicles[i].lost)
+        lost = sorted(v.sysid for v in self.vehicles.values() if v.lost)
+        gap = self.max_gap_m()
+        state = (f"lost {lost}" if lost else
+                 "waiting for drones" if seen < len(self.cfg.ids) or gap is None
+                 else "converged" if gap < 1.0 else "converging")
+        gap_txt = "-" if gap is None else f"{gap:.2f} m"
+        return (f"t {elapsed_s:6.1f} s  drones {seen}/{len(self.cfg.ids)}  max gap {gap_txt}  "
+                f"relayed {self.relayed}  clock x{self.fleet_clock_rate():.2f}  {state}")
+
 
     # -- running -----------------------------------------------------------------------------
     async def start(self, host: str = "127.0.0.1", port: int = 14550) -> Addr:
@@ -186,3 +229,38 @@ class Station:
     def close(self) -> None:
         if self._link is not None and self._link.transport is not None:
             self._link.transport.close()
+
+
+async def serve(cfg: FormationConfig, host: str, port: int, relay_hz: float = 5.0,
+                duration_s: float | None = None, out=print) -> Station:
+    """Run a station until SIGINT/SIGTERM (or ``duration_s`` of wall time)."""
+    import signal
+
+    station = Station(cfg, relay_hz)
+    bound = await station.start(host, port)
+    out(f"station listening on udpin:{bound[0]}:{bound[1]} for {cfg.name} "
+        f"({len(cfg.ids)} drones, relay {relay_hz:g} Hz)")
+    stop = asyncio.Event()
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        loop.add_signal_handler(sig, stop.set)
+    task = asyncio.create_task(station.run(stop))
+    start = time.monotonic()
+    try:
+        while not stop.is_set():
+            try:
+                await asyncio.wait_for(stop.wait(), 1.0)
+            except TimeoutError:
+                pass
+            elapsed = time.monotonic() - start
+            out(station.status_line(elapsed))
+            if duration_s is not None and elapsed >= duration_s:
+                stop.set()
+    finally:
+        stop.set()
+        await task
+        station.close()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            loop.remove_signal_handler(sig)
+    out("station stopped")
+    return station

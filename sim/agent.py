@@ -8,7 +8,8 @@ Neighbour values are extrapolated to now before use (without it, 0.1 s of relay 
 is a 2 m bias on every gap): the age of a value is the station's hold time plus the time since
 it arrived here, and x_bar advances at its relayed rate (the rearmost estimate at no less than
 v, ``guidance.consensus.advance_estimate``). Clocks of different drones are never compared:
-a neighbour's ``measured_time_boot_ms`` only orders its own values (older ones are dropped). A
+a neighbour's ``measured_time_boot_ms`` only orders its own values (older ones within
+``REORDER_WINDOW_MS`` are dropped; a jump further back means it rebooted, and is accepted). A
 neighbour silent for ``stale_after_s`` is stale: left out of the consensus and flagged; with
 every neighbour stale the amplitude is held. An assignment is validated, then applied whole
 (new path, neighbour set and guidance state) or not at all.
@@ -27,6 +28,7 @@ from guidance.graph import EdgeLayout
 from guidance.pathset import PathSet, PathSpec
 
 DEFAULT_STALE_AFTER_S = 1.5
+REORDER_WINDOW_MS = 2000  # an older measurement within this is reordering, beyond it a reboot
 
 
 @dataclass
@@ -62,8 +64,11 @@ class FormationAgent:
         if ns.target_sysid != self.sysid or ns.neighbour_sysid not in self.neighbours:
             return False
         old = self.heard.get(ns.neighbour_sysid)
-        if old is not None and ns.measured_time_boot_ms < old.state.measured_time_boot_ms:
-            return False  # reordered on the way: keep the newer one
+        if old is not None:
+            back_ms = old.state.measured_time_boot_ms - ns.measured_time_boot_ms
+            if 0 < back_ms <= REORDER_WINDOW_MS:
+                return False  # reordered on the way: keep the newer one
+            # a jump further back than any reordering is the neighbour rebooting: accept
         self.heard[ns.neighbour_sysid] = _Heard(ns, now_s)
         return True
 

@@ -23,6 +23,47 @@ from sim.simulator import Simulation
 from sim.vehicle import AUTOPILOT_COMPID, SimulatedDrone
 
 
+def _fly_group(cfg: FormationConfig, seed, only, station, duration_s, speedup) -> None:
+    import signal
+
+    async def main() -> None:
+        stop = asyncio.Event()
+        loop = asyncio.get_running_loop()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            loop.add_signal_handler(sig, stop.set)
+        swarm = Swarm(build_drones(cfg, seed, only), cfg.sim.dt_s)
+        await swarm.run(station, duration_s, speedup, stop)
+    asyncio.run(main())
+
+
+def run_swarm(cfg: FormationConfig, station: tuple[str, int], duration_s: float,
+              speedup: float = 1.0, only: set[int] | None = None, seed: int | None = None,
+              processes: int = 1) -> int:
+    """Fly the config's drones (or ``only``) against ``station``, spread over ``processes``
+    OS processes (drones dealt round robin); returns how many drones flew."""
+    ids = [i for i in cfg.ids if only is None or i in only]
+    if not ids:
+        raise ValueError(f"drones: none of {sorted(only or [])} is in {cfg.name} ({cfg.ids})")
+    processes = max(1, min(processes, len(ids)))
+    groups = [set(ids[k::processes]) for k in range(processes)]
+    if processes == 1:
+        _fly_group(cfg, seed, groups[0], station, duration_s, speedup)
+        return len(ids)
+    import multiprocessing as mp
+
+    ctx = mp.get_context("spawn")
+    procs = [ctx.Process(target=_fly_group, args=(cfg, seed, g, station, duration_s, speedup))
+             for g in groups]
+    for p in procs:
+        p.start()
+    for p in procs:
+        p.join()
+    failed = [p.exitcode for p in procs if p.exitcode]
+    if failed:
+        raise RuntimeError(f"{len(failed)} swarm process(es) failed: exit codes {failed}")
+    return len(ids)
+
+
 def build_drones(cfg: FormationConfig, seed: int | None = None,
                  only: set[int] | None = None) -> list[SimulatedDrone]:
     """The config's drones (or those in ``only``) with the batch simulator's initial poses."""

@@ -65,3 +65,52 @@ def test_each_drone_hears_only_its_neighbours(flight):
         assert not drone.agent.stale
     # 5 Hz of drone time for 80 s over 7 edges, both directions
     assert station.relayed == pytest.approx(5 * 80 * 14, rel=0.1)
+
+
+def test_a_killed_drone_is_lost_then_rejoins_and_the_formation_reconverges():
+    cfg = load_config(CONFIGS / "default_8.yaml")
+    speedup = 5.0
+
+    async def scenario():
+        station = Station(cfg)
+        addr = await station.start("127.0.0.1", 0)
+        stop = asyncio.Event()
+        relay = asyncio.create_task(station.run(stop))
+        others = Swarm(build_drones(cfg, 0, set(cfg.ids) - {3}), cfg.sim.dt_s)
+        main = asyncio.create_task(others.run(addr, 110.0, speedup))
+        first = Swarm(build_drones(cfg, 0, {3}), cfg.sim.dt_s)
+        await first.run(addr, 30.0, speedup)  # drone 3 dies at t = 30 s
+        killed = asyncio.get_running_loop().time()
+        while not station.vehicles[3].lost:
+            await asyncio.sleep(0.02)
+        lost_after_s = (asyncio.get_running_loop().time() - killed) * speedup
+        await asyncio.sleep(2.0 / speedup)  # past its neighbours' 1.5 s stale limit
+        stale = {d.sysid: d.agent.stale for d in others.drones}
+        # restart: same airframe state, fresh agent (its clock starts again at 0), new socket
+        old_addr = station.vehicles[3].addr
+        again = build_drones(cfg, 0, {3})[0]
+        again.plant = first.drones[0].plant
+        second = Swarm([again], cfg.sim.dt_s)
+        restart_t = station.gap_history[-1][0]
+        await second.run(addr, 70.0, speedup)
+        v = station.vehicles[3]
+        rejoined = (v.lost, v.rejoins, v.addr)  # as its second flight ends
+        await main
+        stop.set()
+        await relay
+        station.close()
+        return station, lost_after_s, stale, old_addr, restart_t, rejoined
+
+    station, lost_after_s, stale, old_addr, restart_t, rejoined = asyncio.run(scenario())
+    assert lost_after_s <= 3.0 + 1.0  # 3 s of drone time, plus one relay period of slack
+    for nbr in (2, 4, 5):  # drone 3's neighbours in the tree
+        assert 3 in stale[nbr]
+    assert stale[1] == ()  # not a neighbour of 3: nothing to flag
+    lost, rejoins, new_addr = rejoined
+    assert not lost and rejoins == 1 and new_addr != old_addr  # followed to its new socket
+    after = [g for t, g in station.gap_history if t > restart_t + 20.0]
+    assert after and min(after) < 1.0  # re-converged after the rejoin
+    # the distributed law keeps a residual limit cycle (about +-0.5 m, rare spikes past 1 m
+    # as the rearmost drone changes): most of the last 10 s is below 1 m
+    tail = sorted(g for t, g in station.gap_history[-50:])
+    assert tail[len(tail) // 2] < 1.0
