@@ -6,8 +6,10 @@ how long the station held it. Drone clocks may run faster than the wall clock (a
 ``--speedup``): each vehicle's clock rate is measured from its time_boot_ms against the wall,
 and both the relay period and the hold stamps are converted with it.
 
-Not yet here (issue 3 continues): tcp/serial/udpout links, per-link signing, tlogs, forwarding,
-link statistics, fault injection, the ground-side monitor and ``fgcs station``.
+Fault injection (``gcs.faults``) applies to everything the link sends.
+
+Not yet here (issue 3 continues): tcp/serial/udpout links, several links, per-link signing,
+tlogs, forwarding, link statistics, the full ground-side monitor.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import statistics
 import time
 from dataclasses import dataclass, field
 
+from gcs.faults import Faults
 from gcs.protocol import formation_dialect as mavlink
 from gcs.protocol.codec import Codec
 from gcs.protocol.messages import (
@@ -73,19 +76,30 @@ class _UdpIn(asyncio.DatagramProtocol):
         codec = self.tx.get(addr)
         if codec is None:
             codec = self.tx[addr] = Codec(self.station.sysid, STATION_COMPID)
+        data = codec.encode(msg)
+        faults = self.station.faults
+        if faults.active:
+            faults.send(lambda d: self._transmit(d, addr), data,
+                        self.station.fleet_clock_rate())
+        else:
+            self._transmit(data, addr)
+
+    def _transmit(self, data: bytes, addr: Addr) -> None:
         if self.transport is not None and not self.transport.is_closing():
-            self.transport.sendto(codec.encode(msg), addr)
+            self.transport.sendto(data, addr)
 
 
 class Station:
     """Registry + relay over one ``udpin`` link (loopback only unless told otherwise)."""
 
     def __init__(self, cfg: FormationConfig, relay_hz: float = 5.0,
-                 sysid: int = STATION_SYSID, lost_after_s: float = 3.0) -> None:
+                 sysid: int = STATION_SYSID, lost_after_s: float = 3.0,
+                 faults: Faults | None = None) -> None:
         if not relay_hz > 0:
             raise ValueError(f"relay rate must be > 0 Hz, got {relay_hz}")
         self.cfg, self.relay_hz, self.sysid = cfg, relay_hz, sysid
         self.lost_after_s = lost_after_s  # of drone time
+        self.faults = faults or Faults()  # on everything this link sends
         ids = cfg.ids
         self.edges = [(ids[a], ids[b]) for a, b in cfg.edge_indices()]
         self.vehicles: dict[int, Vehicle] = {}

@@ -5,6 +5,7 @@ from pathlib import Path
 
 import pytest
 
+from gcs.faults import Faults
 from gcs.station import Station
 from sim.config import load_config
 from sim.simulator import Simulation
@@ -13,8 +14,8 @@ from sim.swarm import Swarm, build_drones
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 
 
-async def _fly(cfg, seed, duration_s, speedup):
-    station = Station(cfg)
+async def _fly(cfg, seed, duration_s, speedup, faults=None):
+    station = Station(cfg, faults=faults)
     addr = await station.start("127.0.0.1", 0)  # a free port on loopback
     stop = asyncio.Event()
     task = asyncio.create_task(station.run(stop))
@@ -114,3 +115,24 @@ def test_a_killed_drone_is_lost_then_rejoins_and_the_formation_reconverges():
     # as the rearmost drone changes): most of the last 10 s is below 1 m
     tail = sorted(g for t, g in station.gap_history[-50:])
     assert tail[len(tail) // 2] < 1.0
+
+
+def test_relay_with_20_percent_loss_still_converges():
+    # Unstamped transport delay is not compensated yet (issue 3 open item): with 200 ms on
+    # the station's sends the formation settles at 1.7-2.2 m gaps, v x delay per hop, as the
+    # issue predicts. Delay the station does stamp (its own hold) is covered in test_agent.
+    cfg = load_config(CONFIGS / "default_8.yaml")
+    faults = Faults(loss=0.2, seed=1)
+    station, swarm = asyncio.run(_fly(cfg, 0, 100.0, 4.0, faults))
+    assert faults.dropped > 0.15 * station.relayed
+    conv = _converged(station.gap_history)
+    batch = Simulation(cfg, 0).run(100.0, log_every=10).converged_at()
+    assert conv is not None and conv == pytest.approx(batch, rel=0.15)
+    assert all(not d.agent.stale for d in swarm.drones)  # loss thins, never silences
+
+
+def test_fault_settings_are_validated():
+    with pytest.raises(ValueError, match=r"faults\.loss: 1\.5 is not a probability"):
+        Faults(loss=1.5)
+    with pytest.raises(ValueError, match=r"faults\.delay_s: must be >= 0"):
+        Faults(delay_s=-1)

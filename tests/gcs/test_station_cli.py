@@ -1,0 +1,60 @@
+"""`fgcs station` and `fgcs sim swarm` as processes on loopback: status lines, clean stops."""
+
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+FGCS = str(Path(sys.executable).with_name("fgcs"))
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_station_and_swarm_processes_converge_and_stop_cleanly():
+    port = free_udp_port()
+    station = subprocess.Popen([FGCS, "station", "--config", "configs/default_8.yaml",
+                                "--link", f"udpin:127.0.0.1:{port}"], cwd=ROOT,
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        time.sleep(1.5)
+        swarm = subprocess.run([FGCS, "sim", "swarm", "configs/default_8.yaml", "--gcs",
+                                f"udp:127.0.0.1:{port}", "--speedup", "6", "--duration", "70",
+                                "--processes", "2"], cwd=ROOT, capture_output=True, text=True,
+                               timeout=120)
+        assert swarm.returncode == 0, swarm.stderr
+        assert "swarm done: 8 drones flew 70 s" in swarm.stdout
+        time.sleep(1.2)
+    finally:
+        station.send_signal(signal.SIGINT)
+        out, err = station.communicate(timeout=20)
+    assert station.returncode == 0, err
+    lines = out.splitlines()
+    assert lines[0].startswith(f"station listening on udpin:127.0.0.1:{port} for default_8")
+    assert lines[-1] == "station stopped"
+    assert any("drones 8/8" in ln and "converged" in ln for ln in lines), out
+    assert any("clock x6.0" in ln for ln in lines)  # follows the drones' clocks
+
+
+@pytest.mark.parametrize(("args", "words"), [
+    (["station", "--config", "configs/delta_3.yaml", "--link", "tcp:127.0.0.1:5760"],
+     "tcp links are not supported yet"),
+    (["station", "--config", "configs/delta_3.yaml", "--link", "udpin:127.0.0.1:99999"],
+     "port '99999' is not a number in 0..65535"),
+    (["station", "--config", "configs/delta_3.yaml", "--link", "udpout:127.0.0.1:14550"],
+     "the station listens: use udpin"),
+    (["sim", "swarm", "configs/delta_3.yaml", "--drones", "3-1"], "not within 1..250, low to"),
+    (["sim", "swarm", "configs/delta_3.yaml", "--drones", "40-42"], "none of [40, 41, 42]"),
+    (["sim", "swarm", "configs/delta_3.yaml", "--gcs", "bogus"], "expected one of"),
+])
+def test_bad_arguments_are_refused_before_anything_starts(args, words):
+    r = subprocess.run([FGCS, *args], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and words in r.stderr, r.stderr
