@@ -62,8 +62,9 @@ def _station(args: argparse.Namespace) -> int:
         raise ConfigError("--link", [("--link", str(exc))]) from None
     if not args.relay_hz > 0:
         raise ConfigError("--relay-hz", [("--relay-hz", "must be > 0 Hz")])
+    record = None if args.record_dir in ("", "none") else Path(args.record_dir)
     asyncio.run(serve(cfg, link.host, link.port, args.relay_hz, args.duration,
-                      out=lambda s: print(s, flush=True)))
+                      out=lambda s: print(s, flush=True), record_dir=record))
     return 0
 
 
@@ -123,6 +124,8 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--link", default="udpin:127.0.0.1:14550", help="udpin:HOST:PORT")
     st.add_argument("--relay-hz", type=float, default=5.0, help="relay rate (drone clock)")
     st.add_argument("--duration", type=float, help="stop after this many wall seconds")
+    st.add_argument("--record-dir", default="records",
+                    help="tlog folder, one file per link per run (default: records; none: off)")
     st.set_defaults(func=_station)
 
     simp = sub.add_parser("sim", help="simulated drones")

@@ -6,10 +6,11 @@ how long the station held it. Drone clocks may run faster than the wall clock (a
 ``--speedup``): each vehicle's clock rate is measured from its time_boot_ms against the wall,
 and both the relay period and the hold stamps are converted with it.
 
-Fault injection (``gcs.faults``) applies to everything the link sends.
+Fault injection (``gcs.faults``) applies to everything the link sends. With ``record_dir``
+every frame received and sent is written to a tlog (``gcs.tlog``).
 
 Not yet here (issue 3 continues): tcp/serial/udpout links, several links, per-link signing,
-tlogs, forwarding, link statistics, the full ground-side monitor.
+forwarding, link statistics, the full ground-side monitor.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import asyncio
 import statistics
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from gcs.faults import Faults
 from gcs.protocol import formation_dialect as mavlink
@@ -28,6 +30,7 @@ from gcs.protocol.messages import (
     FormationStatus,
     NeighbourState,
 )
+from gcs.tlog import TlogWriter, tlog_name
 from sim.config import FormationConfig
 
 Addr = tuple[str, int]
@@ -69,7 +72,10 @@ class _UdpIn(asyncio.DatagramProtocol):
         if codec is None:
             codec = self.rx[addr] = Codec(self.station.sysid, STATION_COMPID)
         now = time.monotonic()
+        tlog = self.station.tlog
         for msg in codec.decode(data):
+            if tlog is not None:
+                tlog.write(bytes(msg.get_msgbuf()), time.time())
             self.station.on_message(msg, addr, now)
 
     def send(self, msg, addr: Addr) -> None:
@@ -87,6 +93,8 @@ class _UdpIn(asyncio.DatagramProtocol):
     def _transmit(self, data: bytes, addr: Addr) -> None:
         if self.transport is not None and not self.transport.is_closing():
             self.transport.sendto(data, addr)
+            if self.station.tlog is not None:
+                self.station.tlog.write(data, time.time())
 
 
 class Station:
@@ -94,12 +102,14 @@ class Station:
 
     def __init__(self, cfg: FormationConfig, relay_hz: float = 5.0,
                  sysid: int = STATION_SYSID, lost_after_s: float = 3.0,
-                 faults: Faults | None = None) -> None:
+                 faults: Faults | None = None, record_dir: Path | None = None) -> None:
         if not relay_hz > 0:
             raise ValueError(f"relay rate must be > 0 Hz, got {relay_hz}")
         self.cfg, self.relay_hz, self.sysid = cfg, relay_hz, sysid
         self.lost_after_s = lost_after_s  # of drone time
         self.faults = faults or Faults()  # on everything this link sends
+        self.record_dir = record_dir
+        self.tlog: TlogWriter | None = None
         ids = cfg.ids
         self.edges = [(ids[a], ids[b]) for a, b in cfg.edge_indices()]
         self.vehicles: dict[int, Vehicle] = {}
@@ -220,7 +230,11 @@ class Station:
         loop = asyncio.get_running_loop()
         transport, self._link = await loop.create_datagram_endpoint(
             lambda: _UdpIn(self), local_addr=(host, port))
-        return transport.get_extra_info("sockname")[:2]
+        bound = transport.get_extra_info("sockname")[:2]
+        if self.record_dir is not None:
+            name = tlog_name(time.time(), f"udpin:{bound[0]}:{bound[1]}")
+            self.tlog = TlogWriter(Path(self.record_dir) / name)
+        return bound
 
     async def run(self, stop: asyncio.Event) -> None:
         """Relay at ``relay_hz`` of the drones' clocks, heartbeat at 1 Hz wall, until ``stop``."""
@@ -243,17 +257,22 @@ class Station:
     def close(self) -> None:
         if self._link is not None and self._link.transport is not None:
             self._link.transport.close()
+        if self.tlog is not None:
+            self.tlog.close()
 
 
 async def serve(cfg: FormationConfig, host: str, port: int, relay_hz: float = 5.0,
-                duration_s: float | None = None, out=print) -> Station:
+                duration_s: float | None = None, out=print,
+                record_dir: Path | None = None) -> Station:
     """Run a station until SIGINT/SIGTERM (or ``duration_s`` of wall time)."""
     import signal
 
-    station = Station(cfg, relay_hz)
+    station = Station(cfg, relay_hz, record_dir=record_dir)
     bound = await station.start(host, port)
     out(f"station listening on udpin:{bound[0]}:{bound[1]} for {cfg.name} "
         f"({len(cfg.ids)} drones, relay {relay_hz:g} Hz)")
+    if station.tlog is not None:
+        out(f"recording {station.tlog.path}")
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGINT, signal.SIGTERM):

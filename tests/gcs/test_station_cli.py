@@ -19,10 +19,11 @@ def free_udp_port() -> int:
         return s.getsockname()[1]
 
 
-def test_station_and_swarm_processes_converge_and_stop_cleanly():
+def test_station_and_swarm_processes_converge_and_stop_cleanly(tmp_path):
     port = free_udp_port()
     station = subprocess.Popen([FGCS, "station", "--config", "configs/default_8.yaml",
-                                "--link", f"udpin:127.0.0.1:{port}"], cwd=ROOT,
+                                "--link", f"udpin:127.0.0.1:{port}", "--record-dir",
+                                str(tmp_path)], cwd=ROOT,
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         time.sleep(1.5)
@@ -39,6 +40,8 @@ def test_station_and_swarm_processes_converge_and_stop_cleanly():
     assert station.returncode == 0, err
     lines = out.splitlines()
     assert lines[0].startswith(f"station listening on udpin:127.0.0.1:{port} for default_8")
+    (tlog,) = tmp_path.glob("*.tlog")
+    assert lines[1] == f"recording {tlog}" and tlog.stat().st_size > 100_000  # flushed on stop
     assert lines[-1] == "station stopped"
     assert any("drones 8/8" in ln and "converged" in ln for ln in lines), out
     assert any("clock x6.0" in ln for ln in lines)  # follows the drones' clocks
