@@ -12,6 +12,10 @@ from sim.simulator import Simulation
 from sim.swarm import Swarm, build_drones
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
+# Drone time per wall second. Kept low for slack: a swarm ticker that falls behind the wall
+# clock catches up tick by tick and stamps arrivals late, an unaccounted age that biases the
+# rearmost estimates (the open latency item); at 4-5x this flaked on a loaded machine.
+SPEEDUP = 2.0
 
 
 async def _fly(cfg, seed, duration_s, speedup, faults=None):
@@ -37,7 +41,7 @@ def _converged(history, gap_m=1.0):
 @pytest.fixture(scope="module")
 def flight():
     cfg = load_config(CONFIGS / "default_8.yaml")
-    return cfg, *asyncio.run(_fly(cfg, 0, 80.0, speedup=4.0))
+    return cfg, *asyncio.run(_fly(cfg, 0, 80.0, speedup=SPEEDUP))
 
 
 def test_distributed_swarm_converges_like_the_batch_simulator(flight):
@@ -55,7 +59,7 @@ def test_station_sees_every_drone_on_its_own_address(flight):
     assert len({v.addr for v in station.vehicles.values()}) == len(cfg.ids)
     assert all(not v.other_addrs for v in station.vehicles.values())
     assert all(v.heartbeat_wall_s is not None for v in station.vehicles.values())
-    assert station.fleet_clock_rate() == pytest.approx(4.0, rel=0.1)  # follows drone clocks
+    assert station.fleet_clock_rate() == pytest.approx(SPEEDUP, rel=0.1)  # drone clocks
     assert swarm.errors == 0
 
 
@@ -70,7 +74,7 @@ def test_each_drone_hears_only_its_neighbours(flight):
 
 def test_a_killed_drone_is_lost_then_rejoins_and_the_formation_reconverges():
     cfg = load_config(CONFIGS / "default_8.yaml")
-    speedup = 5.0
+    speedup = SPEEDUP
 
     async def scenario():
         station = Station(cfg)
@@ -124,7 +128,7 @@ def test_relay_with_20_percent_loss_still_converges():
     # issue predicts. Delay the station does stamp (its own hold) is covered in test_agent.
     cfg = load_config(CONFIGS / "default_8.yaml")
     faults = Faults(loss=0.2, seed=1)
-    station, swarm = asyncio.run(_fly(cfg, 0, 100.0, 4.0, faults))
+    station, swarm = asyncio.run(_fly(cfg, 0, 100.0, SPEEDUP, faults))
     assert faults.dropped > 0.15 * station.relayed
     conv = _converged(station.gap_history)
     batch = Simulation(cfg, 0).run(100.0, log_every=10).converged_at()

@@ -42,6 +42,7 @@ def test_mavutil_reads_frames_and_timestamps(tmp_path):
         got.append((m.get_type(), m.get_srcSystem(), round(m._timestamp, 3)))
     assert got[:3] == [("HEARTBEAT", 7, round(t0, 3)), ("GLOBAL_POSITION_INT", 7,
                        round(t0 + 0.5, 3)), ("HEARTBEAT", 7, round(t0 + 1, 3))]
+    log.close()
     assert len(got) == 10
     raw = path.read_bytes()
     assert struct.unpack(">Q", raw[:8])[0] == int(t0 * 1e6) and raw[8] == 0xFD
@@ -76,6 +77,7 @@ def test_station_records_what_it_receives_and_sends(tmp_path):
     while (m := log.recv_match(type=["HEARTBEAT", "GLOBAL_POSITION_INT"])) is not None:
         seen.setdefault((m.get_type(), m.get_srcSystem()), 0)
         seen[(m.get_type(), m.get_srcSystem())] += 1
+    log.close()
     for sysid in (1, 2, 3):
         assert seen[("GLOBAL_POSITION_INT", sysid)] >= 90  # 10 Hz for 10 s of drone time
         assert seen[("HEARTBEAT", sysid)] >= 9
