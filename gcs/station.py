@@ -180,10 +180,7 @@ class Station:
                 if (vi is None or vj is None or vj.status is None or self._link is None
                         or vi.lost or vj.lost):
                     continue
-                s = vj.status
-                ns = NeighbourState(i, j, s.revision, s.time_boot_ms, vj.held_ms(now_s),
-                                    s.x_bar_m, s.x_bar_dot_mps, s.rear_m, s.rear_rate_mps,
-                                    s.rear_age_s, s.rear_via)
+                ns = NeighbourState.relaying(vj.status, i, j, vj.held_ms(now_s))
                 self._link.send(ns.to_message(), vi.addr)
                 sent += 1
         self.relayed += sent

@@ -129,8 +129,8 @@ class RearmostConsensus:
             pick = np.zeros(lay.n, np.int64)
             hit = np.flatnonzero(cand == best[lay.owner])
             pick[lay.owner[hit]] = hit
-            src = np.where(own, 0, pick)
             self.via = np.where(own, -1, pick)
+            src = np.maximum(self.via, 0)  # any entry where own: overwritten below
             self.rear_rate = np.where(own, x_bar_dot, nb.rear_rate[src])
             self.rear_age = np.where(own, 0.0, nb.rear_age[src])
         else:

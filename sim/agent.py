@@ -87,23 +87,22 @@ class FormationAgent:
     # -- each control tick -------------------------------------------------------------------
     def _neighbour_values(self, now_s: float):
         k = len(self.neighbours)
-        x_bar, fresh = np.zeros(k), np.zeros(k, bool)
+        x_bar, x_rate, dt = np.zeros(k), np.zeros(k), np.zeros(k)
+        fresh, echo = np.zeros(k, bool), np.zeros(k, bool)
         rear, rate, age = np.full(k, np.inf), np.zeros(k), np.zeros(k)
-        echo = np.zeros(k, bool)
-        v = self.gains.v
         for j, sysid in enumerate(self.neighbours):
             h = self.heard.get(sysid)
             if h is None:
-                continue
+                continue  # never heard: not fresh, no estimate (inf)
             s = h.state
-            dt = s.held_ms / 1000.0 + (now_s - h.received_s)
+            dt[j] = s.held_ms / 1000.0 + (now_s - h.received_s)
             fresh[j] = now_s - h.received_s < self.stale_after_s
-            x_bar[j] = s.x_bar_m + s.x_bar_dot_mps * dt
-            if np.isfinite(s.rear_m):
-                r, a = advance_estimate(np.array([s.rear_m]), np.array([s.rear_rate_mps]),
-                                        np.array([s.rear_age_s]), dt, v)
-                rear[j], rate[j], age[j] = r[0], s.rear_rate_mps, a[0]
-                echo[j] = s.rear_via == self.sysid
+            x_bar[j], x_rate[j] = s.x_bar_m, s.x_bar_dot_mps
+            rear[j], rate[j], age[j] = s.rear_m, s.rear_rate_mps, s.rear_age_s
+            echo[j] = s.rear_via == self.sysid
+        rear[~np.isfinite(rear)] = np.inf  # a neighbour without an estimate offers none
+        rear, age = advance_estimate(rear, rate, age, dt, self.gains.v)
+        x_bar = x_bar + x_rate * dt
         self.stale = tuple(n for n, f in zip(self.neighbours, fresh, strict=True) if not f)
         return NeighbourValues(x_bar, fresh, rear, rate, age, echo), bool(fresh.any())
 

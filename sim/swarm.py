@@ -69,7 +69,7 @@ def build_drones(cfg: FormationConfig, seed: int | None = None,
     """The config's drones (or those in ``only``) with the batch simulator's initial poses."""
     sim = Simulation(cfg, seed)  # seeded poses, offsets and gains exactly as the batch run
     ids = cfg.ids
-    edges = cfg.edge_indices()
+    lay = sim.layout
     home = (cfg.home.lat_deg, cfg.home.lon_deg, cfg.home.alt_m)
     w = cfg.sim.wind
     rng = np.random.default_rng(sim.seed + 1)
@@ -77,8 +77,7 @@ def build_drones(cfg: FormationConfig, seed: int | None = None,
     for k, d in enumerate(cfg.drones):
         if only is not None and d.id not in only:
             continue
-        nbrs = tuple(sorted({ids[b] for a, b in edges if a == k} |
-                            {ids[a] for a, b in edges if b == k}))
+        nbrs = tuple(sorted(ids[j] for j in lay.other[lay.owner == k]))
         agent = FormationAgent(d.id, sim.gains, d.path.spec(), nbrs, dt_hint_s=sim.dt)
         wind = Wind(1, w.east_mps, w.north_mps, w.gust_std_mps, w.gust_tau_s, rng)
         p = sim.plant

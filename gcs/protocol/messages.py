@@ -95,6 +95,14 @@ class NeighbourState:
     rear_via: int = 0
     target_compid: int = AGENT_COMPID
 
+    @classmethod
+    def relaying(cls, status: FormationStatus, target_sysid: int, neighbour_sysid: int,
+                 held_ms: int) -> NeighbourState:
+        """What the station relays to ``target_sysid`` of ``neighbour_sysid``'s status."""
+        s = status
+        return cls(target_sysid, neighbour_sysid, s.revision, s.time_boot_ms, held_ms, s.x_bar_m,
+                   s.x_bar_dot_mps, s.rear_m, s.rear_rate_mps, s.rear_age_s, s.rear_via)
+
     def to_message(self) -> mavlink.MAVLink_formation_neighbor_message:
         return mavlink.MAVLink_formation_neighbor_message(
             self.target_sysid, self.target_compid, self.neighbour_sysid, self.revision,

@@ -15,9 +15,7 @@ CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 
 
 def _relay(status, ids, j, i, held_ms=0):
-    s = status[j]
-    return NeighbourState(ids[i], ids[j], s.revision, s.time_boot_ms, held_ms, s.x_bar_m,
-                          s.x_bar_dot_mps, s.rear_m, s.rear_rate_mps, s.rear_age_s, s.rear_via)
+    return NeighbourState.relaying(status[j], ids[i], ids[j], held_ms)
 
 
 def fly_distributed(name, seed, duration_s, relay_every=1, delay_ticks=0, cut=None):
