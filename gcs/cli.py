@@ -50,21 +50,28 @@ def _reproduce(args: argparse.Namespace) -> int:
 def _station(args: argparse.Namespace) -> int:
     import asyncio
 
-    from gcs.station import serve
+    from gcs.headless import serve
     from gcs.urls import parse_link
 
     cfg = load_config(args.config)
-    try:
-        link = parse_link(args.link)
-        if link.scheme != "udpin":
-            raise ValueError(f"link {args.link!r}: the station listens: use udpin:HOST:PORT")
-    except ValueError as exc:
-        raise ConfigError("--link", [("--link", str(exc))]) from None
+    links = args.link or ["udpin:127.0.0.1:14550"]
+    for flag, urls in (("--link", links), ("--forward", args.forward)):
+        for url in urls:
+            try:
+                parse_link(url)
+            except ValueError as exc:
+                raise ConfigError(flag, [(flag, str(exc))]) from None
     if not args.relay_hz > 0:
         raise ConfigError("--relay-hz", [("--relay-hz", "must be > 0 Hz")])
     record = None if args.record_dir in ("", "none") else Path(args.record_dir)
-    asyncio.run(serve(cfg, link.host, link.port, args.relay_hz, args.duration,
-                      out=lambda s: print(s, flush=True), record_dir=record))
+    try:
+        asyncio.run(serve(cfg, links, args.relay_hz, args.duration,
+                          out=lambda s: print(s, flush=True), record_dir=record,
+                          forwards=args.forward))
+    except OSError as exc:  # e.g. the port is taken, the serial device is missing
+        raise ConfigError("--link", [("--link", f"cannot open: {exc}")]) from None
+    except ValueError as exc:
+        raise ConfigError("--link", [("--link", str(exc))]) from None
     return 0
 
 
@@ -121,7 +128,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     st = sub.add_parser("station", help="run the station headless: registry and relay")
     st.add_argument("--config", required=True, help="formation config")
-    st.add_argument("--link", default="udpin:127.0.0.1:14550", help="udpin:HOST:PORT")
+    st.add_argument("--link", action="append", default=[], metavar="URL",
+                    help="udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT or "
+                    "serial:DEVICE:BAUD, options after ?, repeatable "
+                    "(default: udpin:127.0.0.1:14550)")
+    st.add_argument("--forward", action="append", default=[], metavar="URL",
+                    help="copy every vehicle frame to this output (e.g. udpout:127.0.0.1:14551"
+                    " for QGroundControl), repeatable")
     st.add_argument("--relay-hz", type=float, default=5.0, help="relay rate (drone clock)")
     st.add_argument("--duration", type=float, help="stop after this many wall seconds")
     st.add_argument("--record-dir", default="records",

@@ -1,205 +1,199 @@
-"""The station's MAVLink core, first cut: a UDP link, the vehicle registry and the relay.
+"""The station's MAVLink core: links, the vehicle registry, the relay and the ground monitor.
 
-Relay (the paper's ground relay): for every graph edge (i, j), j's latest FORMATION_STATUS is
-sent to i alone as FORMATION_NEIGHBOR, at ``relay_hz`` of the drones' own clocks, stamped with
-how long the station held it. Drone clocks may run faster than the wall clock (a swarm with
-``--speedup``): each vehicle's clock rate is measured from its time_boot_ms against the wall,
-and both the relay period and the hold stamps are converted with it.
+Several links at once (``gcs.links``: udpin, udpout, tcp, serial), each with its own codecs,
+faults, budget, signing and tlog; every vehicle in one registry (``gcs.fleet``) whatever link it
+is heard on; the relay (``gcs.relay``) at ``relay_hz`` of the drones' own clocks; the monitor
+(``gcs.monitor``) from standard telemetry alone; extra ``forwards`` outputs receive a copy of
+every frame from the vehicles, byte for byte (signatures intact), so QGroundControl or MAVProxy
+can watch the same drones. Forward outputs are watch-only: what they send is counted, not
+passed on to the vehicles (a deliberate limitation).
 
-Fault injection (``gcs.faults``) applies to everything the link sends. With ``record_dir``
-every frame received and sent is written to a tlog (``gcs.tlog``).
-
-Not yet here (issue 3 continues): tcp/serial/udpout links, several links, per-link signing,
-forwarding, link statistics, the full ground-side monitor.
+Drone clocks may run faster than the wall clock (a swarm with ``--speedup``): each vehicle's
+clock rate is measured from its time_boot_ms, and the relay period, lost timeout and hold
+stamps follow it. The station sends its HEARTBEAT at 1 Hz and a TIMESYNC request to each
+vehicle at 1 Hz; the round trips give the transit estimates the relay stamps.
 """
 
 from __future__ import annotations
 
 import asyncio
+import json
 import statistics
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 
-from gcs.faults import Faults
+from gcs.fleet import Fleet, Vehicle
+from gcs.links import REMOTE, Link, UdpLink, make_link
+from gcs.monitor import GroundMonitor
 from gcs.protocol import formation_dialect as mavlink
-from gcs.protocol.codec import Codec
-from gcs.protocol.messages import (
-    STATION_COMPID,
-    STATION_SYSID,
-    FormationStatus,
-    NeighbourState,
-)
-from gcs.tlog import TlogWriter, tlog_name
+from gcs.protocol.messages import STATION_COMPID, STATION_SYSID, FormationStatus
+from gcs.relay import Relay
+from gcs.urls import LinkUrl, parse_link
 from sim.config import FormationConfig
 
-Addr = tuple[str, int]
-
-
-@dataclass
-class Vehicle:
-    """What the station knows of one sysid."""
-
-    sysid: int
-    addr: Addr
-    heartbeat_wall_s: float | None = None
-    status: FormationStatus | None = None
-    status_wall_s: float = 0.0
-    first_clock: tuple[int, float] | None = None  # (time_boot_ms, wall s) of the first status
-    clock_rate: float = 1.0  # drone seconds per wall second
-    other_addrs: set[Addr] = field(default_factory=set)  # same sysid seen elsewhere
-    messages_in: int = 0
-    last_wall_s: float = 0.0  # last message of any kind
-    lost: bool = False
-    rejoins: int = 0
-
-    def held_ms(self, now_wall_s: float) -> int:
-        return round((now_wall_s - self.status_wall_s) * self.clock_rate * 1000)
-
-
-class _UdpIn(asyncio.DatagramProtocol):
-    def __init__(self, station: Station) -> None:
-        self.station = station
-        self.rx: dict[Addr, Codec] = {}  # one parser per peer
-        self.tx: dict[Addr, Codec] = {}
-        self.transport: asyncio.DatagramTransport | None = None
-
-    def connection_made(self, transport) -> None:
-        self.transport = transport
-
-    def datagram_received(self, data: bytes, addr: Addr) -> None:
-        codec = self.rx.get(addr)
-        if codec is None:
-            codec = self.rx[addr] = Codec(self.station.sysid, STATION_COMPID)
-        now = time.monotonic()
-        tlog = self.station.tlog
-        for msg in codec.decode(data):
-            if tlog is not None:
-                tlog.write(bytes(msg.get_msgbuf()), time.time())
-            self.station.on_message(msg, addr, now)
-
-    def send(self, msg, addr: Addr) -> None:
-        codec = self.tx.get(addr)
-        if codec is None:
-            codec = self.tx[addr] = Codec(self.station.sysid, STATION_COMPID)
-        data = codec.encode(msg)
-        faults = self.station.faults
-        if faults.active:
-            faults.send(lambda d: self._transmit(d, addr), data,
-                        self.station.fleet_clock_rate())
-        else:
-            self._transmit(data, addr)
-
-    def _transmit(self, data: bytes, addr: Addr) -> None:
-        if self.transport is not None and not self.transport.is_closing():
-            self.transport.sendto(data, addr)
-            if self.station.tlog is not None:
-                self.station.tlog.write(data, time.time())
+SIGNING_STATE = "signing_timestamps.json"
 
 
 class Station:
-    """Registry + relay over one ``udpin`` link (loopback only unless told otherwise)."""
+    """Registry + relay + monitor over any number of links."""
 
-    def __init__(self, cfg: FormationConfig, relay_hz: float = 5.0,
-                 sysid: int = STATION_SYSID, lost_after_s: float = 3.0,
-                 faults: Faults | None = None, record_dir: Path | None = None) -> None:
+    def __init__(self, cfg: FormationConfig, links: list[LinkUrl | str] | None = None,
+                 relay_hz: float = 5.0, sysid: int = STATION_SYSID, lost_after_s: float = 3.0,
+                 record_dir: Path | None = None, forwards: list[LinkUrl | str] = (),
+                 state_dir: Path | None = None) -> None:
         if not relay_hz > 0:
             raise ValueError(f"relay rate must be > 0 Hz, got {relay_hz}")
+        if not 1 <= sysid <= 255:
+            raise ValueError(f"station sysid {sysid} is not in 1..255")
         self.cfg, self.relay_hz, self.sysid = cfg, relay_hz, sysid
-        self.lost_after_s = lost_after_s  # of drone time
-        self.faults = faults or Faults()  # on everything this link sends
         self.record_dir = record_dir
-        self.tlog: TlogWriter | None = None
+        self.state_dir = Path(state_dir) if state_dir else (
+            Path(record_dir) if record_dir else None)
         ids = cfg.ids
         self.edges = [(ids[a], ids[b]) for a, b in cfg.edge_indices()]
-        self.vehicles: dict[int, Vehicle] = {}
-        self.relayed = 0
+        self.fleet = Fleet(ids, lost_after_s)
+        self.relay = Relay(self.fleet, self.edges)
+        self.monitor = GroundMonitor(cfg)
         self.gap_history: list[tuple[float, float]] = []  # (drone time s, max edge gap m)
-        self._link: _UdpIn | None = None
+        urls = [parse_link(u) if isinstance(u, str) else u
+                for u in (links or ["udpin:127.0.0.1:14550"])]
+        fwd = [parse_link(u) if isinstance(u, str) else u for u in forwards]
+        names = [str(u) for u in urls + fwd]
+        dup = {n for n in names if names.count(n) > 1}
+        if dup:
+            raise ValueError(f"link {sorted(dup)[0]} is given twice")
+        stamps = self._load_signing()
+        kw = dict(record_dir=record_dir, time_scale=self.fleet.clock_rate,
+                  signing_timestamps=stamps)
+        self.links: list[Link] = [make_link(u, self._on_frame, sysid, STATION_COMPID, **kw)
+                                  for u in urls]
+        self.forwards: list[Link] = [make_link(u, self._on_forward_frame, sysid,
+                                               STATION_COMPID, **kw) for u in fwd]
+        self.forward_ignored = 0
+        self._timesync: dict[int, tuple[int, float]] = {}  # ts1 ns -> (sysid, sent wall s)
         self._handlers = {
             "HEARTBEAT": self._on_heartbeat,
             "FORMATION_STATUS": self._on_status,
+            "GLOBAL_POSITION_INT": self._on_position,
+            "VFR_HUD": self._on_vfr_hud,
+            "ATTITUDE": self._on_attitude,
+            "SYS_STATUS": self._on_sys_status,
+            "TIMESYNC": self._on_timesync,
         }
 
+    # -- compatibility helpers --------------------------------------------------------------
+    @property
+    def vehicles(self) -> dict[int, Vehicle]:
+        return self.fleet.vehicles
+
+    @property
+    def relayed(self) -> int:
+        return self.relay.sent
+
+    def fleet_clock_rate(self) -> float:
+        return self.fleet.clock_rate()
+
     # -- incoming ----------------------------------------------------------------------------
-    def on_message(self, msg, addr: Addr, now_s: float) -> None:
-        sysid = msg.get_srcSystem()
-        v = self.vehicles.get(sysid)
+    def _on_frame(self, msg, link: Link, key, now_s: float) -> None:
+        if msg.get_srcSystem() == self.sysid:
+            return  # our own sysid echoed back (a loop in the network): never a vehicle
+        v = self.fleet.on_frame(msg, link, key, now_s)
         if v is None:
-            v = self.vehicles[sysid] = Vehicle(sysid, addr)
-        elif addr != v.addr:
-            if v.lost:  # the drone came back on a new socket (restart): follow it
-                v.addr, v.first_clock, v.status = addr, None, None
-            else:
-                v.other_addrs.add(addr)
-        if v.lost:
-            v.lost = False
-            v.rejoins += 1
-        v.last_wall_s = now_s
-        v.messages_in += 1
+            return  # a redundant copy
+        if self.forwards:
+            frame = bytes(msg.get_msgbuf())
+            for f in self.forwards:
+                f.send_raw(frame)
         fn = self._handlers.get(msg.get_type())
         if fn is not None:
-            fn(v, msg, now_s)
+            try:
+                fn(v, msg, now_s)
+            except ValueError as exc:  # a well-formed frame with a bad value: say which
+                self.fleet._event("bad_value", v.sysid, f"{msg.get_type()} from {v.sysid}: {exc}")
+
+    def _on_forward_frame(self, msg, link: Link, key, now_s: float) -> None:
+        self.forward_ignored += 1
 
     def _on_heartbeat(self, v: Vehicle, msg, now_s: float) -> None:
         v.heartbeat_wall_s = now_s
+        v.heartbeat = {"type": msg.type, "autopilot": msg.autopilot, "base_mode": msg.base_mode,
+                       "custom_mode": msg.custom_mode, "system_status": msg.system_status}
 
     def _on_status(self, v: Vehicle, msg, now_s: float) -> None:
         v.status = FormationStatus.from_message(msg)
         v.status_wall_s = now_s
-        if v.first_clock is None:
-            v.first_clock = (v.status.time_boot_ms, now_s)
-        else:
-            tb0, w0 = v.first_clock
-            if now_s - w0 > 0.5:
-                v.clock_rate = (v.status.time_boot_ms - tb0) / 1000.0 / (now_s - w0)
+        v.observe_clock(v.status.time_boot_ms, now_s)
 
-    # -- relay -------------------------------------------------------------------------------
-    def fleet_clock_rate(self) -> float:
-        rates = [v.clock_rate for v in self.vehicles.values() if v.status is not None]
-        return statistics.median(rates) if rates else 1.0
+    def _on_position(self, v: Vehicle, msg, now_s: float) -> None:
+        lat_deg, lon_deg, alt_m = msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1e3
+        v.telemetry.update(lat_deg=lat_deg, lon_deg=lon_deg, alt_m=alt_m,
+                           vn_mps=msg.vx / 100, ve_mps=msg.vy / 100,
+                           course_deg=msg.hdg / 100 if msg.hdg != 65535 else None)
+        v.position_wall_s = now_s
+        self.monitor.on_position(v.sysid, msg.time_boot_ms, lat_deg, lon_deg, now_s,
+                                 v.clock_rate)
 
-    def check_lost(self, now_s: float) -> list[int]:
-        """Mark vehicles silent for ``lost_after_s`` of drone time as lost; returns new ones."""
-        limit = self.lost_after_s / self.fleet_clock_rate()
-        newly = []
-        for v in self.vehicles.values():
-            if not v.lost and now_s - v.last_wall_s > limit:
-                v.lost = True
-                newly.append(v.sysid)
-        return newly
+    def _on_vfr_hud(self, v: Vehicle, msg, now_s: float) -> None:
+        v.telemetry.update(airspeed_mps=msg.airspeed, groundspeed_mps=msg.groundspeed)
 
+    def _on_attitude(self, v: Vehicle, msg, now_s: float) -> None:
+        v.telemetry.update(roll_rad=msg.roll, yaw_rad=msg.yaw, yawspeed_radps=msg.yawspeed)
+
+    def _on_sys_status(self, v: Vehicle, msg, now_s: float) -> None:
+        v.telemetry.update(battery_v=msg.voltage_battery / 1000 if msg.voltage_battery != 65535
+                           else None)
+
+    def _on_timesync(self, v: Vehicle, msg, now_s: float) -> None:
+        if msg.tc1 == 0:  # a request to us: answer in our clock
+            route = v.primary(now_s)
+            if route is not None:
+                route.link.send(mavlink.MAVLink_timesync_message(time.monotonic_ns(), msg.ts1),
+                                route.key)
+            return
+        sent = self._timesync.pop(msg.ts1, None)
+        if sent is not None and sent[0] == v.sysid:  # ours, answered by that drone
+            v.rtt_s.append(now_s - sent[1])
+
+    # -- periodic ----------------------------------------------------------------------------
     def relay_once(self, now_s: float) -> int:
-        """Send every edge's neighbour state, each to its one user; returns messages sent.
-        A lost drone's last state is not relayed: its neighbours see it go stale."""
-        self.check_lost(now_s)
-        sent = 0
-        for a, b in self.edges:
-            for i, j in ((a, b), (b, a)):
-                vi, vj = self.vehicles.get(i), self.vehicles.get(j)
-                if (vi is None or vj is None or vj.status is None or self._link is None
-                        or vi.lost or vj.lost):
-                    continue
-                ns = NeighbourState.relaying(vj.status, i, j, vj.held_ms(now_s))
-                self._link.send(ns.to_message(), vi.addr)
-                sent += 1
-        self.relayed += sent
+        """One relay round (redundancy and conflicts are judged once a second, in ``run``)."""
+        self.fleet.check_lost(now_s)
+        sent = self.relay.once(now_s)
         self._record_gap(now_s)
         return sent
 
-    def _record_gap(self, now_s: float) -> None:
-        """Largest edge gap now, each x_bar extrapolated from when the station received it.
+    def _each_second(self, now_s: float) -> None:
+        self.fleet.evaluate(now_s)
+        hb = mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID,
+                                               0, 0, mavlink.MAV_STATE_ACTIVE, 3)
+        for link in self.links + self.forwards:
+            link.stats.tick(now_s)
+            if isinstance(link, UdpLink) and link.url.scheme == "udpin":
+                for key, p in list(link.peers.items()):
+                    if now_s - p.last_heard_s < 10.0:
+                        link.send(hb, key)
+            else:
+                link.send(hb, REMOTE)
+        self._timesync = {k: s for k, s in self._timesync.items() if now_s - s[1] < 5.0}
+        for v in self.fleet.vehicles.values():
+            route = v.primary(now_s)
+            if v.lost or route is None:
+                continue
+            ts1 = time.monotonic_ns()
+            while ts1 in self._timesync:
+                ts1 += 1
+            self._timesync[ts1] = (v.sysid, now_s)
+            route.link.send(mavlink.MAVLink_timesync_message(0, ts1), route.key)
 
-        Drone clocks are never compared with each other (two swarm processes, or two real
-        autopilots, boot at different times): a value's age is the station's own time since
-        it arrived, in that drone's clock rate. The time recorded is the median of the drones'
-        clocks extrapolated to now."""
+    def _record_gap(self, now_s: float) -> None:
+        """Largest edge gap from the drones' own x_bar reports, each extrapolated from when
+        the station received it plus its uplink transit, in that drone's clock rate."""
         vs = {i: v for i, v in self.vehicles.items() if v.status is not None and not v.lost}
         if not self.edges or any(i not in vs or j not in vs for i, j in self.edges):
             return
         x, t = {}, []
         for i, v in vs.items():
-            age_s = (now_s - v.status_wall_s) * v.clock_rate
+            age_s = (now_s - v.status_wall_s) * v.clock_rate + v.one_way_drone_ms / 1000
             x[i] = v.status.x_bar_m + v.status.x_bar_dot_mps * age_s
             t.append(v.status.time_boot_ms / 1000.0 + age_s)
         self.gap_history.append((statistics.median(t),
@@ -210,87 +204,67 @@ class Station:
 
     def status_line(self, elapsed_s: float) -> str:
         """One line a second for ``fgcs station``."""
-        seen = sum(1 for i in self.cfg.ids if i in self.vehicles and not self.vehicles[i].lost)
-        lost = sorted(v.sysid for v in self.vehicles.values() if v.lost)
+        vs = self.vehicles
+        seen = sum(1 for i in self.cfg.ids if i in vs and not vs[i].lost)
+        lost = sorted(v.sysid for v in vs.values() if v.lost)
         gap = self.max_gap_m()
-        state = (f"lost {lost}" if lost else
-                 "waiting for drones" if seen < len(self.cfg.ids) or gap is None
-                 else "converged" if gap < 1.0 else "converging")
         gap_txt = "-" if gap is None else f"{gap:.2f} m"
+        extra = f"  lost {lost}" if lost else ""
+        conflicts = sorted(v.sysid for v in vs.values() if v.conflict)
+        extra += f"  sysid conflict {conflicts}" if conflicts else ""
         return (f"t {elapsed_s:6.1f} s  drones {seen}/{len(self.cfg.ids)}  max gap {gap_txt}  "
-                f"relayed {self.relayed}  clock x{self.fleet_clock_rate():.2f}  {state}")
-
+                f"{self.monitor.state}  relayed {self.relayed}  "
+                f"clock x{self.fleet_clock_rate():.2f}{extra}")
 
     # -- running -----------------------------------------------------------------------------
-    async def start(self, host: str = "127.0.0.1", port: int = 14550) -> Addr:
-        """Listen (udpin); returns the bound address (port 0 picks a free one)."""
-        loop = asyncio.get_running_loop()
-        transport, self._link = await loop.create_datagram_endpoint(
-            lambda: _UdpIn(self), local_addr=(host, port))
-        bound = transport.get_extra_info("sockname")[:2]
-        if self.record_dir is not None:
-            name = tlog_name(time.time(), f"udpin:{bound[0]}:{bound[1]}")
-            self.tlog = TlogWriter(Path(self.record_dir) / name)
-        return bound
+    async def start(self, host: str | None = None, port: int | None = None) -> tuple[str, int]:
+        """Open every link; returns the first link's bound address. ``host``/``port`` replace
+        the first link (a udpin) for callers that only want one listening socket."""
+        if host is not None:
+            url = parse_link(f"udpin:{host}:{port}")
+            self.links[0] = make_link(url, self._on_frame, self.sysid, STATION_COMPID,
+                                      record_dir=self.record_dir,
+                                      time_scale=self.fleet.clock_rate)
+        for link in self.links + self.forwards:
+            await link.open()
+        first = self.links[0]
+        return first.bound if isinstance(first, UdpLink) and first.url.scheme == "udpin" else (
+            first.url.host, first.url.port)
 
     async def run(self, stop: asyncio.Event) -> None:
-        """Relay at ``relay_hz`` of the drones' clocks, heartbeat at 1 Hz wall, until ``stop``."""
-        next_hb = 0.0
+        """Relay at ``relay_hz`` of the drones' clocks, 1 Hz housekeeping, until ``stop``."""
+        next_s = 0.0
         while not stop.is_set():
             now = time.monotonic()
+            if now >= next_s:
+                self._each_second(now)
+                self.monitor.update(now, {i for i, v in self.vehicles.items() if not v.lost})
+                next_s = now + 1.0
             self.relay_once(now)
-            if now >= next_hb and self._link is not None:
-                hb = mavlink.MAVLink_heartbeat_message(
-                    mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
-                    mavlink.MAV_STATE_ACTIVE, 3)
-                for v in self.vehicles.values():
-                    self._link.send(hb, v.addr)
-                next_hb = now + 1.0
             try:
                 await asyncio.wait_for(stop.wait(), 1.0 / self.relay_hz / self.fleet_clock_rate())
             except TimeoutError:
                 pass
 
+    def _load_signing(self) -> dict[str, int]:
+        if self.state_dir is None or not (self.state_dir / SIGNING_STATE).is_file():
+            return {}
+        try:
+            data = json.loads((self.state_dir / SIGNING_STATE).read_text())
+            return {str(k): int(v) for k, v in data.items()}
+        except (ValueError, TypeError, AttributeError) as exc:
+            raise ValueError(f"{self.state_dir / SIGNING_STATE}: not a signing-timestamp file"
+                             f" ({exc})") from None
+
     def close(self) -> None:
-        if self._link is not None and self._link.transport is not None:
-            self._link.transport.close()
-        if self.tlog is not None:
-            self.tlog.close()
-
-
-async def serve(cfg: FormationConfig, host: str, port: int, relay_hz: float = 5.0,
-                duration_s: float | None = None, out=print,
-                record_dir: Path | None = None) -> Station:
-    """Run a station until SIGINT/SIGTERM (or ``duration_s`` of wall time)."""
-    import signal
-
-    station = Station(cfg, relay_hz, record_dir=record_dir)
-    bound = await station.start(host, port)
-    out(f"station listening on udpin:{bound[0]}:{bound[1]} for {cfg.name} "
-        f"({len(cfg.ids)} drones, relay {relay_hz:g} Hz)")
-    if station.tlog is not None:
-        out(f"recording {station.tlog.path}")
-    stop = asyncio.Event()
-    loop = asyncio.get_running_loop()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        loop.add_signal_handler(sig, stop.set)
-    task = asyncio.create_task(station.run(stop))
-    start = time.monotonic()
-    try:
-        while not stop.is_set():
-            try:
-                await asyncio.wait_for(stop.wait(), 1.0)
-            except TimeoutError:
-                pass
-            elapsed = time.monotonic() - start
-            out(station.status_line(elapsed))
-            if duration_s is not None and elapsed >= duration_s:
-                stop.set()
-    finally:
-        stop.set()
-        await task
-        station.close()
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            loop.remove_signal_handler(sig)
-    out("station stopped")
-    return station
+        for link in self.links + self.forwards:
+            link.close()
+        signed = {link.name: link.signing_timestamp() for link in self.links + self.forwards
+                  if link.signed}
+        if signed and self.state_dir is not None:
+            self.state_dir.mkdir(parents=True, exist_ok=True)
+            old = self._load_signing()
+            old.update(signed)
+            tmp = self.state_dir / (SIGNING_STATE + ".tmp")
+            tmp.write_text(json.dumps(old, indent=1))
+            tmp.replace(self.state_dir / SIGNING_STATE)

@@ -5,8 +5,9 @@ the last FORMATION_NEIGHBOR the station relayed. Synchronous and socket-free; ti
 in (``t_s``, the drone's own clock), so tests run it faster than real time.
 
 Neighbour values are extrapolated to now before use (without it, 0.1 s of relay delay at 20 m/s
-is a 2 m bias on every gap): the age of a value is the station's hold time plus the time since
-it arrived here, and x_bar advances at its relayed rate (the rearmost estimate at no less than
+is a 2 m bias on every gap): the age of a value is the station's hold time, plus the station's
+estimate of its time on the wire (``transit_ms``, from TIMESYNC round trips), plus the time
+since it arrived here, and x_bar advances at its relayed rate (the rearmost estimate at no less than
 v, ``guidance.consensus.advance_estimate``). Clocks of different drones are never compared:
 a neighbour's ``measured_time_boot_ms`` only orders its own values (older ones within
 ``REORDER_WINDOW_MS`` are dropped; a jump further back means it rebooted, and is accepted). A
@@ -95,7 +96,7 @@ class FormationAgent:
             if h is None:
                 continue  # never heard: not fresh, no estimate (inf)
             s = h.state
-            dt[j] = s.held_ms / 1000.0 + (now_s - h.received_s)
+            dt[j] = s.age_at_arrival_s + (now_s - h.received_s)
             fresh[j] = now_s - h.received_s < self.stale_after_s
             x_bar[j], x_rate[j] = s.x_bar_m, s.x_bar_dot_mps
             rear[j], rate[j], age[j] = s.rear_m, s.rear_rate_mps, s.rear_age_s

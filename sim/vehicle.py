@@ -9,7 +9,7 @@ Telemetry, MAVLink units at the edge: GLOBAL_POSITION_INT (geodetic from local E
 config's home via pymap3d; hdg and velocities NED), ATTITUDE (yaw from north, clockwise),
 VFR_HUD, SYS_STATUS, HEARTBEAT (MAV_TYPE_FIXED_WING) at 1 Hz, FORMATION_STATUS from the agent.
 Rates follow MAV_CMD_SET_MESSAGE_INTERVAL (interval us; -1 stops, 0 restores the default),
-answered with COMMAND_ACK.
+answered with COMMAND_ACK. TIMESYNC requests are answered (the station's transit estimates).
 """
 
 from __future__ import annotations
@@ -53,6 +53,7 @@ class SimulatedDrone:
             "FORMATION_NEIGHBOR": self._on_neighbour,
             "FORMATION_ASSIGNMENT": self._on_assignment,
             "COMMAND_LONG": self._on_command,
+            "TIMESYNC": self._on_timesync,
         }
 
     # -- simulation --------------------------------------------------------------------------
@@ -135,6 +136,12 @@ class SimulatedDrone:
             ack = self.agent.on_assignment(a, msg.get_srcSystem()).to_message()
             ack.target_component = msg.get_srcComponent()
         return [(AGENT_COMPID, ack)]
+
+    def _on_timesync(self, msg, t_s):
+        """Answer a TIMESYNC request (tc1 = 0) with our clock, ts1 echoed (MAVLink timesync)."""
+        if msg.tc1 != 0:
+            return []
+        return [(AUTOPILOT_COMPID, mavlink.MAVLink_timesync_message(int(t_s * 1e9), msg.ts1))]
 
     def _on_command(self, msg, t_s):
         ok = mavlink.MAV_RESULT_UNSUPPORTED

@@ -8306,22 +8306,22 @@ class MAVLink_formation_neighbor_message(MAVLink_message):
 
     id = MAVLINK_MSG_ID_FORMATION_NEIGHBOR
     msgname = "FORMATION_NEIGHBOR"
-    fieldnames = ["target_system", "target_component", "neighbor_sysid", "revision", "measured_time_boot_ms", "held_ms", "x_bar", "x_bar_dot", "rear", "rear_rate", "rear_age", "rear_via"]
-    ordered_fieldnames = ["x_bar", "rear", "revision", "measured_time_boot_ms", "x_bar_dot", "rear_rate", "rear_age", "held_ms", "target_system", "target_component", "neighbor_sysid", "rear_via"]
-    fieldtypes = ["uint8_t", "uint8_t", "uint8_t", "uint32_t", "uint32_t", "uint16_t", "double", "float", "double", "float", "float", "uint8_t"]
+    fieldnames = ["target_system", "target_component", "neighbor_sysid", "revision", "measured_time_boot_ms", "held_ms", "transit_ms", "sent_time_us", "x_bar", "x_bar_dot", "rear", "rear_rate", "rear_age", "rear_via"]
+    ordered_fieldnames = ["sent_time_us", "x_bar", "rear", "revision", "measured_time_boot_ms", "x_bar_dot", "rear_rate", "rear_age", "held_ms", "transit_ms", "target_system", "target_component", "neighbor_sysid", "rear_via"]
+    fieldtypes = ["uint8_t", "uint8_t", "uint8_t", "uint32_t", "uint32_t", "uint16_t", "uint16_t", "uint64_t", "double", "float", "double", "float", "float", "uint8_t"]
     fielddisplays_by_name: Dict[str, str] = {}
     fieldenums_by_name: Dict[str, str] = {}
-    fieldunits_by_name: Dict[str, str] = {"measured_time_boot_ms": "ms", "held_ms": "ms", "x_bar": "m", "x_bar_dot": "m/s", "rear": "m", "rear_rate": "m/s", "rear_age": "s"}
-    native_format = bytearray(b"<ddIIfffHBBBB")
-    orders = [8, 9, 10, 2, 3, 7, 0, 4, 1, 5, 6, 11]
-    lengths = [1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1]
-    array_lengths = [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0]
-    crc_extra = 47
-    unpacker = struct.Struct("<ddIIfffHBBBB")
+    fieldunits_by_name: Dict[str, str] = {"measured_time_boot_ms": "ms", "held_ms": "ms", "transit_ms": "ms", "sent_time_us": "us", "x_bar": "m", "x_bar_dot": "m/s", "rear": "m", "rear_rate": "m/s", "rear_age": "s"}
+    native_format = bytearray(b"<QddIIfffHHBBBB")
+    orders = [10, 11, 12, 3, 4, 8, 9, 0, 1, 5, 2, 6, 7, 13]
+    lengths = [1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1]
+    array_lengths = [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0]
+    crc_extra = 242
+    unpacker = struct.Struct("<QddIIfffHHBBBB")
     instance_field = None
     instance_offset = -1
 
-    def __init__(self, target_system: int, target_component: int, neighbor_sysid: int, revision: int, measured_time_boot_ms: int, held_ms: int, x_bar: float, x_bar_dot: float, rear: float, rear_rate: float, rear_age: float, rear_via: int):
+    def __init__(self, target_system: int, target_component: int, neighbor_sysid: int, revision: int, measured_time_boot_ms: int, held_ms: int, transit_ms: int, sent_time_us: int, x_bar: float, x_bar_dot: float, rear: float, rear_rate: float, rear_age: float, rear_via: int):
         MAVLink_message.__init__(self, MAVLink_formation_neighbor_message.id, MAVLink_formation_neighbor_message.msgname)
         self._fieldnames = MAVLink_formation_neighbor_message.fieldnames
         self._instance_field = MAVLink_formation_neighbor_message.instance_field
@@ -8332,6 +8332,8 @@ class MAVLink_formation_neighbor_message(MAVLink_message):
         self.revision = revision
         self.measured_time_boot_ms = measured_time_boot_ms
         self.held_ms = held_ms
+        self.transit_ms = transit_ms
+        self.sent_time_us = sent_time_us
         self.x_bar = x_bar
         self.x_bar_dot = x_bar_dot
         self.rear = rear
@@ -8340,7 +8342,7 @@ class MAVLink_formation_neighbor_message(MAVLink_message):
         self.rear_via = rear_via
 
     def pack(self, mav: "MAVLink", force_mavlink1: bool = False) -> bytes:
-        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.x_bar, self.rear, self.revision, self.measured_time_boot_ms, self.x_bar_dot, self.rear_rate, self.rear_age, self.held_ms, self.target_system, self.target_component, self.neighbor_sysid, self.rear_via), force_mavlink1=force_mavlink1)
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.sent_time_us, self.x_bar, self.rear, self.revision, self.measured_time_boot_ms, self.x_bar_dot, self.rear_rate, self.rear_age, self.held_ms, self.transit_ms, self.target_system, self.target_component, self.neighbor_sysid, self.rear_via), force_mavlink1=force_mavlink1)
 
 
 # Define name on the class for backwards compatibility (it is now msgname).
@@ -23229,7 +23231,7 @@ class MAVLink(object):
         """
         self.send(self.formation_status_encode(time_boot_ms, revision, x, x_bar, x_bar_dot, phi, gamma, amplitude, e, x_bar_dot_d, rear, rear_rate, rear_age, rear_via, law, flags), force_mavlink1=force_mavlink1)
 
-    def formation_neighbor_encode(self, target_system: int, target_component: int, neighbor_sysid: int, revision: int, measured_time_boot_ms: int, held_ms: int, x_bar: float, x_bar_dot: float, rear: float, rear_rate: float, rear_age: float, rear_via: int) -> MAVLink_formation_neighbor_message:
+    def formation_neighbor_encode(self, target_system: int, target_component: int, neighbor_sysid: int, revision: int, measured_time_boot_ms: int, held_ms: int, transit_ms: int, sent_time_us: int, x_bar: float, x_bar_dot: float, rear: float, rear_rate: float, rear_age: float, rear_via: int) -> MAVLink_formation_neighbor_message:
         """
         One neighbour's state, station to the one drone that uses it (never
         broadcast).
@@ -23240,6 +23242,8 @@ class MAVLink(object):
         revision                  : Config revision the neighbour reported. (type:uint32_t)
         measured_time_boot_ms        : Neighbour's clock at the measurement. [ms] (type:uint32_t)
         held_ms                   : How long the station held the value before sending. [ms] (type:uint16_t)
+        transit_ms                : Station's estimate of the value's time in transit, neighbour to station plus station to this drone (half the TIMESYNC round trips), in drone time. [ms] (type:uint16_t)
+        sent_time_us              : Station's Unix time at sending (latency measurement against synchronised clocks; 0 if unknown). [us] (type:uint64_t)
         x_bar                     : Neighbour's x_bar. [m] (type:double)
         x_bar_dot                 : Its rate, for extrapolation to now. [m/s] (type:float)
         rear                      : Neighbour's rearmost estimate (NaN if none). [m] (type:double)
@@ -23248,9 +23252,9 @@ class MAVLink(object):
         rear_via                  : Neighbour the estimate was taken from (0: its own x_bar). (type:uint8_t)
 
         """
-        return MAVLink_formation_neighbor_message(target_system, target_component, neighbor_sysid, revision, measured_time_boot_ms, held_ms, x_bar, x_bar_dot, rear, rear_rate, rear_age, rear_via)
+        return MAVLink_formation_neighbor_message(target_system, target_component, neighbor_sysid, revision, measured_time_boot_ms, held_ms, transit_ms, sent_time_us, x_bar, x_bar_dot, rear, rear_rate, rear_age, rear_via)
 
-    def formation_neighbor_send(self, target_system: int, target_component: int, neighbor_sysid: int, revision: int, measured_time_boot_ms: int, held_ms: int, x_bar: float, x_bar_dot: float, rear: float, rear_rate: float, rear_age: float, rear_via: int, force_mavlink1: bool = False) -> None:
+    def formation_neighbor_send(self, target_system: int, target_component: int, neighbor_sysid: int, revision: int, measured_time_boot_ms: int, held_ms: int, transit_ms: int, sent_time_us: int, x_bar: float, x_bar_dot: float, rear: float, rear_rate: float, rear_age: float, rear_via: int, force_mavlink1: bool = False) -> None:
         """
         One neighbour's state, station to the one drone that uses it (never
         broadcast).
@@ -23261,6 +23265,8 @@ class MAVLink(object):
         revision                  : Config revision the neighbour reported. (type:uint32_t)
         measured_time_boot_ms        : Neighbour's clock at the measurement. [ms] (type:uint32_t)
         held_ms                   : How long the station held the value before sending. [ms] (type:uint16_t)
+        transit_ms                : Station's estimate of the value's time in transit, neighbour to station plus station to this drone (half the TIMESYNC round trips), in drone time. [ms] (type:uint16_t)
+        sent_time_us              : Station's Unix time at sending (latency measurement against synchronised clocks; 0 if unknown). [us] (type:uint64_t)
         x_bar                     : Neighbour's x_bar. [m] (type:double)
         x_bar_dot                 : Its rate, for extrapolation to now. [m/s] (type:float)
         rear                      : Neighbour's rearmost estimate (NaN if none). [m] (type:double)
@@ -23269,7 +23275,7 @@ class MAVLink(object):
         rear_via                  : Neighbour the estimate was taken from (0: its own x_bar). (type:uint8_t)
 
         """
-        self.send(self.formation_neighbor_encode(target_system, target_component, neighbor_sysid, revision, measured_time_boot_ms, held_ms, x_bar, x_bar_dot, rear, rear_rate, rear_age, rear_via), force_mavlink1=force_mavlink1)
+        self.send(self.formation_neighbor_encode(target_system, target_component, neighbor_sysid, revision, measured_time_boot_ms, held_ms, transit_ms, sent_time_us, x_bar, x_bar_dot, rear, rear_rate, rear_age, rear_via), force_mavlink1=force_mavlink1)
 
     def formation_assignment_encode(self, target_system: int, target_component: int, revision: int, path_type: int, param: Sequence[float], neighbor_count: int, neighbors: Sequence[int]) -> MAVLink_formation_assignment_message:
         """

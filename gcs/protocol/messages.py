@@ -94,26 +94,39 @@ class NeighbourState:
     rear_age_s: float = 0.0
     rear_via: int = 0
     target_compid: int = AGENT_COMPID
+    transit_ms: int = 0  # estimated time on the wire, neighbour -> station -> target
+    sent_time_us: int = 0  # station's Unix time at sending (0: unknown)
 
     @classmethod
     def relaying(cls, status: FormationStatus, target_sysid: int, neighbour_sysid: int,
-                 held_ms: int) -> NeighbourState:
+                 held_ms: int, transit_ms: int = 0, sent_time_us: int = 0) -> NeighbourState:
         """What the station relays to ``target_sysid`` of ``neighbour_sysid``'s status."""
         s = status
         return cls(target_sysid, neighbour_sysid, s.revision, s.time_boot_ms, held_ms, s.x_bar_m,
-                   s.x_bar_dot_mps, s.rear_m, s.rear_rate_mps, s.rear_age_s, s.rear_via)
+                   s.x_bar_dot_mps, s.rear_m, s.rear_rate_mps, s.rear_age_s, s.rear_via,
+                   transit_ms=transit_ms, sent_time_us=sent_time_us)
+
+    @property
+    def age_at_arrival_s(self) -> float:
+        """Age of the value when it reaches the target: held + transit [s of drone time]."""
+        return (self.held_ms + self.transit_ms) / 1000.0
 
     def to_message(self) -> mavlink.MAVLink_formation_neighbor_message:
         return mavlink.MAVLink_formation_neighbor_message(
             self.target_sysid, self.target_compid, self.neighbour_sysid, self.revision,
-            self.measured_time_boot_ms, min(max(self.held_ms, 0), 65535), self.x_bar_m,
-            self.x_bar_dot_mps, self.rear_m, self.rear_rate_mps, self.rear_age_s, self.rear_via)
+            self.measured_time_boot_ms, _u16(self.held_ms), _u16(self.transit_ms),
+            self.sent_time_us, self.x_bar_m, self.x_bar_dot_mps, self.rear_m, self.rear_rate_mps,
+            self.rear_age_s, self.rear_via)
 
     @classmethod
     def from_message(cls, m) -> NeighbourState:
         return cls(m.target_system, m.neighbor_sysid, m.revision, m.measured_time_boot_ms,
                    m.held_ms, m.x_bar, m.x_bar_dot, m.rear, m.rear_rate, m.rear_age,
-                   m.rear_via, m.target_component)
+                   m.rear_via, m.target_component, m.transit_ms, m.sent_time_us)
+
+
+def _u16(ms: int) -> int:
+    return min(max(int(ms), 0), 65535)
 
 
 def encode_path(path: PathSpec) -> tuple[int, list[float]]:

@@ -1,6 +1,7 @@
 """End to end on loopback UDP: simulated drones, each a MAVLink vehicle, through the relay."""
 
 import asyncio
+import statistics
 from pathlib import Path
 
 import pytest
@@ -18,9 +19,9 @@ CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 SPEEDUP = 2.0
 
 
-async def _fly(cfg, seed, duration_s, speedup, faults=None):
-    station = Station(cfg, faults=faults)
-    addr = await station.start("127.0.0.1", 0)  # a free port on loopback
+async def _fly(cfg, seed, duration_s, speedup, options=""):
+    station = Station(cfg, [f"udpin:127.0.0.1:0{options}"])  # a free port on loopback
+    addr = await station.start()
     stop = asyncio.Event()
     task = asyncio.create_task(station.run(stop))
     swarm = Swarm(build_drones(cfg, seed), cfg.sim.dt_s)
@@ -57,7 +58,10 @@ def test_station_sees_every_drone_on_its_own_address(flight):
     cfg, station, swarm = flight
     assert sorted(station.vehicles) == cfg.ids
     assert len({v.addr for v in station.vehicles.values()}) == len(cfg.ids)
-    assert all(not v.other_addrs for v in station.vehicles.values())
+    assert all(len(v.routes) == 1 and not v.redundant and v.conflict is None
+               for v in station.vehicles.values())
+    assert all(len(v.rtt_s) > 0 for v in station.vehicles.values())  # TIMESYNC answered
+    assert station.links[0].stats.loss_pct() == 0.0  # no sequence gaps on loopback
     assert all(v.heartbeat_wall_s is not None for v in station.vehicles.values())
     assert station.fleet_clock_rate() == pytest.approx(SPEEDUP, rel=0.1)  # drone clocks
     assert swarm.errors == 0
@@ -77,8 +81,8 @@ def test_a_killed_drone_is_lost_then_rejoins_and_the_formation_reconverges():
     speedup = SPEEDUP
 
     async def scenario():
-        station = Station(cfg)
-        addr = await station.start("127.0.0.1", 0)
+        station = Station(cfg, ["udpin:127.0.0.1:0"])
+        addr = await station.start()
         stop = asyncio.Event()
         relay = asyncio.create_task(station.run(stop))
         others = Swarm(build_drones(cfg, 0, set(cfg.ids) - {3}), cfg.sim.dt_s)
@@ -122,14 +126,16 @@ def test_a_killed_drone_is_lost_then_rejoins_and_the_formation_reconverges():
     assert min(flying) < 1.0
 
 
-def test_relay_with_20_percent_loss_still_converges():
-    # Unstamped transport delay is not compensated yet (issue 3 open item): with 200 ms on
-    # the station's sends the formation settles at 1.7-2.2 m gaps, v x delay per hop, as the
-    # issue predicts. Delay the station does stamp (its own hold) is covered in test_agent.
+def test_relay_with_20_percent_loss_and_200_ms_delay_still_converges():
+    # The delay is on everything the station sends, relay and TIMESYNC replies alike: the
+    # round trips see it, and the relay stamps it as transit (up + down = 200 ms here).
     cfg = load_config(CONFIGS / "default_8.yaml")
-    faults = Faults(loss=0.2, seed=1)
-    station, swarm = asyncio.run(_fly(cfg, 0, 100.0, SPEEDUP, faults))
+    station, swarm = asyncio.run(_fly(cfg, 0, 100.0, SPEEDUP,
+                                      "?loss=0.2&delay_ms=200&fault_seed=1"))
+    faults = station.links[0].faults
     assert faults.dropped > 0.15 * station.relayed
+    rtts = [statistics.median(v.rtt_s) * SPEEDUP for v in station.vehicles.values()]
+    assert min(rtts) > 0.19 and max(rtts) < 0.3  # drone seconds
     conv = _converged(station.gap_history)
     batch = Simulation(cfg, 0).run(100.0, log_every=10).converged_at()
     assert conv is not None and conv == pytest.approx(batch, rel=0.15)

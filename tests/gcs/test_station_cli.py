@@ -48,12 +48,18 @@ def test_station_and_swarm_processes_converge_and_stop_cleanly(tmp_path):
 
 
 @pytest.mark.parametrize(("args", "words"), [
-    (["station", "--config", "configs/delta_3.yaml", "--link", "tcp:127.0.0.1:5760"],
-     "tcp links are not supported yet"),
+    (["station", "--config", "configs/delta_3.yaml", "--link", "serial:/dev/ttyUSB0:1234"],
+     "baud '1234' is not one of"),
+    (["station", "--config", "configs/delta_3.yaml", "--link", "udpin:127.0.0.1:0?los=0.1"],
+     "unknown option 'los'"),
+    (["station", "--config", "configs/delta_3.yaml", "--link", "udpin:127.0.0.1:0?loss=2"],
+     "faults.loss: 2.0 is not a probability"),
+    (["station", "--config", "configs/delta_3.yaml", "--link",
+      "udpin:127.0.0.1:0?signing=/nonexistent/key"], "signing key file /nonexistent/key does"),
+    (["station", "--config", "configs/delta_3.yaml", "--link", "udpin:127.0.0.1:0",
+      "--link", "udp:127.0.0.1:0"], "is given twice"),
     (["station", "--config", "configs/delta_3.yaml", "--link", "udpin:127.0.0.1:99999"],
      "port '99999' is not a number in 0..65535"),
-    (["station", "--config", "configs/delta_3.yaml", "--link", "udpout:127.0.0.1:14550"],
-     "the station listens: use udpin"),
     (["sim", "swarm", "configs/delta_3.yaml", "--drones", "3-1"], "not within 1..250, low to"),
     (["sim", "swarm", "configs/delta_3.yaml", "--drones", "40-42"], "none of [40, 41, 42]"),
     (["sim", "swarm", "configs/delta_3.yaml", "--gcs", "bogus"], "expected one of"),

@@ -59,8 +59,8 @@ def test_station_records_what_it_receives_and_sends(tmp_path):
     cfg = load_config(CONFIGS / "delta_3.yaml")
 
     async def run():
-        station = Station(cfg, record_dir=tmp_path)
-        addr = await station.start("127.0.0.1", 0)
+        station = Station(cfg, ["udpin:127.0.0.1:0"], record_dir=tmp_path)
+        addr = await station.start()
         stop = asyncio.Event()
         task = asyncio.create_task(station.run(stop))
         await Swarm(build_drones(cfg, 0), cfg.sim.dt_s).run(addr, 10.0, speedup=5.0)
@@ -71,7 +71,7 @@ def test_station_records_what_it_receives_and_sends(tmp_path):
 
     station = asyncio.run(run())
     (path,) = tmp_path.glob("*.tlog")
-    assert path == station.tlog.path and path.name.endswith(".tlog")
+    assert path == station.links[0].tlog.path and path.name.endswith(".tlog")
     log = mavutil.mavlink_connection(str(path))
     seen = {}
     while (m := log.recv_match(type=["HEARTBEAT", "GLOBAL_POSITION_INT"])) is not None:
@@ -82,4 +82,4 @@ def test_station_records_what_it_receives_and_sends(tmp_path):
         assert seen[("GLOBAL_POSITION_INT", sysid)] >= 90  # 10 Hz for 10 s of drone time
         assert seen[("HEARTBEAT", sysid)] >= 9
     assert seen.get(("HEARTBEAT", 255), 0) >= 1  # the station's own, as sent
-    assert station.tlog.frames > 1000
+    assert station.links[0].tlog.frames > 1000

@@ -1,0 +1,201 @@
+"""The vehicle registry: one entry per sysid, the routes (link, peer) it is heard on.
+
+Redundant link or conflict: the same sysid heard on two routes is either one vehicle on two
+links (e.g. a radio and an LTE modem: the same frames, same sequence numbers and checksums,
+arrive on both) or two vehicles claiming one sysid (different frames on each). Every frame is
+checked against the vehicle's frames of the last ``DEDUP_WINDOW_S``: a copy is counted for its
+route and dropped, so a redundant link never doubles a message. Once a second, with two
+routes active, copies seen mean *redundant*; none at all from two busy routes for two seconds
+running means a *conflict*: reported, and that sysid is no longer relayed (its values would
+mix two aircraft), until one of the routes falls silent.
+
+A restarted drone appears as a new route (new source port) while the old one is silent: it is
+simply followed. Sending uses the vehicle's *primary* route: among the routes heard in the last
+``ROUTE_ACTIVE_S``, the one with the least sequence loss, then the most recent.
+
+Clocks: ``clock_rate`` (drone s per wall s) from time_boot_ms of FORMATION_STATUS against
+arrival; ``one_way_s`` is half the median TIMESYNC round trip of the last few [wall s].
+"""
+
+from __future__ import annotations
+
+import statistics
+from collections import deque
+from dataclasses import dataclass, field
+
+from gcs.links import Link
+from gcs.protocol.messages import FormationStatus
+
+DEDUP_WINDOW_S = 2.0
+ROUTE_ACTIVE_S = 2.0
+BUSY_FRAMES = 5  # frames a route must carry in a second to judge redundancy / conflict
+
+
+@dataclass
+class Route:
+    link: Link
+    key: object
+    last_s: float = 0.0
+    frames: int = 0
+    copies: int = 0  # frames that were copies of one already heard on another route
+    window_frames: int = 0  # since the last evaluation
+    window_copies: int = 0
+
+    @property
+    def name(self) -> str:
+        return f"{self.link.name} {self.key}" if self.key != "remote" else self.link.name
+
+
+@dataclass
+class Vehicle:
+    """What the station knows of one sysid."""
+
+    sysid: int
+    in_config: bool = True
+    routes: dict[tuple[str, object], Route] = field(default_factory=dict)
+    heartbeat_wall_s: float | None = None
+    heartbeat: dict = field(default_factory=dict)  # type, autopilot, base_mode, custom_mode...
+    telemetry: dict = field(default_factory=dict)  # lat_deg, lon_deg, alt_m, speeds, attitude
+    position_wall_s: float | None = None
+    status: FormationStatus | None = None
+    status_wall_s: float = 0.0
+    first_clock: tuple[int, float] | None = None  # (time_boot_ms, wall s) of the first status
+    clock_rate: float = 1.0  # drone seconds per wall second
+    rtt_s: deque = field(default_factory=lambda: deque(maxlen=8))
+    messages_in: int = 0
+    bytes_in: int = 0
+    messages_out: int = 0
+    last_wall_s: float = 0.0
+    lost: bool = False
+    rejoins: int = 0
+    redundant: bool = False
+    conflict: str | None = None
+    _conflict_streak: int = 0
+    _recent: dict = field(default_factory=dict)  # frame key -> (route key, wall s)
+
+    @property
+    def addr(self):
+        """Peer key of the most recently heard route (a udpin peer's address)."""
+        r = max(self.routes.values(), key=lambda r: r.last_s, default=None)
+        return None if r is None else r.key
+
+    def held_ms(self, now_wall_s: float) -> int:
+        return round((now_wall_s - self.status_wall_s) * self.clock_rate * 1000)
+
+    @property
+    def one_way_s(self) -> float:
+        return statistics.median(self.rtt_s) / 2 if self.rtt_s else 0.0
+
+    @property
+    def one_way_drone_ms(self) -> float:
+        return self.one_way_s * self.clock_rate * 1000
+
+    def primary(self, now_s: float) -> Route | None:
+        active = [r for r in self.routes.values() if now_s - r.last_s < ROUTE_ACTIVE_S]
+        if not active:
+            return max(self.routes.values(), key=lambda r: r.last_s, default=None)
+        return min(active, key=lambda r: (round(r.link.stats.loss_pct(self.sysid)), -r.last_s))
+
+    def observe_clock(self, time_boot_ms: int, now_s: float) -> None:
+        if self.first_clock is None or time_boot_ms < self.first_clock[0]:
+            self.first_clock = (time_boot_ms, now_s)  # first, or the drone rebooted
+        else:
+            tb0, w0 = self.first_clock
+            if now_s - w0 > 0.5:
+                self.clock_rate = (time_boot_ms - tb0) / 1000.0 / (now_s - w0)
+
+
+class Fleet:
+    """Vehicles by sysid, with route bookkeeping and the events it noticed."""
+
+    def __init__(self, config_ids: list[int], lost_after_s: float = 3.0) -> None:
+        self.config_ids = list(config_ids)
+        self.lost_after_s = lost_after_s  # of drone time
+        self.vehicles: dict[int, Vehicle] = {}
+        self.events: list[tuple[str, int, str]] = []  # (kind, sysid, text), oldest first
+
+    def _event(self, kind: str, sysid: int, text: str) -> None:
+        self.events.append((kind, sysid, text))
+        del self.events[:-1000]
+
+    def on_frame(self, msg, link: Link, key, now_s: float) -> Vehicle | None:
+        """Book one decoded frame; returns its vehicle, or None for a redundant copy."""
+        sysid = msg.get_srcSystem()
+        v = self.vehicles.get(sysid)
+        if v is None:
+            v = self.vehicles[sysid] = Vehicle(sysid, sysid in self.config_ids)
+            if not v.in_config:
+                self._event("unknown_drone", sysid,
+                            f"sysid {sysid} on {link.name} is not in the config "
+                            f"({self.config_ids}): tracked, never relayed")
+        rkey = (link.name, key)
+        route = v.routes.get(rkey)
+        if route is None:
+            route = v.routes[rkey] = Route(link, key)
+            if len(v.routes) > 1:
+                self._event("new_route", sysid, f"sysid {sysid} also heard on {route.name}")
+        route.last_s = now_s
+        route.frames += 1
+        route.window_frames += 1
+        fkey = (msg.get_srcComponent(), msg.get_seq(), msg.get_msgId(), msg.get_crc())
+        seen = v._recent.get(fkey)
+        if seen is not None and seen[0] != rkey and now_s - seen[1] < DEDUP_WINDOW_S:
+            route.copies += 1
+            route.window_copies += 1
+            return None
+        v._recent[fkey] = (rkey, now_s)
+        if len(v._recent) > 4096:
+            cutoff = now_s - DEDUP_WINDOW_S
+            v._recent = {k: t for k, t in v._recent.items() if t[1] >= cutoff}
+        if v.lost:
+            v.lost = False
+            v.rejoins += 1
+            self._event("rejoined", sysid, f"drone {sysid} is back on {route.name}")
+        v.last_wall_s = now_s
+        v.messages_in += 1
+        v.bytes_in += len(msg.get_msgbuf())
+        return v
+
+    def clock_rate(self) -> float:
+        rates = [v.clock_rate for v in self.vehicles.values() if v.status is not None]
+        return statistics.median(rates) if rates else 1.0
+
+    def check_lost(self, now_s: float) -> list[int]:
+        """Mark vehicles silent for ``lost_after_s`` of drone time lost; returns new ones."""
+        limit = self.lost_after_s / self.clock_rate()
+        newly = []
+        for v in self.vehicles.values():
+            if not v.lost and now_s - v.last_wall_s > limit:
+                v.lost = True
+                newly.append(v.sysid)
+                self._event("lost", v.sysid, f"drone {v.sysid} silent for "
+                            f"{self.lost_after_s:g} s: lost")
+        return newly
+
+    def evaluate(self, now_s: float) -> list[int]:
+        """Once a second: lost vehicles, redundancy, conflicts. Returns sysids newly lost."""
+        newly = self.check_lost(now_s)
+        for v in self.vehicles.values():
+            busy = [r for r in v.routes.values() if r.window_frames >= BUSY_FRAMES]
+            if len(busy) >= 2:
+                copies = sum(r.window_copies for r in busy)
+                if copies:
+                    if not v.redundant:
+                        self._event("redundant", v.sysid, f"drone {v.sysid} on redundant "
+                                    f"links: {', '.join(r.name for r in busy)}")
+                    v.redundant, v._conflict_streak = True, 0
+                    v.conflict = None
+                else:
+                    v._conflict_streak += 1
+                    if v._conflict_streak >= 2 and v.conflict is None:
+                        v.conflict = ", ".join(r.name for r in busy)
+                        self._event("conflict", v.sysid, f"two vehicles claim sysid {v.sysid}"
+                                    f" ({v.conflict}): not relayed until one goes silent")
+            elif v.conflict is not None and len(busy) <= 1 and all(
+                    now_s - r.last_s > ROUTE_ACTIVE_S for r in v.routes.values()
+                    if r not in busy):
+                v.conflict, v._conflict_streak = None, 0
+                self._event("conflict_cleared", v.sysid, f"sysid {v.sysid}: one route left")
+            for r in v.routes.values():
+                r.window_frames = r.window_copies = 0
+        return newly

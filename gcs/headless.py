@@ -1,0 +1,62 @@
+"""``fgcs station``: the station core without the web app, a status line a second.
+
+Runs until SIGINT/SIGTERM (or ``duration_s`` of wall time), then closes every link, which
+flushes the tlogs and persists the signing timestamps.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import signal
+import time
+from pathlib import Path
+
+from gcs.station import Station
+from sim.config import FormationConfig
+
+
+async def serve(cfg: FormationConfig, links: list[str], relay_hz: float = 5.0,
+                duration_s: float | None = None, out=print, record_dir: Path | None = None,
+                forwards: list[str] = ()) -> Station:
+    station = Station(cfg, links, relay_hz, record_dir=record_dir, forwards=forwards)
+    await station.start()
+    for link in station.links:
+        signed = " (signed)" if link.signed else ""
+        out(f"station listening on {link.describe()}{signed} for {cfg.name} "
+            f"({len(cfg.ids)} drones, relay {relay_hz:g} Hz)")
+    for link in station.forwards:
+        out(f"forwarding to {link.describe()}")
+    for link in station.links + station.forwards:
+        if link.tlog is not None:
+            out(f"recording {link.tlog.path}")
+    stop = asyncio.Event()
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        loop.add_signal_handler(sig, stop.set)
+    task = asyncio.create_task(station.run(stop))
+    start = time.monotonic()
+    seen_events = 0
+    try:
+        while not stop.is_set():
+            try:
+                await asyncio.wait_for(stop.wait(), 1.0)
+            except TimeoutError:
+                pass
+            for kind, _sysid, text in station.fleet.events[seen_events:]:
+                out(f"event {kind}: {text}")
+            seen_events = len(station.fleet.events)
+            elapsed = time.monotonic() - start
+            out(station.status_line(elapsed))
+            for link in station.links:
+                if link.error and not link.up:
+                    out(f"link {link.name} down: {link.error}")
+            if duration_s is not None and elapsed >= duration_s:
+                stop.set()
+    finally:
+        stop.set()
+        await task
+        station.close()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            loop.remove_signal_handler(sig)
+    out("station stopped")
+    return station
