@@ -172,7 +172,7 @@ class Link:
         p.last_heard_s = now_s
         before = p.rx.stats
         b_bad, b_unk, b_ref = before.bad_frames, before.unknown_ids, before.refused_signature
-        msgs = p.rx.decode(data)
+        msgs = p.rx.decode(data, datagram=not self.url.is_stream)
         st = self.stats
         st.bytes_in += len(data)
         st.bad_frames += p.rx.stats.bad_frames - b_bad

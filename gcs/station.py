@@ -58,7 +58,7 @@ class Station:
         urls = [parse_link(u) if isinstance(u, str) else u
                 for u in (links or ["udpin:127.0.0.1:14550"])]
         fwd = [parse_link(u) if isinstance(u, str) else u for u in forwards]
-        names = [str(u) for u in urls + fwd]
+        names = [str(u) for u in urls + fwd if u.port != 0 or u.scheme == "serial"]
         dup = {n for n in names if names.count(n) > 1}
         if dup:
             raise ValueError(f"link {sorted(dup)[0]} is given twice")

@@ -94,9 +94,11 @@ class Codec:
         self.stats.bytes_out += len(buf)
         return bytes(buf)
 
-    def decode(self, data: bytes) -> list[mavlink.MAVLink_message]:
+    def decode(self, data: bytes, datagram: bool = False) -> list[mavlink.MAVLink_message]:
         """Every valid message of the dialect in ``data``; damage and unknown ids are
-        counted, never raised or returned."""
+        counted, never raised or returned. With ``datagram`` (UDP: a frame never spans two
+        datagrams) a partial frame left at the end is counted as truncated and dropped, so
+        it cannot swallow the start of the next datagram."""
         self.stats.bytes_in += len(data)
         try:
             msgs = self.mav.parse_buffer(data) or []
@@ -104,6 +106,9 @@ class Codec:
             self._bad(f"{type(exc).__name__}: {exc}")
             self.mav.buf, self.mav.buf_index = bytearray(), 0  # drop the damaged remainder
             msgs = []
+        if datagram and len(self.mav.buf) > self.mav.buf_index:
+            self._bad(f"truncated frame: {len(self.mav.buf) - self.mav.buf_index} bytes left")
+            self.mav.buf, self.mav.buf_index = bytearray(), 0
         good = []
         for m in msgs:
             if isinstance(m, mavlink.MAVLink_unknown):

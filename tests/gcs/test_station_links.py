@@ -1,0 +1,223 @@
+"""The station over several real links: signing, redundant links, sysid conflicts, forwarding,
+and a fuzzed link that must neither crash nor invent vehicles."""
+
+import asyncio
+import json
+import random
+import socket
+import time
+from pathlib import Path
+
+import pytest
+
+from gcs.protocol import formation_dialect as mavlink
+from gcs.protocol.codec import Codec, signing_key
+from gcs.protocol.messages import AGENT_COMPID, FormationStatus
+from gcs.station import SIGNING_STATE, Station
+from sim.config import load_config
+
+CONFIGS = Path(__file__).resolve().parents[2] / "configs"
+CFG = load_config(CONFIGS / "delta_3.yaml")  # drones 1, 2, 3 on a triangle of edges
+
+
+def hb():
+    return mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_FIXED_WING,
+                                             mavlink.MAV_AUTOPILOT_GENERIC, 0, 0, 4, 3)
+
+
+def status(ms):
+    return FormationStatus(ms, 0, 10.0, 9.0, 8.0, 0.0, 0.0, 0.0, 0.0, 8.0).to_message()
+
+
+def udp():
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    s.setblocking(False)
+    return s
+
+
+async def with_station(station, body):
+    await station.start()
+    stop = asyncio.Event()
+    task = asyncio.create_task(station.run(stop))
+    try:
+        return await body()
+    finally:
+        stop.set()
+        await task
+        station.close()
+
+
+def test_signed_link_accepts_only_valid_signatures_and_persists_timestamps(tmp_path):
+    keyfile = tmp_path / "key"
+    keyfile.write_text("formation flight test\n")
+    key = signing_key("formation flight test")
+    url = f"udpin:127.0.0.1:0?signing={keyfile}&allow_unsigned=109"
+
+    def run_once():
+        station = Station(CFG, [url], state_dir=tmp_path)
+        good, bad, plain = Codec(1, 1), Codec(2, 1), Codec(3, 1)
+        good.enable_signing(key, time.time())
+        bad.enable_signing(signing_key("another key"), time.time())
+        sock = udp()
+
+        async def body():
+            addr = station.links[0].bound
+            for _ in range(5):
+                for c in (good, bad, plain):
+                    sock.sendto(c.encode(hb()), addr)
+                radio = mavlink.MAVLink_radio_status_message(200, 190, 0, 80, 70, 0, 0)
+                sock.sendto(plain.encode(radio), addr)  # allowed unsigned: a modem's report
+                await asyncio.sleep(0.05)
+            await asyncio.sleep(1.2)  # the station heartbeats once a second
+            replies = []
+            while True:
+                try:
+                    replies.append(sock.recv(500))
+                except BlockingIOError:
+                    break
+            return replies
+
+        replies = asyncio.run(with_station(station, body))
+        sock.close()
+        return station, replies
+
+    station, replies = run_once()
+    assert sorted(station.vehicles) == [1, 3]  # 3 only through its allowed RADIO_STATUS
+    assert station.vehicles[3].messages_in == 5
+    assert station.links[0].stats.refused_signature == 5 + 5  # wrong key, unsigned
+    verifier = Codec(1, 1)
+    verifier.enable_signing(key, time.time())
+    assert [m.get_type() for r in replies for m in verifier.decode(r)][:1] == ["HEARTBEAT"]
+    stamps = json.loads((tmp_path / SIGNING_STATE).read_text())
+    first = stamps[station.links[0].name]
+    assert first > 0
+    station2, _ = run_once()
+    assert json.loads((tmp_path / SIGNING_STATE).read_text())[station2.links[0].name] > first
+
+
+def test_redundant_links_are_merged_and_copies_dropped():
+    station = Station(CFG, ["udpin:127.0.0.1:0", "udpin:127.0.0.1:0?budget_Bps=100000"])
+    drone = Codec(1, 1)
+    a, b = udp(), udp()
+
+    async def body():
+        for k in range(120):  # 2.4 s: one vehicle heard on both links, same frames
+            frame = drone.encode(hb() if k % 10 == 0 else status(k * 20))
+            a.sendto(frame, station.links[0].bound)
+            if k % 4:  # the second link drops a quarter
+                b.sendto(frame, station.links[1].bound)
+            await asyncio.sleep(0.02)
+        await asyncio.sleep(0.1)
+
+    asyncio.run(with_station(station, body))
+    a.close(), b.close()
+    v = station.vehicles[1]
+    assert len(v.routes) == 2 and v.redundant and v.conflict is None
+    assert v.messages_in == 120  # each frame handled once
+    assert sum(r.copies for r in v.routes.values()) == 90
+    assert station.links[1].stats.loss_pct(1) == pytest.approx(25, abs=2)
+    assert any(kind == "redundant" for kind, *_ in station.fleet.events)
+
+
+def test_two_vehicles_claiming_one_sysid_are_a_conflict_and_not_relayed():
+    station = Station(CFG, ["udpin:127.0.0.1:0"])
+    one, other, three = Codec(2, AGENT_COMPID), Codec(2, AGENT_COMPID), Codec(3, AGENT_COMPID)
+    a, b, c = udp(), udp(), udp()
+
+    async def body():
+        addr = station.links[0].bound
+        for k in range(150):
+            a.sendto(one.encode(status(k * 20)), addr)
+            b.sendto(other.encode(status(50_000 + k * 20)), addr)  # another aircraft
+            c.sendto(three.encode(status(k * 20)), addr)
+            await asyncio.sleep(0.02)
+        got = []
+        while True:
+            try:
+                got += Codec(3, 1).decode(c.recv(500))
+            except BlockingIOError:
+                return got
+
+    got = asyncio.run(with_station(station, body))
+    for s in (a, b, c):
+        s.close()
+    v = station.vehicles[2]
+    assert v.conflict is not None and not v.redundant
+    assert any(kind == "conflict" and sysid == 2 for kind, sysid, _ in station.fleet.events)
+    # once in conflict, drone 3 hears nothing of 2 (it may have before the verdict)
+    late = [m for m in got if m.get_type() == "FORMATION_NEIGHBOR"]
+    assert all(m.neighbor_sysid == 2 for m in late)
+    assert station.relay.once(time.monotonic()) == 0  # nothing usable: 1 unheard, 2 in conflict
+
+
+def test_forward_outputs_get_every_vehicle_frame_byte_for_byte():
+    qgc = udp()
+    port = qgc.getsockname()[1]
+    station = Station(CFG, ["udpin:127.0.0.1:0"], forwards=[f"udpout:127.0.0.1:{port}"])
+    drone, sock = Codec(1, 1), udp()
+    sent = []
+
+    async def body():
+        for k in range(20):
+            frame = drone.encode(status(k * 100))
+            sent.append(frame)
+            sock.sendto(frame, station.links[0].bound)
+            await asyncio.sleep(0.01)
+        await asyncio.sleep(0.2)
+        got = []
+        while True:
+            try:
+                got.append(qgc.recv(500))
+            except BlockingIOError:
+                return got
+
+    got = asyncio.run(with_station(station, body))
+    qgc.close(), sock.close()
+    assert [g for g in got if g in sent] == sent  # in order, unchanged
+    assert all(Codec(9, 9).decode(g) for g in got)  # the rest: the station's own heartbeats
+
+
+def test_a_fuzzed_link_never_crashes_or_invents_vehicles():
+    station = Station(CFG, ["udpin:127.0.0.1:0"])
+    rng = random.Random(7)
+    drone = Codec(1, 1)
+    valid = [drone.encode(status(k)) for k in range(200)]
+    sock = udp()
+
+    def mangled():
+        f = bytearray(rng.choice(valid))
+        kind = rng.randrange(4)
+        if kind == 0:  # truncated
+            return bytes(f[: rng.randrange(1, len(f))])
+        if kind == 1:  # flipped bytes (header, ids, payload or checksum)
+            for _ in range(rng.randrange(1, 4)):
+                f[rng.randrange(len(f))] ^= 1 << rng.randrange(8)
+            return bytes(f)
+        if kind == 2:  # random bytes starting with the v2 magic
+            return b"\xfd" + rng.randbytes(rng.randrange(0, 80))
+        return rng.randbytes(rng.randrange(1, 300))
+
+    async def body():
+        addr, st = station.links[0].bound, station.links[0].stats
+        sent = 0
+        for k in range(100_000):
+            sent += sock.sendto(mangled(), addr)
+            if k % 500 == 0:
+                sent += sock.sendto(drone.encode(hb()), addr)  # the real vehicle keeps talking
+            if k % 100 == 99:  # let the station drain its socket: no drops in the kernel
+                end = time.monotonic() + 5.0
+                while st.bytes_in < sent:
+                    assert time.monotonic() < end, "the station stopped reading its socket"
+                    await asyncio.sleep(0.0005)
+        await asyncio.sleep(0.1)
+
+    asyncio.run(with_station(station, body))
+    sock.close()
+    st = station.links[0].stats
+    assert st.bad_frames + st.unknown_ids > 25_000
+    assert station.vehicles[1].messages_in >= 0.95 * 200  # garbage never eats a good frame
+    # a flipped bit may turn a frame into another valid-looking one only if the CRC agrees:
+    # never with a new sysid (the CRC covers the header)
+    assert set(station.vehicles) == {1}
+    assert station.vehicles[1].heartbeat_wall_s is not None
