@@ -17,6 +17,7 @@ already removes the path speed's ripple, which is at 2w under ideal tracking, wi
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import numpy as np
@@ -93,6 +94,29 @@ class FormationGuidance:
         self.gamma = np.zeros(n)
         self.omega = np.zeros(n)
         self.inside = np.ones(n, bool)
+
+    def retuned(self, gains: Gains, dt_hint_s: float | None = None) -> FormationGuidance:
+        """A guidance with new gains that continues this one's flight (a PARAM_SET in the air).
+
+        Carried over: the unwrapped x, the amplitude filter's A, A_dot, A_ddot (A never
+        jumps), the moving average when the window length is unchanged (else it refills),
+        and the consensus law's state when the law is unchanged. ``self`` is left untouched,
+        so a caller can swap the new guidance in whole."""
+        new = FormationGuidance(self.paths, self.layout, gains, dt_hint_s)
+        new.x = None if self.x is None else self.x.copy()
+        f = new.filter
+        f.a, f.a_dot, f.a_ddot = self.filter.a.copy(), self.filter.a_dot.copy(), \
+            self.filter.a_ddot.copy()
+        if new.average.window_s == self.average.window_s:
+            new.average = copy.deepcopy(self.average)
+        if new.law.name == self.law.name:
+            for name, value in vars(self.law).items():
+                if isinstance(value, np.ndarray) and name != "layout":
+                    setattr(new.law, name, value.copy())
+        new.x_bar, new.x_bar_dot = self.x_bar.copy(), self.x_bar_dot.copy()
+        new.x_bar_dot_d = np.minimum(self.x_bar_dot_d, gains.v)
+        new.ev, new.gamma, new.omega = self.ev, self.gamma.copy(), self.omega.copy()
+        return new
 
     @property
     def amplitude(self) -> np.ndarray:

@@ -13,7 +13,9 @@ a neighbour's ``measured_time_boot_ms`` only orders its own values (older ones w
 ``REORDER_WINDOW_MS`` are dropped; a jump further back means it rebooted, and is accepted). A
 neighbour silent for ``stale_after_s`` is stale: left out of the consensus and flagged; with
 every neighbour stale the amplitude is held. An assignment is validated, then applied whole
-(new path, neighbour set and guidance state) or not at all.
+(new path, neighbour set and guidance state) or not at all. Gains are parameters
+(``gcs.protocol.params``): a set is validated as a config would be, then the guidance is
+retuned in flight (A, the window and the law's state carry over), or nothing changes.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gcs.protocol import params
 from gcs.protocol.messages import Assignment, AssignmentAck, Flags, FormationStatus, NeighbourState
 from guidance.consensus import NeighbourValues, advance_estimate
 from guidance.formation import FormationGuidance, Gains
@@ -84,6 +87,23 @@ class FormationAgent:
         if a.revision > self.revision or a.path != self.path or a.neighbours != self.neighbours:
             self._install(a.path, a.neighbours, a.revision)
         return AssignmentAck(station_sysid, a.revision, "accepted")
+
+    # -- parameters (PARAM_* protocol) -------------------------------------------------------
+    def param_values(self) -> list[tuple[str, float]]:
+        return params.values(self.gains, self.stale_after_s)
+
+    def set_param(self, name: str, value: float) -> str | None:
+        """Apply one parameter whole, or refuse it: returns None or the reason."""
+        try:
+            if name == params.STALE:
+                self.stale_after_s = params.check_stale(value)
+                return None
+            gains = params.apply(self.gains, name, value)
+            guidance = self.guidance.retuned(gains, self._dt_hint)
+        except ValueError as exc:
+            return str(exc)
+        self.gains, self.guidance = gains, guidance
+        return None
 
     # -- each control tick -------------------------------------------------------------------
     def _neighbour_values(self, now_s: float):

@@ -49,11 +49,15 @@ class SimulatedDrone:
         self._next_s = dict.fromkeys(self.intervals_s, 0.0)
         self.omega = 0.0
         self.t_s = 0.0
+        self._texts = 0  # STATUSTEXT ids
         self._handlers = {
             "FORMATION_NEIGHBOR": self._on_neighbour,
             "FORMATION_ASSIGNMENT": self._on_assignment,
             "COMMAND_LONG": self._on_command,
             "TIMESYNC": self._on_timesync,
+            "PARAM_REQUEST_LIST": self._on_param_list,
+            "PARAM_REQUEST_READ": self._on_param_read,
+            "PARAM_SET": self._on_param_set,
         }
 
     # -- simulation --------------------------------------------------------------------------
@@ -137,6 +141,47 @@ class SimulatedDrone:
             ack.target_component = msg.get_srcComponent()
         return [(AGENT_COMPID, ack)]
 
+    # parameters belong to the agent's component; the simulated autopilot has none
+    @staticmethod
+    def _for_agent(msg) -> bool:
+        return msg.target_component in (0, AGENT_COMPID)
+
+    def _param_value(self, index: int) -> tuple[int, mavlink.MAVLink_message]:
+        table = self.agent.param_values()
+        name, value = table[index]
+        return (AGENT_COMPID, mavlink.MAVLink_param_value_message(
+            name.encode(), value, mavlink.MAV_PARAM_TYPE_REAL32, len(table), index))
+
+    def _on_param_list(self, msg, t_s):
+        if not self._for_agent(msg):
+            return []
+        return [self._param_value(k) for k in range(len(self.agent.param_values()))]
+
+    def _on_param_read(self, msg, t_s):
+        if not self._for_agent(msg):
+            return []
+        names = [n for n, _ in self.agent.param_values()]
+        k = msg.param_index if msg.param_index >= 0 else (
+            names.index(msg.param_id) if msg.param_id in names else None)
+        return [] if k is None or k >= len(names) else [self._param_value(k)]
+
+    def _on_param_set(self, msg, t_s):
+        """Apply, then answer PARAM_VALUE with the value now in force (unchanged when
+        refused, plus a STATUSTEXT saying why), as ArduPilot does."""
+        if not self._for_agent(msg):
+            return []
+        names = [n for n, _ in self.agent.param_values()]
+        reason = (self.agent.set_param(msg.param_id, float(msg.param_value))
+                  if msg.param_id in names else f"{msg.param_id}: no such parameter")
+        out = [] if msg.param_id not in names else [self._param_value(names.index(msg.param_id))]
+        if reason is not None:
+            out += statustext(mavlink.MAV_SEVERITY_WARNING, f"refused {reason}", self._text_id())
+        return out
+
+    def _text_id(self) -> int:
+        self._texts = self._texts % 65535 + 1
+        return self._texts
+
     def _on_timesync(self, msg, t_s):
         """Answer a TIMESYNC request (tc1 = 0) with our clock, ts1 echoed (MAVLink timesync)."""
         if msg.tc1 != 0:
@@ -161,3 +206,14 @@ class SimulatedDrone:
         ack = mavlink.MAVLink_command_ack_message(msg.command, ok, 0, 0, msg.get_srcSystem(),
                                                   msg.get_srcComponent())
         return [(AUTOPILOT_COMPID, ack)]
+
+
+def statustext(severity: int, text: str, text_id: int) -> list[tuple[int, mavlink.MAVLink_message]]:
+    """STATUSTEXT in 50-byte chunks (MAVLink 2 ``id`` / ``chunk_seq`` for long texts)."""
+    raw = text.encode()[:50 * 20]
+    chunks = [raw[k:k + 50] for k in range(0, len(raw), 50)] or [b""]
+    single = len(raw) < 50
+    if not single and len(raw) % 50 == 0:
+        chunks.append(b"")  # the last chunk must carry a NUL
+    return [(AGENT_COMPID, mavlink.MAVLink_statustext_message(
+        severity, c, 0 if single else text_id, 0 if single else k)) for k, c in enumerate(chunks)]
