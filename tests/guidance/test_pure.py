@@ -3,7 +3,7 @@
 import ast
 from pathlib import Path
 
-ALLOWED = {"numpy", "scipy", "math", "dataclasses", "typing", "collections", "__future__",
+ALLOWED = {"numpy", "scipy", "math", "dataclasses", "typing", "collections", "copy", "__future__",
            "guidance"}
 ROOT = Path(__file__).resolve().parents[2] / "guidance"
 
