@@ -56,6 +56,7 @@ class Vehicle:
     heartbeat_wall_s: float | None = None
     heartbeat: dict = field(default_factory=dict)  # type, autopilot, base_mode, custom_mode...
     telemetry: dict = field(default_factory=dict)  # lat_deg, lon_deg, alt_m, speeds, attitude
+    params: dict[str, float] = field(default_factory=dict)  # PARAM_VALUEs heard
     position_wall_s: float | None = None
     status: FormationStatus | None = None
     status_wall_s: float = 0.0

@@ -26,8 +26,9 @@ from gcs.fleet import Fleet, Vehicle
 from gcs.links import REMOTE, Link, UdpLink, make_link
 from gcs.monitor import GroundMonitor
 from gcs.protocol import formation_dialect as mavlink
-from gcs.protocol.messages import STATION_COMPID, STATION_SYSID, FormationStatus
+from gcs.protocol.messages import STATION_COMPID, STATION_SYSID, AssignmentAck, FormationStatus
 from gcs.relay import Relay
+from gcs.requests import Requests
 from gcs.urls import LinkUrl, parse_link
 from sim.config import FormationConfig
 
@@ -79,7 +80,13 @@ class Station:
             "ATTITUDE": self._on_attitude,
             "SYS_STATUS": self._on_sys_status,
             "TIMESYNC": self._on_timesync,
+            "PARAM_VALUE": self._on_param_value,
+            "FORMATION_ASSIGNMENT_ACK": self._on_assignment_ack,
+            "COMMAND_ACK": self._on_command_ack,
+            "STATUSTEXT": self._on_statustext,
         }
+        self.requests = Requests(self)
+        self._text_chunks: dict[tuple[int, int], list[str]] = {}
 
     # -- compatibility helpers --------------------------------------------------------------
     @property
@@ -153,6 +160,28 @@ class Station:
         sent = self._timesync.pop(msg.ts1, None)
         if sent is not None and sent[0] == v.sysid:  # ours, answered by that drone
             v.rtt_s.append(now_s - sent[1])
+
+    def _on_param_value(self, v: Vehicle, msg, now_s: float) -> None:
+        v.params[msg.param_id] = msg.param_value
+        self.requests.answered(("param", v.sysid, msg.param_id), msg.param_value)
+
+    def _on_assignment_ack(self, v: Vehicle, msg, now_s: float) -> None:
+        ack = AssignmentAck.from_message(msg)
+        self.requests.answered(("assignment", v.sysid, ack.revision), ack)
+
+    def _on_command_ack(self, v: Vehicle, msg, now_s: float) -> None:
+        self.requests.answered(("command", v.sysid, msg.command), msg.result)
+
+    def _on_statustext(self, v: Vehicle, msg, now_s: float) -> None:
+        text = msg.text.rstrip("\x00")
+        if msg.id:  # chunked (MAVLink 2): the chunk shorter than 50 bytes ends it
+            parts = self._text_chunks.setdefault((v.sysid, msg.id), [])
+            parts.append(text)
+            if len(msg.text) >= 50 and "\x00" not in msg.text:
+                return
+            text = "".join(self._text_chunks.pop((v.sysid, msg.id)))
+        self.requests.statustext(v.sysid, text, now_s)
+        self.fleet._event("statustext", v.sysid, f"drone {v.sysid}: {text}")
 
     # -- periodic ----------------------------------------------------------------------------
     def relay_once(self, now_s: float) -> int:
