@@ -59,6 +59,8 @@ class GroundMonitor:
         self.capture_m, self.converged_m = capture_m, converged_m
         self.stall_s, self.progress = stall_s, progress
         self.state = "waiting"
+        # (median drone time s, new state), from the first time every drone is seen
+        self.transitions: list[tuple[float, str]] = []
         self.edge_error_m: dict[tuple[int, int], float] = {}
         self._gaps: deque[tuple[float, float]] = deque()  # (drone time s, max gap m)
 
@@ -107,6 +109,8 @@ class GroundMonitor:
             long_enough = t - t0 >= 0.9 * self.stall_s
             falling = gap <= (1.0 - self.progress) * g0
             self.state = "stalled" if long_enough and not falling else "converging"
+        if not self.transitions or self.transitions[-1][1] != self.state:
+            self.transitions.append((t, self.state))
         return self.state
 
     def max_gap_m(self) -> float | None:
