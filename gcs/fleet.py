@@ -92,6 +92,8 @@ class Vehicle:
         return self.one_way_s * self.clock_rate * 1000
 
     def primary(self, now_s: float) -> Route | None:
+        if len(self.routes) == 1:  # the usual case, on the relay's hot path
+            return next(iter(self.routes.values()))
         active = [r for r in self.routes.values() if now_s - r.last_s < ROUTE_ACTIVE_S]
         if not active:
             return max(self.routes.values(), key=lambda r: r.last_s, default=None)

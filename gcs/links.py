@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import asyncio
 import os
+import socket
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -31,6 +32,7 @@ from gcs.urls import LinkUrl
 
 REMOTE = "remote"
 REOPEN_S = 1.0
+RCVBUF_BYTES = 4 << 20
 MAX_PENDING_BYTES = 65536  # serial output queued beyond this is dropped, never blocks the loop
 
 
@@ -76,10 +78,18 @@ class LinkStats:
     rate_in_hz: float = 0.0
     rate_out_hz: float = 0.0
     streams: dict[tuple[int, int], SeqTracker] = field(default_factory=dict)
+    _by_sysid: dict[int, list[SeqTracker]] = field(default_factory=dict, repr=False)
     _last: tuple[float, int, int] | None = None
 
+    def tracker(self, sysid: int, compid: int) -> SeqTracker:
+        tr = self.streams.get((sysid, compid))
+        if tr is None:
+            tr = self.streams[(sysid, compid)] = SeqTracker()
+            self._by_sysid.setdefault(sysid, []).append(tr)
+        return tr
+
     def loss_pct(self, sysid: int | None = None) -> float:
-        ts = [t for (s, _), t in self.streams.items() if sysid is None or s == sysid]
+        ts = list(self.streams.values()) if sysid is None else self._by_sysid.get(sysid, [])
         lost, got = sum(t.lost for t in ts), sum(t.received for t in ts)
         return 100.0 * lost / (lost + got) if lost + got else 0.0
 
@@ -180,11 +190,7 @@ class Link:
         st.refused_signature += p.rx.stats.refused_signature - b_ref
         for msg in msgs:
             st.frames_in += 1
-            sk = (msg.get_srcSystem(), msg.get_srcComponent())
-            tr = st.streams.get(sk)
-            if tr is None:
-                tr = st.streams[sk] = SeqTracker()
-            tr.add(msg.get_seq())
+            st.tracker(msg.get_srcSystem(), msg.get_srcComponent()).add(msg.get_seq())
             if self.tlog is not None:
                 self.tlog.write(bytes(msg.get_msgbuf()), time.time())
             self.sink(msg, self, key, now_s)
@@ -272,6 +278,11 @@ class UdpLink(Link):
         if self.url.scheme == "udpin":
             self.transport, _ = await loop.create_datagram_endpoint(
                 lambda: _Datagrams(self), local_addr=where)
+            sock = self.transport.get_extra_info("socket")
+            try:  # a burst of small datagrams from hundreds of drones must not overflow it
+                sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF_BYTES)
+            except OSError:
+                pass  # the system's cap (net.core.rmem_max) applies
         else:
             self.transport, _ = await loop.create_datagram_endpoint(
                 lambda: _Datagrams(self), remote_addr=where)

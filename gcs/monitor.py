@@ -63,27 +63,41 @@ class GroundMonitor:
         self.transitions: list[tuple[float, str]] = []
         self.edge_error_m: dict[tuple[int, int], float] = {}
         self._gaps: deque[tuple[float, float]] = deque()  # (drone time s, max gap m)
+        self._pending: list[tuple] = []  # fixes not yet processed
 
     def on_position(self, sysid: int, time_boot_ms: int, lat_deg: float, lon_deg: float,
                     now_wall_s: float, clock_rate: float = 1.0) -> None:
-        tr = self.tracks.get(sysid)
-        if tr is None:
+        """Queue a fix; ``flush`` converts the queue in one vectorised pymap3d call."""
+        if sysid in self.tracks:
+            self._pending.append((sysid, time_boot_ms / 1000.0, lat_deg, lon_deg, now_wall_s,
+                                  clock_rate))
+
+    def flush(self) -> None:
+        """Process the queued fixes (the station calls this every relay tick)."""
+        if not self._pending:
             return
-        t_s = time_boot_ms / 1000.0
-        if t_s < tr.t_s:  # the drone rebooted: its window restarts
-            tr.average = MovingAverage(1, tr.average.window_s)
-            tr.x = None
-        e, n, _ = pymap3d.geodetic2enu(lat_deg, lon_deg, self.home[2], *self.home)
-        px, py = np.array([float(e)]), np.array([float(n)])
-        tr.x = tr.paths.parameter(px, py, tr.x)
-        ev = tr.paths.evaluate(px, py)
-        x_bar, x_bar_dot = tr.average.update(t_s, tr.x)
-        tr.x_m, tr.phi_m = float(tr.x[0]), float(ev.phi[0])
-        tr.x_bar_m, tr.x_bar_dot_mps = float(x_bar[0]), float(x_bar_dot[0])
-        tr.t_s, tr.wall_s, tr.rate = t_s, now_wall_s, clock_rate
+        pending, self._pending = self._pending, []
+        lat = np.array([p[2] for p in pending])
+        lon = np.array([p[3] for p in pending])
+        east, north, _ = pymap3d.geodetic2enu(lat, lon, np.full(lat.size, self.home[2]),
+                                              *self.home)
+        for (sysid, t_s, _, _, wall_s, rate), e, n in zip(pending, np.atleast_1d(east),
+                                                          np.atleast_1d(north), strict=True):
+            tr = self.tracks[sysid]
+            if t_s < tr.t_s:  # the drone rebooted: its window restarts
+                tr.average = MovingAverage(1, tr.average.window_s)
+                tr.x = None
+            px, py = np.array([float(e)]), np.array([float(n)])
+            tr.x = tr.paths.parameter(px, py, tr.x)
+            ev = tr.paths.evaluate(px, py)
+            x_bar, x_bar_dot = tr.average.update(t_s, tr.x)
+            tr.x_m, tr.phi_m = float(tr.x[0]), float(ev.phi[0])
+            tr.x_bar_m, tr.x_bar_dot_mps = float(x_bar[0]), float(x_bar_dot[0])
+            tr.t_s, tr.wall_s, tr.rate = t_s, wall_s, rate
 
     def update(self, now_wall_s: float, present: set[int]) -> str:
         """Edge errors and state now; ``present``: sysids seen and not lost."""
+        self.flush()
         ids = self.cfg.ids
         if any(i not in present or self.tracks[i].wall_s == 0.0 for i in ids):
             self.state, self.edge_error_m = "waiting", {}

@@ -38,7 +38,6 @@ class Relay:
         vs = self.fleet.vehicles
         n = len(self.pairs)
         sent = 0
-        unix_us = int(time.time() * 1e6)
         for k in range(n):
             i, j = self.pairs[(self._offset + k) % n]
             vi, vj = vs.get(i), vs.get(j)
@@ -46,7 +45,8 @@ class Relay:
                 continue
             route = vi.primary(now_s)
             transit_ms = round(vj.one_way_drone_ms + vi.one_way_drone_ms)
-            ns = NeighbourState.relaying(vj.status, i, j, vj.held_ms(now_s), transit_ms, unix_us)
+            ns = NeighbourState.relaying(vj.status, i, j, vj.held_ms(now_s), transit_ms,
+                                         int(time.time() * 1e6))
             if route.link.send(ns.to_message(), route.key, budgeted=True, now_s=now_s):
                 sent += 1
                 vi.messages_out += 1

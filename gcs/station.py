@@ -187,6 +187,7 @@ class Station:
     def relay_once(self, now_s: float) -> int:
         """One relay round (redundancy and conflicts are judged once a second, in ``run``)."""
         self.fleet.check_lost(now_s)
+        self.monitor.flush()
         sent = self.relay.once(now_s)
         self._record_gap(now_s)
         return sent
@@ -241,8 +242,9 @@ class Station:
         extra = f"  lost {lost}" if lost else ""
         conflicts = sorted(v.sysid for v in vs.values() if v.conflict)
         extra += f"  sysid conflict {conflicts}" if conflicts else ""
+        loss = max((link.stats.loss_pct() for link in self.links), default=0.0)
         return (f"t {elapsed_s:6.1f} s  drones {seen}/{len(self.cfg.ids)}  max gap {gap_txt}  "
-                f"{self.monitor.state}  relayed {self.relayed}  "
+                f"{self.monitor.state}  relayed {self.relayed}  loss {loss:.1f}%  "
                 f"clock x{self.fleet_clock_rate():.2f}{extra}")
 
     # -- running -----------------------------------------------------------------------------

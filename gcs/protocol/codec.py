@@ -101,7 +101,7 @@ class Codec:
         it cannot swallow the start of the next datagram."""
         self.stats.bytes_in += len(data)
         try:
-            msgs = self.mav.parse_buffer(data) or []
+            msgs = self._parse(data)
         except (mavlink.MAVError, ValueError, TypeError, IndexError, OverflowError) as exc:
             self._bad(f"{type(exc).__name__}: {exc}")
             self.mav.buf, self.mav.buf_index = bytearray(), 0  # drop the damaged remainder
@@ -123,6 +123,19 @@ class Codec:
                 self._bad(str(getattr(m, "reason", "bad data")))
         self.stats.frames_in += len(good)
         return good
+
+    def _parse(self, data: bytes) -> list[mavlink.MAVLink_message]:
+        """pymavlink's ``parse_buffer``, without its extra parser pass on an empty buffer
+        (one datagram usually holds one frame: that pass was a sixth of the station's time)."""
+        mav = self.mav
+        out = []
+        m = mav.parse_char(data)
+        while m is not None:
+            out.append(m)
+            if mav.buf_len() == 0:
+                break
+            m = mav.parse_char(b"")
+        return out
 
     def _bad(self, reason: str) -> None:
         self.stats.bad_frames += 1

@@ -68,7 +68,7 @@ def test_station_sees_every_drone_on_its_own_address(flight):
 
 
 def test_the_ground_monitor_sees_the_same_formation_from_telemetry_alone(flight):
-    cfg, station, swarm = flight
+    _, station, swarm = flight
     mon = station.monitor
     states = [s for _, s in mon.transitions]
     assert states[0] == "capturing" and states[-1] == "converged"
@@ -77,8 +77,7 @@ def test_the_ground_monitor_sees_the_same_formation_from_telemetry_alone(flight)
     own = {d.sysid: d.agent.guidance.x_bar[0] for d in swarm.drones}
     for sysid, tr in mon.tracks.items():
         assert abs(tr.x_bar_m - own[sysid]) < 8.0 * 0.2  # < 0.2 s of flight at v apart
-    for (i, j), err in mon.edge_error_m.items():
-        assert abs(err) < 1.0
+    assert all(abs(err) < 1.0 for err in mon.edge_error_m.values())
     converged_at = next(t for t, s in mon.transitions if s == "converged")
     assert converged_at == pytest.approx(_converged(station.gap_history), abs=5.0)
 
