@@ -88,9 +88,17 @@ def _swarm(args: argparse.Namespace) -> int:
     if not args.speedup > 0:
         raise ConfigError("--speedup", [("--speedup", "must be > 0")])
     duration = args.duration if args.duration is not None else cfg.sim.duration_s
+    key = None
+    if args.signing:
+        from gcs.protocol.codec import signing_key
+
+        try:
+            key = signing_key(Path(args.signing).read_text().strip())
+        except (OSError, ValueError) as exc:
+            raise ConfigError("--signing", [("--signing", f"{args.signing}: {exc}")]) from None
     try:
         n = run_swarm(cfg, (link.host, link.port), duration, args.speedup, only, args.seed,
-                      args.processes)
+                      args.processes, key)
     except ValueError as exc:
         raise ConfigError("--drones", [("--drones", str(exc))]) from None
     print(f"swarm done: {n} drones flew {duration:g} s of simulated time", flush=True)
@@ -151,6 +159,8 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--processes", type=int, default=1, help="spread drones over P processes")
     sw.add_argument("--duration", type=float, help="simulated seconds (default: the config's)")
     sw.add_argument("--seed", type=int, help="initial-pose seed (default: the config's)")
+    sw.add_argument("--signing", metavar="FILE",
+                    help="sign the drones' links with the passphrase or hex key in FILE")
     sw.set_defaults(func=_swarm)
 
     c = sub.add_parser("schema", help="print the formation config's JSON Schema")

@@ -67,6 +67,8 @@ class Vehicle:
     bytes_in: int = 0
     messages_out: int = 0
     last_wall_s: float = 0.0
+    rate_hz: float = 0.0  # messages per wall second, over the last evaluation
+    _rate_mark: tuple[float, int] | None = None
     lost: bool = False
     rejoins: int = 0
     redundant: bool = False
@@ -179,6 +181,9 @@ class Fleet:
         """Once a second: lost vehicles, redundancy, conflicts. Returns sysids newly lost."""
         newly = self.check_lost(now_s)
         for v in self.vehicles.values():
+            if v._rate_mark is not None and now_s > v._rate_mark[0]:
+                v.rate_hz = (v.messages_in - v._rate_mark[1]) / (now_s - v._rate_mark[0])
+            v._rate_mark = (now_s, v.messages_in)
             busy = [r for r in v.routes.values() if r.window_frames >= BUSY_FRAMES]
             if len(busy) >= 2:
                 copies = sum(r.window_copies for r in busy)

@@ -23,7 +23,8 @@ from sim.simulator import Simulation
 from sim.vehicle import AUTOPILOT_COMPID, SimulatedDrone
 
 
-def _fly_group(cfg: FormationConfig, seed, only, station, duration_s, speedup) -> None:
+def _fly_group(cfg: FormationConfig, seed, only, station, duration_s, speedup,
+               key=None) -> None:
     import signal
 
     async def main() -> None:
@@ -31,14 +32,14 @@ def _fly_group(cfg: FormationConfig, seed, only, station, duration_s, speedup) -
         loop = asyncio.get_running_loop()
         for sig in (signal.SIGINT, signal.SIGTERM):
             loop.add_signal_handler(sig, stop.set)
-        swarm = Swarm(build_drones(cfg, seed, only), cfg.sim.dt_s)
+        swarm = Swarm(build_drones(cfg, seed, only), cfg.sim.dt_s, signing_key=key)
         await swarm.run(station, duration_s, speedup, stop)
     asyncio.run(main())
 
 
 def run_swarm(cfg: FormationConfig, station: tuple[str, int], duration_s: float,
               speedup: float = 1.0, only: set[int] | None = None, seed: int | None = None,
-              processes: int = 1) -> int:
+              processes: int = 1, signing_key: bytes | None = None) -> int:
     """Fly the config's drones (or ``only``) against ``station``, spread over ``processes``
     OS processes (drones dealt round robin); returns how many drones flew."""
     ids = [i for i in cfg.ids if only is None or i in only]
@@ -47,12 +48,13 @@ def run_swarm(cfg: FormationConfig, station: tuple[str, int], duration_s: float,
     processes = max(1, min(processes, len(ids)))
     groups = [set(ids[k::processes]) for k in range(processes)]
     if processes == 1:
-        _fly_group(cfg, seed, groups[0], station, duration_s, speedup)
+        _fly_group(cfg, seed, groups[0], station, duration_s, speedup, signing_key)
         return len(ids)
     import multiprocessing as mp
 
     ctx = mp.get_context("spawn")
-    procs = [ctx.Process(target=_fly_group, args=(cfg, seed, g, station, duration_s, speedup))
+    procs = [ctx.Process(target=_fly_group,
+                         args=(cfg, seed, g, station, duration_s, speedup, signing_key))
              for g in groups]
     for p in procs:
         p.start()
@@ -93,6 +95,9 @@ class _Radio(asyncio.DatagramProtocol):
         self.rx = Codec(drone.sysid, AUTOPILOT_COMPID)
         self.tx = {AUTOPILOT_COMPID: Codec(drone.sysid, AUTOPILOT_COMPID),
                    AGENT_COMPID: Codec(drone.sysid, AGENT_COMPID)}
+        if swarm.signing_key is not None:  # sign what we send, refuse what is not signed
+            for c in (self.rx, *self.tx.values()):
+                c.enable_signing(swarm.signing_key, time.time())
         self.transport: asyncio.DatagramTransport | None = None
 
     def connection_made(self, transport) -> None:
@@ -119,6 +124,7 @@ class Swarm:
     t_s: float = 0.0
     errors: int = 0
     radios: list[_Radio] = field(default_factory=list)
+    signing_key: bytes | None = None  # MAVLink 2 signing of every drone's link
 
     async def run(self, station: tuple[str, int], duration_s: float, speedup: float = 1.0,
                   stop: asyncio.Event | None = None) -> None:

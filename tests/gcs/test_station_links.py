@@ -15,9 +15,10 @@ from gcs.protocol.codec import Codec, signing_key
 from gcs.protocol.messages import AGENT_COMPID, FormationStatus
 from gcs.station import SIGNING_STATE, Station
 from sim.config import load_config
+from sim.swarm import Swarm, build_drones
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
-CFG = load_config(CONFIGS / "delta_3.yaml")  # drones 1, 2, 3 on a triangle of edges
+CFG = load_config(CONFIGS / "delta_3.yaml")  # drones 1, 2, 3; edges 1-2, 2-3
 
 
 def hb():
@@ -221,3 +222,60 @@ def test_a_fuzzed_link_never_crashes_or_invents_vehicles():
     # never with a new sysid (the CRC covers the header)
     assert set(station.vehicles) == {1}
     assert station.vehicles[1].heartbeat_wall_s is not None
+
+
+def test_a_signed_swarm_flies_through_a_signed_link_and_an_unsigned_one_is_refused(tmp_path):
+    keyfile = tmp_path / "key"
+    keyfile.write_text("0123456789abcdef" * 4)  # 64 hex digits: the key itself
+
+    def fly(key):
+        station = Station(CFG, [f"udpin:127.0.0.1:0?signing={keyfile}"])
+
+        async def body():
+            swarm = Swarm(build_drones(CFG, 0), CFG.sim.dt_s, signing_key=key)
+            await swarm.run(station.links[0].bound, 8.0, speedup=4.0)
+            return swarm
+
+        return station, asyncio.run(with_station(station, body))
+
+    station, swarm = fly(bytes.fromhex("0123456789abcdef" * 4))
+    assert sorted(station.vehicles) == [1, 2, 3]
+    assert station.links[0].stats.refused_signature == 0
+    assert all(d.agent.heard for d in swarm.drones)  # the relay reached them, signed
+    station, _ = fly(None)
+    assert station.vehicles == {} and station.links[0].stats.refused_signature > 100
+
+
+def test_the_relay_keeps_to_a_link_budget_and_thins_every_edge_alike():
+    budget = 1000.0  # B/s: a 57 600-baud radio's relay share would be 2 880
+    station = Station(CFG, [f"udpin:127.0.0.1:0?budget_Bps={budget:g}"], relay_hz=10.0)
+    codecs = {i: Codec(i, AGENT_COMPID) for i in (1, 2, 3)}
+    socks = {i: udp() for i in (1, 2, 3)}
+    heard = {i: [] for i in (1, 2, 3)}
+
+    async def body():
+        addr = station.links[0].bound
+        for k in range(150):  # 3 s
+            for i in (1, 2, 3):
+                socks[i].sendto(codecs[i].encode(status(k * 20)), addr)
+                while True:
+                    try:
+                        heard[i] += Codec(i, 1).decode(socks[i].recv(500))
+                    except BlockingIOError:
+                        break
+            await asyncio.sleep(0.02)
+
+    asyncio.run(with_station(station, body))
+    for s in socks.values():
+        s.close()
+    pairs = {}
+    for i, msgs in heard.items():
+        for m in msgs:
+            if m.get_type() == "FORMATION_NEIGHBOR":
+                pairs[(i, m.neighbor_sysid)] = pairs.get((i, m.neighbor_sysid), 0) + 1
+    sent = sum(pairs.values())
+    # 4 directed edges at 10 Hz for 3 s would be 120 messages of 64 B (~2.6 kB/s)
+    assert station.relay.skipped > 0 and station.links[0].stats.over_budget > 0
+    assert sent * 64 <= budget * 3 + budget  # three seconds plus one second of burst
+    assert len(pairs) == 2 * len(station.edges)
+    assert max(pairs.values()) - min(pairs.values()) <= 3  # every edge thinned alike
