@@ -27,6 +27,7 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/sim_speed.py
+	$(BIN)/python benchmarks/station_load.py
 
 clean:
 	rm -rf $(VENV) figures .pytest_cache

@@ -133,12 +133,14 @@ def test_a_killed_drone_is_lost_then_rejoins_and_the_formation_reconverges():
     assert stale[1] == ()  # not a neighbour of 3: nothing to flag
     lost, rejoins, new_addr = rejoined
     assert not lost and rejoins == 1 and new_addr != old_addr  # followed to its new socket
-    # re-converges while the restarted drone flies (it came back ~35 m behind). Not asserted:
-    # that it stays converged. In some runs the gaps grow again to several metres some 10 s
-    # later, an open bug of the distributed rearmost law after a rejoin (README, issue 3).
+    # re-converges while the restarted drone flies (it came back ~35 m behind), and stays so
+    # (before transit was stamped, some runs drifted apart again ~10 s later). 1.5 m, not 1 m:
+    # the distributed law's residual limit cycle has rare spikes past 1 m (README).
     flying = [g for t, g in station.gap_history if restart_t < t < end_t]
     assert max(flying[:25]) > 10.0  # the rejoin really disturbed the formation
     assert min(flying) < 1.0
+    settled = [g for t, g in station.gap_history if end_t - 30.0 < t < end_t - 1.0]
+    assert len(settled) > 100 and max(settled) < 1.5
 
 
 def test_relay_with_20_percent_loss_and_200_ms_delay_still_converges():
