@@ -53,3 +53,10 @@ sim:
     along_m: [0.0, 100.0]
     left_m: [0.0, 20.0]
     heading_rad: [-1.5707963268, 1.5707963268]
+
+station:                         # how `fgcs station` runs it (--link / --relay-hz override)
+  links: ["udpin:127.0.0.1:14550"]  # append ?loss=0.2&delay_ms=200 to rehearse a poor radio
+  forwards: []                   # e.g. udpout:127.0.0.1:14551 for QGroundControl (watch-only)
+  relay_hz: 5.0                  # per edge, in the drones' clock
+  lost_after_s: 3.0
+  sysid: 255

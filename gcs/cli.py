@@ -54,20 +54,27 @@ def _station(args: argparse.Namespace) -> int:
     from gcs.urls import parse_link
 
     cfg = load_config(args.config)
-    links = args.link or ["udpin:127.0.0.1:14550"]
-    for flag, urls in (("--link", links), ("--forward", args.forward)):
-        for url in urls:
-            try:
-                parse_link(url)
-            except ValueError as exc:
-                raise ConfigError(flag, [(flag, str(exc))]) from None
-    if not args.relay_hz > 0:
-        raise ConfigError("--relay-hz", [("--relay-hz", "must be > 0 Hz")])
+    st = cfg.station
+    links = [("--link", u) for u in args.link] or [
+        (f"station.links[{k}]", u) for k, u in enumerate(st.links)]
+    forwards = [("--forward", u) for u in args.forward] or [
+        (f"station.forwards[{k}]", u) for k, u in enumerate(st.forwards)]
+    problems = []
+    for where, url in links + forwards:
+        try:
+            parse_link(url)
+        except ValueError as exc:
+            problems.append((where, str(exc)))
+    relay_hz = st.relay_hz if args.relay_hz is None else args.relay_hz
+    if not relay_hz > 0:
+        problems.append(("--relay-hz", "must be > 0 Hz"))
+    if problems:
+        raise ConfigError(args.config if not args.link else "--link", problems)
     record = None if args.record_dir in ("", "none") else Path(args.record_dir)
     try:
-        asyncio.run(serve(cfg, links, args.relay_hz, args.duration,
+        asyncio.run(serve(cfg, [u for _, u in links], relay_hz, args.duration,
                           out=lambda s: print(s, flush=True), record_dir=record,
-                          forwards=args.forward))
+                          forwards=[u for _, u in forwards]))
     except OSError as exc:  # e.g. the port is taken, the serial device is missing
         raise ConfigError("--link", [("--link", f"cannot open: {exc}")]) from None
     except ValueError as exc:
@@ -139,11 +146,12 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--link", action="append", default=[], metavar="URL",
                     help="udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT or "
                     "serial:DEVICE:BAUD, options after ?, repeatable "
-                    "(default: udpin:127.0.0.1:14550)")
+                    "(default: the config's station.links, udpin:127.0.0.1:14550)")
     st.add_argument("--forward", action="append", default=[], metavar="URL",
                     help="copy every vehicle frame to this output (e.g. udpout:127.0.0.1:14551"
                     " for QGroundControl), repeatable")
-    st.add_argument("--relay-hz", type=float, default=5.0, help="relay rate (drone clock)")
+    st.add_argument("--relay-hz", type=float, help="relay rate in the drones' clock "
+                    "(default: the config's station.relay_hz, 5)")
     st.add_argument("--duration", type=float, help="stop after this many wall seconds")
     st.add_argument("--record-dir", default="records",
                     help="tlog folder, one file per link per run (default: records; none: off)")

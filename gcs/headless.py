@@ -18,7 +18,9 @@ from sim.config import FormationConfig
 async def serve(cfg: FormationConfig, links: list[str], relay_hz: float = 5.0,
                 duration_s: float | None = None, out=print, record_dir: Path | None = None,
                 forwards: list[str] = ()) -> Station:
-    station = Station(cfg, links, relay_hz, record_dir=record_dir, forwards=forwards)
+    st = cfg.station
+    station = Station(cfg, links, relay_hz, sysid=st.sysid, lost_after_s=st.lost_after_s,
+                      record_dir=record_dir, forwards=forwards)
     await station.start()
     for link in station.links:
         signed = " (signed)" if link.signed else ""

@@ -163,6 +163,19 @@ class Home(Strict):
     alt_m: float = 720.0
 
 
+class StationConfig(Strict):
+    """How ``fgcs station`` runs this formation (command-line flags override it). Link URLs
+    are checked by the station when it starts (``gcs.urls``), with these field paths."""
+
+    links: list[str] = Field(["udpin:127.0.0.1:14550"],
+                             description="link URLs with options, e.g. udpin:127.0.0.1:14550"
+                             "?loss=0.1&delay_ms=200 or serial:/dev/ttyUSB0:57600")
+    forwards: list[str] = Field([], description="watch-only copies, e.g. udpout:127.0.0.1:14551")
+    relay_hz: Pos = Field(5.0, description="relay rate of each edge, in the drones' clock")
+    lost_after_s: Pos = Field(3.0, description="silence after which a drone is lost")
+    sysid: Annotated[int, Field(ge=250, le=255)] = 255
+
+
 class FormationConfig(Strict):
     name: str = "formation"
     description: str = ""
@@ -171,6 +184,7 @@ class FormationConfig(Strict):
     graph: Graph = Graph()
     gains: GainsConfig
     sim: SimConfig = SimConfig()
+    station: StationConfig = StationConfig()
 
     @model_validator(mode="after")
     def _topology(self) -> FormationConfig:

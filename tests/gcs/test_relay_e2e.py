@@ -54,6 +54,17 @@ def test_distributed_swarm_converges_like_the_batch_simulator(flight):
     assert station.max_gap_m() < 1.0
 
 
+def test_the_paper_law_flown_through_the_relay_converges_like_the_batch_simulator():
+    # The published law (paper_sim_8, seed 0: 150 s in the batch run) approaches slowly, so
+    # its convergence time is a sensitive check of the relay's timing: at 3x for 60 s wall.
+    cfg = load_config(CONFIGS / "paper_sim_8.yaml")
+    station, swarm = asyncio.run(_fly(cfg, 0, 185.0, 3.0))
+    batch = Simulation(cfg, 0).run(185.0, log_every=10).converged_at()
+    conv = _converged(station.gap_history)
+    assert conv is not None and conv == pytest.approx(batch, rel=0.15)
+    assert all(d.agent.guidance.law.name == "paper" for d in swarm.drones)
+
+
 def test_station_sees_every_drone_on_its_own_address(flight):
     cfg, station, swarm = flight
     assert sorted(station.vehicles) == cfg.ids

@@ -67,3 +67,16 @@ def test_station_and_swarm_processes_converge_and_stop_cleanly(tmp_path):
 def test_bad_arguments_are_refused_before_anything_starts(args, words):
     r = subprocess.run([FGCS, *args], cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and words in r.stderr, r.stderr
+
+
+def test_bad_links_in_the_config_are_named_by_their_field(tmp_path):
+    text = (ROOT / "configs/delta_3.yaml").read_text()
+    cfg = tmp_path / "bad.yaml"
+    cfg.write_text(text + "\nstation:\n  links: [\"udpin:127.0.0.1:0\", \"tcp:nowhere\"]\n"
+                   "  forwards: [\"udpout:127.0.0.1:1?jitter_ms=-5\"]\n")
+    r = subprocess.run([FGCS, "station", "--config", str(cfg)], cwd=ROOT, capture_output=True,
+                       text=True, timeout=60)
+    assert r.returncode == 2
+    assert "station.links[1]: link 'tcp:nowhere': expected tcp:HOST:PORT" in r.stderr
+    assert "station.forwards[0]: link udpout:127.0.0.1:1: option jitter_ms='-5' must be >= 0" \
+        in r.stderr
