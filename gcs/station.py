@@ -17,6 +17,7 @@ vehicle at 1 Hz; the round trips give the transit estimates the relay stamps.
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import json
 import statistics
 import time
@@ -228,6 +229,46 @@ class Station:
             t.append(v.status.time_boot_ms / 1000.0 + age_s)
         self.gap_history.append((statistics.median(t),
                                  max(abs(x[i] - x[j]) for i, j in self.edges)))
+
+    def snapshot(self, now_s: float | None = None) -> dict:
+        """The station's state as plain data (for the API, status files and tests)."""
+        now = time.monotonic() if now_s is None else now_s
+        links = [{
+            "name": link.describe(), "up": link.up, "error": link.error, "signed": link.signed,
+            "forward": link in self.forwards, "peers": len(link.peers),
+            "frames_in": link.stats.frames_in, "bytes_in": link.stats.bytes_in,
+            "frames_out": link.stats.frames_out, "bytes_out": link.stats.bytes_out,
+            "loss_pct": link.stats.loss_pct(), "bad_frames": link.stats.bad_frames,
+            "unknown_ids": link.stats.unknown_ids,
+            "refused_signature": link.stats.refused_signature,
+            "over_budget": link.stats.over_budget, "send_errors": link.stats.send_errors,
+            "rate_in_hz": link.stats.rate_in_hz, "rate_out_hz": link.stats.rate_out_hz,
+            "budget_Bps": link.budget.rate, "faults_dropped": link.faults.dropped,
+        } for link in self.links + self.forwards]
+        vehicles = []
+        for v in sorted(self.vehicles.values(), key=lambda v: v.sysid):
+            route = v.primary(now)
+            s, tr = v.status, self.monitor.tracks.get(v.sysid)
+            vehicles.append({
+                "sysid": v.sysid, "in_config": v.in_config, "lost": v.lost,
+                "rejoins": v.rejoins, "redundant": v.redundant, "conflict": v.conflict,
+                "link": route.name if route else None,
+                "routes": [r.name for r in v.routes.values()],
+                "heartbeat_age_s": None if v.heartbeat_wall_s is None
+                else now - v.heartbeat_wall_s,
+                "last_seen_age_s": now - v.last_wall_s, "messages_in": v.messages_in,
+                "bytes_in": v.bytes_in, "messages_out": v.messages_out, "rate_hz": v.rate_hz,
+                "loss_pct": route.link.stats.loss_pct(v.sysid) if route else 0.0,
+                "clock_rate": v.clock_rate, "rtt_ms": v.one_way_s * 2000,
+                "telemetry": dict(v.telemetry), "heartbeat": dict(v.heartbeat),
+                "status": None if s is None else dataclasses.asdict(s),
+                "ground": None if tr is None else {"x_m": tr.x_m, "phi_m": tr.phi_m,
+                                                   "x_bar_m": tr.x_bar_m},
+            })
+        return {"links": links, "vehicles": vehicles, "state": self.monitor.state,
+                "max_gap_m": self.max_gap_m(), "relayed": self.relayed,
+                "edges": [{"a": a, "b": b, "error_m": self.monitor.edge_error_m.get((a, b))}
+                          for a, b in self.edges]}
 
     def max_gap_m(self) -> float | None:
         return self.gap_history[-1][1] if self.gap_history else None

@@ -1,6 +1,7 @@
 """End to end on loopback UDP: simulated drones, each a MAVLink vehicle, through the relay."""
 
 import asyncio
+import json
 import statistics
 from pathlib import Path
 
@@ -73,6 +74,10 @@ def test_station_sees_every_drone_on_its_own_address(flight):
                for v in station.vehicles.values())
     assert all(len(v.rtt_s) > 0 for v in station.vehicles.values())  # TIMESYNC answered
     assert station.links[0].stats.loss_pct() == 0.0  # no sequence gaps on loopback
+    snap = json.loads(json.dumps(station.snapshot()))  # plain data, all of it
+    assert [v["sysid"] for v in snap["vehicles"]] == cfg.ids
+    assert all(v["rate_hz"] > 25 and v["heartbeat_age_s"] < 2.0 for v in snap["vehicles"])
+    assert snap["state"] == "converged" and len(snap["edges"]) == len(cfg.graph.edges)
     assert all(v.heartbeat_wall_s is not None for v in station.vehicles.values())
     assert station.fleet_clock_rate() == pytest.approx(SPEEDUP, rel=0.1)  # drone clocks
     assert swarm.errors == 0
