@@ -134,6 +134,9 @@ class FormationAgent:
         g.observe(t_s, np.array([px]), np.array([py]))
         nb, any_fresh = self._neighbour_values(t_s)
         hold = bool(self.neighbours) and not any_fresh
+        if not self.engaged:  # disengaged: follow the path, A decays smoothly to 0
+            g.x_bar_dot_d = np.full(1, self.gains.v)
+            hold = True
         omega = g.control(t_s, dt_s, np.array([vx]), np.array([vy]), nb, hold=hold)
         return float(omega[0])
 

@@ -189,6 +189,13 @@ class SimulatedDrone:
         return [(AUTOPILOT_COMPID, mavlink.MAVLink_timesync_message(int(t_s * 1e9), msg.ts1))]
 
     def _on_command(self, msg, t_s):
+        if msg.command == mavlink.MAV_CMD_FORMATION_ENGAGE and self._for_agent(msg):
+            ok = mavlink.MAV_RESULT_DENIED
+            if msg.param1 in (0.0, 1.0):
+                self.agent.engaged = msg.param1 == 1.0
+                ok = mavlink.MAV_RESULT_ACCEPTED
+            return [(AGENT_COMPID, mavlink.MAVLink_command_ack_message(
+                msg.command, ok, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()))]
         ok = mavlink.MAV_RESULT_UNSUPPORTED
         if msg.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
             name = next((n for n, i in MSG_IDS.items() if i == int(msg.param1)), None)

@@ -64,6 +64,12 @@
         <description>Refused: older than the revision in force; nothing changed.</description>
       </entry>
     </enum>
+    <enum name="MAV_CMD">
+      <entry value="36210" name="MAV_CMD_FORMATION_ENGAGE" hasLocation="false" isDestination="false">
+        <description>Engage or disengage a drone's formation guidance (to its formation agent). Disengaged, it follows its path without oscillating (A decays smoothly to 0) and leaves the consensus; engaged, the consensus sets A again. Answered with COMMAND_ACK.</description>
+        <param index="1" label="Engage" minValue="0" maxValue="1" increment="1">1: engage, 0: disengage.</param>
+      </entry>
+    </enum>
   </enums>
   <messages>
     <message id="36200" name="FORMATION_STATUS">

@@ -408,28 +408,6 @@ enums["FORMATION_ASSIGNMENT_RESULT"][2] = EnumEntry("FORMATION_ASSIGNMENT_RESULT
 FORMATION_ASSIGNMENT_RESULT_ENUM_END = 3
 enums["FORMATION_ASSIGNMENT_RESULT"][3] = EnumEntry("FORMATION_ASSIGNMENT_RESULT_ENUM_END", """""")
 
-# ACCELCAL_VEHICLE_POS
-enums["ACCELCAL_VEHICLE_POS"] = Enum()
-enums["ACCELCAL_VEHICLE_POS"].bitmask = False
-ACCELCAL_VEHICLE_POS_LEVEL = 1
-enums["ACCELCAL_VEHICLE_POS"][1] = EnumEntry("ACCELCAL_VEHICLE_POS_LEVEL", """""")
-ACCELCAL_VEHICLE_POS_LEFT = 2
-enums["ACCELCAL_VEHICLE_POS"][2] = EnumEntry("ACCELCAL_VEHICLE_POS_LEFT", """""")
-ACCELCAL_VEHICLE_POS_RIGHT = 3
-enums["ACCELCAL_VEHICLE_POS"][3] = EnumEntry("ACCELCAL_VEHICLE_POS_RIGHT", """""")
-ACCELCAL_VEHICLE_POS_NOSEDOWN = 4
-enums["ACCELCAL_VEHICLE_POS"][4] = EnumEntry("ACCELCAL_VEHICLE_POS_NOSEDOWN", """""")
-ACCELCAL_VEHICLE_POS_NOSEUP = 5
-enums["ACCELCAL_VEHICLE_POS"][5] = EnumEntry("ACCELCAL_VEHICLE_POS_NOSEUP", """""")
-ACCELCAL_VEHICLE_POS_BACK = 6
-enums["ACCELCAL_VEHICLE_POS"][6] = EnumEntry("ACCELCAL_VEHICLE_POS_BACK", """""")
-ACCELCAL_VEHICLE_POS_SUCCESS = 16777215
-enums["ACCELCAL_VEHICLE_POS"][16777215] = EnumEntry("ACCELCAL_VEHICLE_POS_SUCCESS", """""")
-ACCELCAL_VEHICLE_POS_FAILED = 16777216
-enums["ACCELCAL_VEHICLE_POS"][16777216] = EnumEntry("ACCELCAL_VEHICLE_POS_FAILED", """""")
-ACCELCAL_VEHICLE_POS_ENUM_END = 16777217
-enums["ACCELCAL_VEHICLE_POS"][16777217] = EnumEntry("ACCELCAL_VEHICLE_POS_ENUM_END", """""")
-
 # MAV_CMD
 enums["MAV_CMD"] = Enum()
 enums["MAV_CMD"].bitmask = False
@@ -2688,6 +2666,16 @@ enums["MAV_CMD"][32000].param[4] = """Empty."""
 enums["MAV_CMD"][32000].param[5] = """Empty."""
 enums["MAV_CMD"][32000].param[6] = """Empty."""
 enums["MAV_CMD"][32000].param[7] = """Empty."""
+MAV_CMD_FORMATION_ENGAGE = 36210
+enums["MAV_CMD"][36210] = EnumEntry("MAV_CMD_FORMATION_ENGAGE", """Engage or disengage a drone's formation guidance (to its formation agent). Disengaged, it follows its path without oscillating (A decays smoothly to 0) and leaves the consensus; engaged, the consensus sets A again. Answered with COMMAND_ACK.""")
+enums["MAV_CMD"][36210].param[1] = """1: engage, 0: disengage."""
+enums["MAV_CMD"][36210].label[1] = """Engage"""
+enums["MAV_CMD"][36210].param[2] = """Reserved (default:0)"""
+enums["MAV_CMD"][36210].param[3] = """Reserved (default:0)"""
+enums["MAV_CMD"][36210].param[4] = """Reserved (default:0)"""
+enums["MAV_CMD"][36210].param[5] = """Reserved (default:0)"""
+enums["MAV_CMD"][36210].param[6] = """Reserved (default:0)"""
+enums["MAV_CMD"][36210].param[7] = """Reserved (default:0)"""
 MAV_CMD_POWER_OFF_INITIATED = 42000
 enums["MAV_CMD"][42000] = EnumEntry("MAV_CMD_POWER_OFF_INITIATED", """A system wide power-off event has been initiated.""")
 enums["MAV_CMD"][42000].param[1] = """Empty."""
@@ -3026,6 +3014,28 @@ enums["MAV_CMD"][43005].param[6] = """Empty"""
 enums["MAV_CMD"][43005].param[7] = """Empty"""
 MAV_CMD_ENUM_END = 43006
 enums["MAV_CMD"][43006] = EnumEntry("MAV_CMD_ENUM_END", """""")
+
+# ACCELCAL_VEHICLE_POS
+enums["ACCELCAL_VEHICLE_POS"] = Enum()
+enums["ACCELCAL_VEHICLE_POS"].bitmask = False
+ACCELCAL_VEHICLE_POS_LEVEL = 1
+enums["ACCELCAL_VEHICLE_POS"][1] = EnumEntry("ACCELCAL_VEHICLE_POS_LEVEL", """""")
+ACCELCAL_VEHICLE_POS_LEFT = 2
+enums["ACCELCAL_VEHICLE_POS"][2] = EnumEntry("ACCELCAL_VEHICLE_POS_LEFT", """""")
+ACCELCAL_VEHICLE_POS_RIGHT = 3
+enums["ACCELCAL_VEHICLE_POS"][3] = EnumEntry("ACCELCAL_VEHICLE_POS_RIGHT", """""")
+ACCELCAL_VEHICLE_POS_NOSEDOWN = 4
+enums["ACCELCAL_VEHICLE_POS"][4] = EnumEntry("ACCELCAL_VEHICLE_POS_NOSEDOWN", """""")
+ACCELCAL_VEHICLE_POS_NOSEUP = 5
+enums["ACCELCAL_VEHICLE_POS"][5] = EnumEntry("ACCELCAL_VEHICLE_POS_NOSEUP", """""")
+ACCELCAL_VEHICLE_POS_BACK = 6
+enums["ACCELCAL_VEHICLE_POS"][6] = EnumEntry("ACCELCAL_VEHICLE_POS_BACK", """""")
+ACCELCAL_VEHICLE_POS_SUCCESS = 16777215
+enums["ACCELCAL_VEHICLE_POS"][16777215] = EnumEntry("ACCELCAL_VEHICLE_POS_SUCCESS", """""")
+ACCELCAL_VEHICLE_POS_FAILED = 16777216
+enums["ACCELCAL_VEHICLE_POS"][16777216] = EnumEntry("ACCELCAL_VEHICLE_POS_FAILED", """""")
+ACCELCAL_VEHICLE_POS_ENUM_END = 16777217
+enums["ACCELCAL_VEHICLE_POS"][16777217] = EnumEntry("ACCELCAL_VEHICLE_POS_ENUM_END", """""")
 
 # SCRIPTING_CMD
 enums["SCRIPTING_CMD"] = Enum()

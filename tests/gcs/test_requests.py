@@ -4,7 +4,7 @@ import asyncio
 from pathlib import Path
 
 from gcs.protocol import formation_dialect as mavlink
-from gcs.protocol.messages import Assignment
+from gcs.protocol.messages import AGENT_COMPID, Assignment, Flags
 from gcs.station import Station
 from guidance.pathset import LineSpec
 from sim.config import load_config
@@ -35,6 +35,11 @@ def test_requests_get_their_own_answers():
                                      (mavlink.MAVLINK_MSG_ID_VFR_HUD, 500_000))
         out["bad_cmd"] = await r.command(1, mavlink.MAV_CMD_NAV_TAKEOFF)
         out["unknown"] = await r.set_param(9, "FORM_SLOPE", 0.1)
+        out["disengage"] = await r.command(3, mavlink.MAV_CMD_FORMATION_ENGAGE, (0,),
+                                           compid=AGENT_COMPID)
+        await asyncio.sleep(3.0 / 5.0)  # 3 s of drone time: A decays (filter at 2 rad/s)
+        out["a_off"] = swarm.drones[2].agent.guidance.amplitude[0]
+        out["engaged_flag"] = station.vehicles[3].status.flags & Flags.ENGAGED
         await flying
         out["gone"] = await r.set_param(1, "FORM_SLOPE", 0.2, timeout_s=0.1, retries=1)
         stop.set()
@@ -54,4 +59,6 @@ def test_requests_get_their_own_answers():
     assert out["cmd"].ok and swarm.drones[0].intervals_s["VFR_HUD"] == 0.5
     assert out["bad_cmd"].state == "refused" and out["bad_cmd"].reason == "MAV_RESULT_UNSUPPORTED"
     assert out["unknown"].state == "not_connected"
+    assert out["disengage"].ok and not swarm.drones[2].agent.engaged
+    assert out["a_off"] < 0.05 and not out["engaged_flag"]
     assert out["gone"].state == "timed_out"
