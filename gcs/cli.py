@@ -112,6 +112,37 @@ def _swarm(args: argparse.Namespace) -> int:
     return 0
 
 
+def _serve(args: argparse.Namespace, demo: bool = False) -> int:
+    import uvicorn
+
+    from gcs.server.app import create_app
+    from gcs.server.settings import DEFAULT_CONFIG, Settings
+    from gcs.urls import parse_link
+
+    config = Path(args.config) if getattr(args, "config", None) else DEFAULT_CONFIG
+    load_config(config)  # a bad config exits 2 here, before the server starts
+    links = getattr(args, "link", None) or None
+    if demo:
+        links = ["udpin:127.0.0.1:0"]  # the demo swarm finds the port it gets
+    for url in links or []:
+        try:
+            parse_link(url)
+        except ValueError as exc:
+            raise ConfigError("--link", [("--link", str(exc))]) from None
+    if not demo and args.host not in ("127.0.0.1", "localhost", "::1"):
+        print(f"warning: serving on {args.host}: reachable beyond this machine", file=sys.stderr)
+    kw = {"token": args.token} if args.token else {}
+    settings = Settings(config_path=config, links=links, host=args.host, port=args.port,
+                        record_dir=None if args.record_dir in ("", "none") else
+                        Path(args.record_dir), demo_swarm=demo,
+                        demo_speedup=getattr(args, "speedup", 1.0), **kw)
+    print(f"dashboard: http://{args.host}:{args.port}/?token={settings.token}", flush=True)
+    print(f"token: {settings.token}", flush=True)
+    uvicorn.run(create_app(settings), host=args.host, port=args.port, workers=1,
+                log_level="warning", ws_max_size=1 << 20)
+    return 0
+
+
 def _schema(args: argparse.Namespace) -> int:
     text = json.dumps(FormationConfig.model_json_schema(), indent=2)
     if args.output:
@@ -170,6 +201,25 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--signing", metavar="FILE",
                     help="sign the drones' links with the passphrase or hex key in FILE")
     sw.set_defaults(func=_swarm)
+
+    sv = sub.add_parser("serve", help="the station with its web dashboard (FastAPI)")
+    sv.add_argument("--config", help="formation config (default: configs/default_8.yaml)")
+    sv.add_argument("--link", action="append", default=[], metavar="URL",
+                    help="as for `fgcs station` (default: the config's station.links)")
+    sv.add_argument("--host", default="127.0.0.1", help="bind address (default 127.0.0.1)")
+    sv.add_argument("--port", type=int, default=8000)
+    sv.add_argument("--token", help="write token (default: FGCS_TOKEN, else generated)")
+    sv.add_argument("--record-dir", default="records", help="tlog folder (none: off)")
+    sv.set_defaults(func=_serve)
+
+    dm = sub.add_parser("demo", help="the dashboard plus a simulated swarm on loopback")
+    dm.add_argument("--config", help="formation config (default: configs/default_8.yaml)")
+    dm.add_argument("--host", default="127.0.0.1")
+    dm.add_argument("--port", type=int, default=8000)
+    dm.add_argument("--speedup", type=float, default=1.0, help="swarm time x wall time")
+    dm.add_argument("--token", help="write token (default: FGCS_TOKEN, else generated)")
+    dm.add_argument("--record-dir", default="none", help="tlog folder (default: none)")
+    dm.set_defaults(func=lambda a: _serve(a, demo=True))
 
     c = sub.add_parser("schema", help="print the formation config's JSON Schema")
     c.add_argument("--output", help="write it to this file instead")

@@ -21,11 +21,12 @@ from gcs.protocol.messages import NeighbourState
 
 
 class Relay:
-    def __init__(self, fleet: Fleet, edges: list[tuple[int, int]]) -> None:
+    def __init__(self, fleet: Fleet, edges: list[tuple[int, int]], sent: int = 0,
+                 skipped: int = 0) -> None:
         self.fleet = fleet
         self.pairs = [p for a, b in edges for p in ((a, b), (b, a))]  # (user i, source j)
-        self.sent = 0
-        self.skipped = 0  # over a link's budget
+        self.sent = sent
+        self.skipped = skipped  # over a link's budget
         self._offset = 0
 
     @staticmethod

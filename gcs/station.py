@@ -89,6 +89,23 @@ class Station:
         self.requests = Requests(self)
         self._text_chunks: dict[tuple[int, int], list[str]] = {}
 
+    def reconfigure(self, cfg: FormationConfig) -> None:
+        """Switch to a new (already applied) config: relay edges, config ids, ground monitor.
+        Monitor tracks of drones whose path is unchanged carry over."""
+        old_paths = {d.id: d.path for d in self.cfg.drones}
+        ids = cfg.ids
+        self.cfg = cfg
+        self.edges = [(ids[a], ids[b]) for a, b in cfg.edge_indices()]
+        self.relay = Relay(self.fleet, self.edges, self.relay.sent, self.relay.skipped)
+        self.fleet.config_ids = list(ids)
+        for v in self.fleet.vehicles.values():
+            v.in_config = v.sysid in ids
+        monitor = GroundMonitor(cfg)
+        for d in cfg.drones:
+            if old_paths.get(d.id) == d.path and d.id in self.monitor.tracks:
+                monitor.tracks[d.id] = self.monitor.tracks[d.id]
+        self.monitor = monitor
+
     # -- compatibility helpers --------------------------------------------------------------
     @property
     def vehicles(self) -> dict[int, Vehicle]:
@@ -302,6 +319,32 @@ class Station:
         first = self.links[0]
         return first.bound if isinstance(first, UdpLink) and first.url.scheme == "udpin" else (
             first.url.host, first.url.port)
+
+    async def add_link(self, url: str | LinkUrl, forward: bool = False) -> Link:
+        """Open one more link (or forward output) while running; ``ValueError``/``OSError``
+        say why it cannot, and nothing is added then."""
+        u = parse_link(url) if isinstance(url, str) else url
+        if str(u) in {link.name for link in self.links + self.forwards} and u.port != 0:
+            raise ValueError(f"link {u} is already open")
+        sink = self._on_forward_frame if forward else self._on_frame
+        link = make_link(u, sink, self.sysid, STATION_COMPID, record_dir=self.record_dir,
+                         time_scale=self.fleet.clock_rate, signing_timestamps=self._load_signing())
+        await link.open()
+        (self.forwards if forward else self.links).append(link)
+        return link
+
+    def remove_link(self, name: str) -> Link:
+        """Close a link by name; its vehicles' routes on it go with it."""
+        for group in (self.links, self.forwards):
+            for link in group:
+                if name in (link.name, link.describe()):
+                    group.remove(link)
+                    link.close()
+                    for v in self.vehicles.values():
+                        v.routes = {k: r for k, r in v.routes.items() if r.link is not link}
+                    return link
+        raise KeyError(f"no link {name!r}: open are "
+                       f"{[link.describe() for link in self.links + self.forwards]}")
 
     async def run(self, stop: asyncio.Event) -> None:
         """Relay at ``relay_hz`` of the drones' clocks, 1 Hz housekeeping, until ``stop``."""

@@ -1,0 +1,112 @@
+"""The operator's station as a web app: FastAPI on uvicorn (one worker), the station core in
+its lifespan.
+
+Lifespan, under one TaskGroup: open the links and run the station core (relay, monitor), the
+live stream, the pending-assignment service and, for ``fgcs demo``, a simulated swarm as a
+subprocess on loopback; on shutdown all of it stops and the links close (tlogs flushed,
+signing timestamps persisted).
+
+Routes: ``/api/...`` (one router per resource, OpenAPI at ``/docs``), ``/ws`` (live state),
+``/`` the dashboard's static files (``web/``, every asset vendored: it works offline). Every
+route but ``/api/health`` and the static files needs a token; writes need the write token.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import subprocess
+import sys
+from contextlib import asynccontextmanager
+from pathlib import Path
+
+from fastapi import FastAPI, WebSocket
+from fastapi.middleware.cors import CORSMiddleware
+from fastapi.responses import FileResponse
+from fastapi.staticfiles import StaticFiles
+
+from gcs.formation_ops import FormationManager
+from gcs.server.auth import websocket_role
+from gcs.server.live import LiveHub
+from gcs.server.routes import commands, events, formation, links, vehicles
+from gcs.server.settings import Settings
+from gcs.station import Station
+from sim.config import load_config
+
+
+def _swarm_process(settings: Settings, port: int) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", "gcs.cli", "sim", "swarm", str(settings.config_path), "--gcs",
+         f"udp:127.0.0.1:{port}", "--speedup", f"{settings.demo_speedup:g}",
+         "--duration", "1e6"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+
+
+async def _pending_loop(manager: FormationManager, stop: asyncio.Event) -> None:
+    while not stop.is_set():
+        await manager.serve_pending()
+        with contextlib.suppress(TimeoutError):
+            await asyncio.wait_for(stop.wait(), 1.0)
+
+
+@asynccontextmanager
+async def lifespan(app: FastAPI):
+    s: Settings = app.state.settings
+    cfg = load_config(s.config_path)
+    links = s.links if s.links is not None else cfg.station.links
+    forwards = s.forwards if s.forwards is not None else cfg.station.forwards
+    station = Station(cfg, links, s.relay_hz or cfg.station.relay_hz, sysid=cfg.station.sysid,
+                      lost_after_s=cfg.station.lost_after_s, record_dir=s.record_dir,
+                      forwards=forwards)
+    bound = await station.start()
+    app.state.station = station
+    app.state.manager = FormationManager(station)
+    app.state.hub = hub = LiveHub()
+    app.state.bound = bound
+    stop = asyncio.Event()
+    swarm = _swarm_process(s, bound[1]) if s.demo_swarm else None
+    try:
+        async with asyncio.TaskGroup() as tg:
+            tg.create_task(station.run(stop))
+            tg.create_task(hub.run(app.state, s.live_hz, stop))
+            tg.create_task(_pending_loop(app.state.manager, stop))
+            try:
+                yield
+            finally:
+                stop.set()
+    finally:
+        if swarm is not None:
+            swarm.terminate()
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                swarm.wait(timeout=10)
+        station.close()
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    settings = settings or Settings()
+    app = FastAPI(title="formation-gcs", lifespan=lifespan,
+                  description="Ground station for fixed-wing formation flight without speed "
+                  "control. Every route but /api/health needs a token (Authorization: Bearer "
+                  "<TOKEN> or ?token=); writes need the write token.")
+    app.state.settings = settings
+    if settings.cors_origins:
+        app.add_middleware(CORSMiddleware, allow_origins=settings.cors_origins,
+                           allow_methods=["*"], allow_headers=["Authorization", "Content-Type"])
+    for r in (vehicles, links, formation, commands, events):
+        app.include_router(r.router)
+
+    @app.websocket("/ws")
+    async def live(ws: WebSocket) -> None:
+        if websocket_role(ws) is None:
+            await ws.close(code=4401, reason="a valid token is required")
+            return
+        await ws.accept()
+        await app.state.hub.serve(ws)
+
+    web = Path(settings.web_dir)
+
+    @app.get("/", include_in_schema=False)
+    def index() -> FileResponse:
+        return FileResponse(web / "index.html")
+
+    app.mount("/static", StaticFiles(directory=web), name="static")
+    return app

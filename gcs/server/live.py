@@ -1,0 +1,97 @@
+"""The live stream: fleet state to every WebSocket client at up to ``live_hz``.
+
+The state is serialised once per tick and offered to each client's *slot*, which keeps only
+the newest: a client that reads slowly (or not at all) skips states (counted in ``dropped``)
+and never holds up the others, because each client is served by its own task.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import math
+import time
+
+from fastapi import WebSocket, WebSocketDisconnect
+
+from gcs.alerts import alerts
+
+
+class Client:
+    def __init__(self) -> None:
+        self.slot: str | None = None
+        self.ready = asyncio.Event()
+        self.sent = 0
+        self.dropped = 0
+
+    def offer(self, payload: str) -> None:
+        if self.slot is not None:
+            self.dropped += 1
+        self.slot = payload
+        self.ready.set()
+
+
+class LiveHub:
+    def __init__(self) -> None:
+        self.clients: set[Client] = set()
+        self.ticks = 0
+
+    def state(self, app_state) -> str:
+        station, manager = app_state.station, app_state.manager
+        snap = station.snapshot()
+        snap.update(t_unix_s=time.time(), revision=manager.revision, alerts=alerts(station),
+                    config_name=station.cfg.name, pending=sorted(manager.pending),
+                    events=len(station.fleet.events))
+        return json.dumps(clean(snap), allow_nan=False)
+
+    def publish(self, payload: str) -> None:
+        self.ticks += 1
+        for c in self.clients:
+            c.offer(payload)
+
+    async def run(self, app_state, hz: float, stop: asyncio.Event) -> None:
+        while not stop.is_set():
+            if self.clients:
+                self.publish(self.state(app_state))
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(stop.wait(), 1.0 / hz)
+
+    async def serve(self, ws: WebSocket) -> None:
+        client = Client()
+        self.clients.add(client)
+
+        async def reader() -> None:  # notices the close; what clients send is ignored
+            with contextlib.suppress(WebSocketDisconnect):
+                while True:
+                    await ws.receive_text()
+
+        watch = asyncio.create_task(reader())
+        try:
+            while not watch.done():
+                waiter = asyncio.create_task(client.ready.wait())
+                done, _ = await asyncio.wait({waiter, watch}, return_when=asyncio.FIRST_COMPLETED)
+                if watch in done:
+                    waiter.cancel()
+                    break
+                client.ready.clear()
+                payload, client.slot = client.slot, None
+                if payload is not None:
+                    await ws.send_text(payload)
+                    client.sent += 1
+        except (WebSocketDisconnect, RuntimeError):
+            pass
+        finally:
+            watch.cancel()
+            self.clients.discard(client)
+
+
+def clean(value):
+    """Plain JSON data: NaN and infinities (no JSON form) become null, tuples lists."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {str(k): clean(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple, set)):
+        return [clean(v) for v in value]
+    return value

@@ -1,0 +1,33 @@
+"""Commands to drones, each with its own answer (acked / refused / timed out)."""
+
+from __future__ import annotations
+
+import asyncio
+
+from fastapi import APIRouter
+from pydantic import BaseModel
+
+from gcs.protocol import formation_dialect as mavlink
+from gcs.protocol.messages import AGENT_COMPID
+from gcs.server.auth import Writer
+from gcs.server.deps import Station, Who
+
+router = APIRouter(prefix="/api/commands", tags=["commands"])
+
+
+class EngageBody(BaseModel):
+    engage: bool
+    sysids: list[int] | None = None  # None: every drone of the config
+
+
+@router.post("/engage")
+async def engage(body: EngageBody, station: Station, _: Writer, who: Who) -> dict:
+    targets = body.sysids if body.sysids is not None else station.cfg.ids
+    results = await asyncio.gather(*(station.requests.command(
+        i, mavlink.MAV_CMD_FORMATION_ENGAGE, (1.0 if body.engage else 0.0,),
+        compid=AGENT_COMPID) for i in targets))
+    verb = "engage" if body.engage else "disengage"
+    station.fleet._event("command", 0, f"{who}: {verb} {targets}: "
+                         + ", ".join(f"{r.sysid} {r.state}" for r in results))
+    return {"command": verb, "results": {str(r.sysid): {"state": r.state, "reason": r.reason}
+                                         for r in results}}

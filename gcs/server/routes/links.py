@@ -1,0 +1,83 @@
+"""Links: list with stats, add by URL, remove, fault settings per link."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, HTTPException
+from pydantic import BaseModel, Field
+
+from gcs.faults import Faults
+from gcs.server.auth import Reader, Writer
+from gcs.server.deps import Station, Who
+from gcs.server.live import clean
+
+router = APIRouter(prefix="/api/links", tags=["links"])
+
+
+class NewLink(BaseModel):
+    url: str = Field(examples=["udpin:127.0.0.1:14560", "serial:/dev/ttyUSB0:57600"])
+    forward: bool = False  # a watch-only output
+
+
+class FaultSettings(BaseModel):
+    loss: float = 0.0
+    delay_ms: float = 0.0
+    jitter_ms: float = 0.0
+    duplicate: float = 0.0
+    seed: int = 0
+
+
+def _find(station, name: str):
+    for link in station.links + station.forwards:
+        if name in (link.name, link.describe()):
+            return link
+    raise HTTPException(404, f"no link {name!r}: open are "
+                        f"{[link.describe() for link in station.links + station.forwards]}")
+
+
+@router.get("")
+def list_links(station: Station, _: Reader) -> list[dict]:
+    return clean(station.snapshot()["links"])
+
+
+@router.get("/serial-ports")
+def serial_ports(_: Reader) -> list[dict]:
+    """The machine's serial ports, for the link picker."""
+    from serial.tools import list_ports
+
+    return [{"device": p.device, "description": p.description, "hwid": p.hwid}
+            for p in list_ports.comports()]
+
+
+@router.post("", status_code=201)
+async def add_link(body: NewLink, station: Station, _: Writer, who: Who) -> dict:
+    try:
+        link = await station.add_link(body.url, body.forward)
+    except ValueError as exc:
+        raise HTTPException(422, str(exc)) from None
+    except OSError as exc:
+        raise HTTPException(409, f"link {body.url}: cannot open: {exc}") from None
+    station.fleet._event("link", 0, f"{who}: opened {link.describe()}")
+    return {"name": link.describe()}
+
+
+@router.delete("/{name:path}")
+def remove_link(name: str, station: Station, _: Writer, who: Who) -> dict:
+    link = _find(station, name)
+    if link in station.links and len(station.links) == 1:
+        raise HTTPException(409, "the station's last link cannot be removed")
+    station.remove_link(link.name)
+    station.fleet._event("link", 0, f"{who}: closed {link.describe()}")
+    return {"removed": link.describe()}
+
+
+@router.put("/{name:path}/faults")
+def set_faults(name: str, body: FaultSettings, station: Station, _: Writer, who: Who) -> dict:
+    link = _find(station, name)
+    try:
+        link.faults = Faults(loss=body.loss, delay_s=body.delay_ms / 1000,
+                             jitter_s=body.jitter_ms / 1000, duplicate=body.duplicate,
+                             seed=body.seed)
+    except ValueError as exc:
+        raise HTTPException(422, str(exc)) from None
+    station.fleet._event("link", 0, f"{who}: faults on {link.describe()}: {body.model_dump()}")
+    return {"name": link.describe(), "faults": body.model_dump()}

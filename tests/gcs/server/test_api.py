@@ -1,0 +1,233 @@
+"""The REST API with FastAPI's TestClient, the station core running in its lifespan, and
+simulated drones (a real swarm on loopback UDP, in a thread) where drones must answer."""
+
+import asyncio
+import socket
+import threading
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+from fastapi.testclient import TestClient
+
+from gcs.protocol import formation_dialect as mavlink
+from gcs.protocol.codec import Codec
+from gcs.server.app import create_app
+from gcs.server.settings import Settings
+from sim.config import load_config
+from sim.swarm import Swarm, build_drones
+
+CONFIGS = Path(__file__).resolve().parents[3] / "configs"
+DELTA = CONFIGS / "delta_3.yaml"
+TOKEN, READ = "write-token-for-tests", "read-token-for-tests"
+W = {"Authorization": f"Bearer {TOKEN}"}
+R = {"Authorization": f"Bearer {READ}"}
+
+
+def app_for(config=DELTA):
+    return create_app(Settings(config_path=config, links=["udpin:127.0.0.1:0"], token=TOKEN,
+                               read_token=READ, record_dir=None))
+
+
+class Flying:
+    """A swarm of the config's drones (or ``only``) against the app's station, in a thread."""
+
+    def __init__(self, client, only=None, seconds=60.0, speedup=4.0):
+        cfg = load_config(DELTA)
+        self.swarm = Swarm(build_drones(cfg, 0, only), cfg.sim.dt_s)
+        self.stop = None
+        addr = client.app.state.bound
+
+        async def main():
+            self.stop = asyncio.Event()
+            await self.swarm.run(addr, seconds, speedup, self.stop)
+
+        self.thread = threading.Thread(target=lambda: asyncio.run(main()))
+        self.thread.start()
+
+    def close(self):
+        while self.stop is None:
+            time.sleep(0.01)
+        self.stop.set()
+        self.thread.join(timeout=20)
+
+
+def wait_for(cond, timeout_s=10.0):
+    end = time.monotonic() + timeout_s
+    while not cond():
+        assert time.monotonic() < end, "condition not met in time"
+        time.sleep(0.05)
+
+
+@pytest.fixture
+def client():
+    with TestClient(app_for()) as c:
+        yield c
+
+
+def test_every_route_but_health_needs_a_token(client):
+    assert client.get("/api/health").json()["ok"] is True
+    assert client.get("/api/vehicles").status_code == 401
+    assert client.get("/api/vehicles", headers={"Authorization": "Bearer nope"}).status_code == 401
+    assert client.get("/api/vehicles", headers=R).status_code == 200
+    assert client.get(f"/api/vehicles?token={READ}").status_code == 200  # browsers
+    r = client.post("/api/commands/engage", json={"engage": True}, headers=R)
+    assert r.status_code == 403 and "only read" in r.json()["detail"]
+    assert client.post("/api/links", json={"url": "udpin:127.0.0.1:0"}).status_code == 401
+    with pytest.raises(Exception), client.websocket_connect("/ws") as ws:  # noqa: B017
+        ws.receive_text()
+
+
+def test_a_broken_config_is_refused_with_field_paths_and_changes_nothing(client):
+    bad = yaml.safe_load(DELTA.read_text())
+    bad["graph"]["edges"].append([2, 7])
+    bad["gains"]["consensus"]["slope_mps_per_m"] = -1
+    before = client.get("/api/formation", headers=R).json()
+    r = client.post("/api/formation/apply", files={"file": ("bad.yaml", yaml.safe_dump(bad))},
+                    headers=W)
+    assert r.status_code == 422
+    locs = {p["loc"]: p["msg"] for p in r.json()["detail"]["problems"]}
+    assert "gains.consensus.slope_mps_per_m" in locs
+    r = client.post("/api/formation/validate", content="drones: [{id: 1", headers=W)
+    assert r.status_code == 422 and "not valid YAML" in r.json()["detail"]["message"]
+    assert client.get("/api/formation", headers=R).json() == before
+
+
+def test_validate_shows_the_diff(client):
+    new = yaml.safe_load(DELTA.read_text())
+    new["drones"][1]["path"]["origin_m"] = [0.0, 40.0]
+    new["gains"]["consensus"]["slope_mps_per_m"] = 0.09
+    r = client.post("/api/formation/validate", json=new, headers=R)
+    d = r.json()["diff"]
+    assert r.status_code == 200 and list(d["paths"]) == ["2"]
+    assert d["gains"] == {"FORM_SLOPE": {"old": pytest.approx(
+        load_config(DELTA).gains.consensus.slope_mps_per_m), "new": 0.09}}
+    assert not d["edges_added"] and not d["empty"]
+
+
+def test_apply_needs_the_drones_unless_forced(client):
+    new = yaml.safe_load(DELTA.read_text())
+    new["drones"][0]["path"]["origin_m"] = [0.0, -5.0]
+    r = client.post("/api/formation/apply", json=new, headers=W)
+    assert r.status_code == 409 and "[1, 2, 3] are not connected" in r.json()["detail"]
+    r = client.post("/api/formation/apply?force=true", json=new, headers=W)
+    assert r.status_code == 200 and r.json()["outcome"] == "applied"
+    assert {k: v["state"] for k, v in r.json()["drones"].items()} == dict.fromkeys("123",
+                                                                                    "pending")
+    assert client.get("/api/formation", headers=R).json()["pending"] == [1, 2, 3]
+
+
+def test_apply_reaches_every_drone_and_they_report_the_new_revision(client):
+    fly = Flying(client)
+    try:
+        wait_for(lambda: len(client.get("/api/vehicles", headers=R).json()) == 3)
+        new = yaml.safe_load(DELTA.read_text())
+        new["drones"][2]["path"]["origin_m"] = [0.0, 70.0]
+        new["gains"]["consensus"]["slope_mps_per_m"] = 0.09
+        r = client.post("/api/formation/apply", json=new, headers=W)
+        body = r.json()
+        assert r.status_code == 200 and body["outcome"] == "applied", body
+        assert body["revision"] == 1
+        assert all(v["state"] == "acked" for v in body["drones"].values())
+
+        def revisions():
+            return {v["sysid"]: (v["status"] or {}).get("revision")
+                    for v in client.get("/api/vehicles", headers=R).json()}
+        wait_for(lambda: revisions() == {1: 1, 2: 1, 3: 1})
+        agents = {d.sysid: d.agent for d in fly.swarm.drones}
+        assert agents[3].path.origin_y_m == 70.0 and agents[1].gains.slope == pytest.approx(0.09)
+        events = client.get("/api/events", headers=R).json()["events"]
+        assert any("operator@" in e["text"] and "revision 1 applied" in e["text"]
+                   for e in events)
+    finally:
+        fly.close()
+
+
+def test_a_drone_that_never_answers_rolls_the_apply_back(client):
+    fly = Flying(client, only={1, 2})
+    silent = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)  # "drone 3": talks, never acks
+    silent.bind(("127.0.0.1", 0))
+    codec = Codec(3, 1)
+    stop = threading.Event()
+
+    def beat():
+        while not stop.is_set():
+            silent.sendto(codec.encode(mavlink.MAVLink_heartbeat_message(1, 0, 0, 0, 4, 3)),
+                          client.app.state.bound)
+            time.sleep(0.2)
+
+    beating = threading.Thread(target=beat)
+    beating.start()
+    try:
+        wait_for(lambda: len(client.get("/api/vehicles", headers=R).json()) == 3)
+        new = yaml.safe_load(DELTA.read_text())
+        new["drones"][0]["path"]["origin_m"] = [0.0, -20.0]
+        r = client.post("/api/formation/apply", json=new, headers=W)
+        body = r.json()
+        assert body["outcome"] == "rolled_back" and body["revision"] == 2
+        assert body["drones"]["3"]["state"] == "timed_out"
+        assert body["drones"]["1"] == {"state": "acked", "reason": "", "rollback": "acked"}
+        agents = {d.sysid: d.agent for d in fly.swarm.drones}
+        old = load_config(DELTA).drones[0].path.spec()
+        assert agents[1].revision == 2 and agents[1].path == old  # the old path, newer number
+        assert client.get("/api/formation", headers=R).json()["revision"] == 2
+    finally:
+        stop.set()
+        beating.join()
+        silent.close()
+        fly.close()
+
+
+def test_edges_and_gains_edits_go_through_the_same_validation(client):
+    r = client.put("/api/formation/edges", json={"edges": [[1, 2]]}, headers=W)
+    assert r.status_code == 422
+    assert "disconnected" in r.json()["detail"]["problems"][0]["msg"]
+    r = client.put("/api/formation/edges", json={"edges": [[1, 3], [2, 3]]}, headers=W)
+    assert r.status_code == 200 and r.json()["diff"]["edges_removed"] == [[1, 2]]
+    g = load_config(DELTA).gains.model_dump()
+    g["amplitude"]["a_max_m"] = 1000.0
+    r = client.put("/api/formation/gains", json={"gains": g}, headers=W)
+    assert r.status_code == 422 and "exceeds v/w" in r.json()["detail"]["problems"][0]["msg"]
+
+
+def test_links_can_be_added_faulted_and_removed(client):
+    r = client.post("/api/links", json={"url": "udpin:127.0.0.1:0?loss=0.1"}, headers=W)
+    assert r.status_code == 201
+    name = r.json()["name"]
+    names = [x["name"] for x in client.get("/api/links", headers=R).json()]
+    assert name in names and len(names) == 2
+    r = client.put(f"/api/links/{name}/faults", json={"loss": 2.0}, headers=W)
+    assert r.status_code == 422 and "not a probability" in r.json()["detail"]
+    r = client.put(f"/api/links/{name}/faults", json={"delay_ms": 100}, headers=W)
+    assert r.status_code == 200
+    assert client.post("/api/links", json={"url": "tcp:nowhere"}, headers=W).status_code == 422
+    assert client.delete(f"/api/links/{name}", headers=W).status_code == 200
+    last = client.get("/api/links", headers=R).json()[0]["name"]
+    assert client.delete(f"/api/links/{last}", headers=W).status_code == 409
+    assert client.get("/api/vehicles/9", headers=R).status_code == 404
+
+
+def test_engage_reports_each_drone(client):
+    fly = Flying(client)
+    try:
+        wait_for(lambda: len(client.get("/api/vehicles", headers=R).json()) == 3)
+        r = client.post("/api/commands/engage", json={"engage": False, "sysids": [2, 9]},
+                        headers=W)
+        assert r.json()["results"] == {"2": {"state": "acked", "reason": ""},
+                                       "9": {"state": "not_connected", "reason": ""}}
+        assert not {d.sysid: d for d in fly.swarm.drones}[2].agent.engaged
+    finally:
+        fly.close()
+
+
+def test_the_websocket_streams_the_fleet_state(client):
+    fly = Flying(client)
+    try:
+        wait_for(lambda: len(client.get("/api/vehicles", headers=R).json()) == 3)
+        with client.websocket_connect(f"/ws?token={READ}") as ws:
+            states = [ws.receive_json() for _ in range(5)]
+        assert {v["sysid"] for v in states[-1]["vehicles"]} == {1, 2, 3}
+        assert states[-1]["t_unix_s"] > states[0]["t_unix_s"]
+    finally:
+        fly.close()
