@@ -43,7 +43,9 @@ class Route:
 
     @property
     def name(self) -> str:
-        return f"{self.link.name} {self.key}" if self.key != "remote" else self.link.name
+        if isinstance(self.key, tuple):  # a udpin peer: its address
+            return f"{self.link.describe()} from {self.key[0]}:{self.key[1]}"
+        return self.link.describe()
 
 
 @dataclass

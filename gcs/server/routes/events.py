@@ -24,6 +24,12 @@ def current_alerts(station: Station, _: Reader) -> list[dict]:
     return alerts(station)
 
 
+@router.get("/whoami")
+def whoami(role: Reader) -> dict:
+    """The presented token's role: ``write`` or ``read``."""
+    return {"role": role}
+
+
 @router.get("/health")
 def health(request: Request) -> dict:
     """Unauthenticated liveness: says nothing about the fleet."""

@@ -1,0 +1,251 @@
+// The dashboard: live state from /ws, operations through /api.
+"use strict";
+
+const $ = id => document.getElementById(id);
+const selected = new Set();
+let last = null;        // newest state from the WebSocket
+let configIds = [];
+let nominalV = null;
+let pendingConfig = null;  // a validated upload, waiting for Apply
+
+const fmt = (x, d = 1) => (x === null || x === undefined || Number.isNaN(x)) ? "-" : Number(x).toFixed(d);
+const esc = s => String(s).replace(/[&<>"]/g, c => ({ "&": "&amp;", "<": "&lt;", ">": "&gt;", '"': "&quot;" }[c]));
+
+// ---- live state ----------------------------------------------------------------------
+function connect() {
+  const ws = new WebSocket(Api.wsUrl());
+  ws.onopen = () => { $("conn").textContent = "live"; $("conn").className = "pill ok"; };
+  ws.onclose = ev => {
+    $("conn").textContent = ev.code === 4401 ? "bad token" : "offline";
+    $("conn").className = "pill bad";
+    if (ev.code !== 4401) setTimeout(connect, 1000);
+  };
+  ws.onmessage = ev => render(JSON.parse(ev.data));
+}
+
+function render(s) {
+  last = s;
+  $("config-name").textContent = s.config_name;
+  $("revision").textContent = s.revision;
+  $("state").textContent = s.state;
+  $("state").dataset.state = s.state;
+  $("max-gap").textContent = s.max_gap_m === null ? "-" : `${fmt(s.max_gap_m, 2)} m`;
+  renderFleet(s);
+  renderAlerts(s.alerts);
+  renderLinks(s.links);
+  Graph.draw($("graph"), configIds.length ? configIds : s.vehicles.map(v => v.sysid),
+             s.edges, s.vehicles, selected);
+  plot(s);
+}
+
+function modeOf(v) {
+  if (v.lost) return "lost";
+  if (v.conflict) return "conflict";
+  if (!v.status) return "no status";
+  return (v.status.flags & 16) ? "formation" : "path only";
+}
+
+function renderFleet(s) {
+  const body = $("fleet").querySelector("tbody");
+  const rows = s.vehicles.map(v => {
+    const st = v.status || {};
+    const tel = v.telemetry || {};
+    const cls = v.lost || v.conflict ? "bad" : (st.flags & 2) ? "warn" : "ok";
+    return `<tr data-sysid="${v.sysid}" class="${cls}${selected.has(v.sysid) ? " sel" : ""}">
+      <td><input type="checkbox" data-select="${v.sysid}" ${selected.has(v.sysid) ? "checked" : ""}></td>
+      <td>${v.sysid}</td><td>${esc(v.link || "-")}</td><td>${fmt(v.heartbeat_age_s)}</td>
+      <td>${fmt(v.loss_pct)}%</td><td>${modeOf(v)}</td><td>${fmt(st.x_bar_m)}</td>
+      <td>${fmt(st.amplitude_m, 2)}</td><td>${fmt(st.phi_m, 2)}</td><td>${fmt(st.e_m, 2)}</td>
+      <td>${fmt(tel.groundspeed_mps, 2)}</td><td>${st.revision ?? "-"}</td></tr>`;
+  });
+  body.innerHTML = rows.join("");
+  $("fleet-count").textContent = `${s.vehicles.filter(v => !v.lost).length} live / ${s.vehicles.length}`;
+}
+
+function renderAlerts(alerts) {
+  $("alerts").innerHTML = alerts.map(a =>
+    `<li class="${a.severity}" data-kind="${a.kind}">${esc(a.text)}</li>`).join("") ||
+    "<li class='none'>none</li>";
+  $("alert-count").textContent = alerts.length ? `(${alerts.length})` : "";
+}
+
+function renderLinks(links) {
+  $("links").querySelector("tbody").innerHTML = links.map(l =>
+    `<tr class="${l.up ? "ok" : "bad"}"><td title="${esc(l.error || "")}">${esc(l.name)}${l.forward ? " (forward)" : ""}</td>
+     <td>${l.up ? "yes" : "no"}</td><td>${fmt(l.rate_in_hz, 0)}</td><td>${fmt(l.rate_out_hz, 0)}</td>
+     <td>${fmt(l.loss_pct)}%</td><td>${l.bad_frames}</td><td>${l.signed ? "yes" : "no"}</td>
+     <td><button class="small write" data-remove="${esc(l.name)}">remove</button></td></tr>`).join("");
+}
+
+function plot(s) {
+  const t = s.t_unix_s;
+  const err = {}, rate = {}, amp = {}, speed = {}, styles = {};
+  for (const e of s.edges) err[`${e.a}-${e.b}`] = e.error_m;
+  const shown = s.vehicles.filter(v => !selected.size || selected.has(v.sysid));
+  shown.forEach(v => {
+    const c = Plots.colour(v.sysid - 1);
+    const st = v.status;
+    if (!st) return;
+    rate[`x̄̇ ${v.sysid}`] = st.x_bar_dot_mps; styles[`x̄̇ ${v.sysid}`] = { stroke: c };
+    rate[`x̄̇d ${v.sysid}`] = st.x_bar_dot_d_mps; styles[`x̄̇d ${v.sysid}`] = { stroke: c, dash: true };
+    amp[`A ${v.sysid}`] = st.amplitude_m; styles[`A ${v.sysid}`] = { stroke: c };
+    speed[`gs ${v.sysid}`] = (v.telemetry || {}).groundspeed_mps ?? null;
+    styles[`gs ${v.sysid}`] = { stroke: c };
+  });
+  if (nominalV !== null) { speed.v = nominalV; styles.v = { stroke: "#000", dash: true }; }
+  Plots.push("plot-error", t, err, {});
+  Plots.push("plot-rate", t, rate, styles);
+  Plots.push("plot-amp", t, amp, styles);
+  Plots.push("plot-speed", t, speed, styles);
+}
+
+// ---- config, edges, gains -----------------------------------------------------------
+async function loadFormation() {
+  const r = await Api.get("/api/formation");
+  if (!r.ok) return;
+  const cfg = r.data.config;
+  configIds = cfg.drones.map(d => d.id);
+  nominalV = cfg.gains.v_mps;
+  $("edges").value = cfg.graph.edges.map(e => `${e[0]}-${e[1]}`).join(", ");
+  $("gains").value = JSON.stringify(cfg.gains, null, 1);
+}
+
+function showDiff(el, d) {
+  if (d.empty) { el.innerHTML = "<p>no change for the drones</p>"; return; }
+  const items = [];
+  if (d.added.length) items.push(`drones added: ${d.added.join(", ")}`);
+  if (d.removed.length) items.push(`drones removed: ${d.removed.join(", ")}`);
+  for (const [id, p] of Object.entries(d.paths)) items.push(`drone ${id} path: ${esc(JSON.stringify(p.old))} → ${esc(JSON.stringify(p.new))}`);
+  for (const e of d.edges_added) items.push(`edge added ${e[0]}-${e[1]}`);
+  for (const e of d.edges_removed) items.push(`edge removed ${e[0]}-${e[1]}`);
+  for (const [k, g] of Object.entries(d.gains)) items.push(`${k}: ${g.old} → ${g.new}`);
+  if (d.home_moved) items.push("home moved (refused in flight)");
+  el.innerHTML = `<ul>${items.map(i => `<li>${i}</li>`).join("")}</ul>`;
+}
+
+function showErrors(el, res) { el.innerHTML = `<ul>${Api.problems(res).map(p => `<li>${esc(p)}</li>`).join("")}</ul>`; }
+
+function showResults(el, data) {
+  if (!data.drones) { el.textContent = JSON.stringify(data); return; }
+  el.innerHTML = `<p>${esc(data.outcome)}: revision ${data.revision}</p><table>${
+    Object.entries(data.drones).map(([id, r]) => `<tr data-drone="${id}" class="${r.state === "acked" ? "ok" : r.state === "pending" ? "warn" : "bad"}"><td>drone ${id}</td><td>${esc(r.state)}</td><td>${esc(r.reason || "")}${r.rollback ? ` (rollback ${esc(r.rollback)})` : ""}</td></tr>`).join("")}</table>`;
+}
+
+async function checkConfig(file) {
+  $("config-errors").innerHTML = ""; $("config-diff").innerHTML = ""; $("apply-results").innerHTML = "";
+  $("apply").disabled = true; pendingConfig = null;
+  const r = await Api.upload("/api/formation/validate", file);
+  if (!r.ok) { showErrors($("config-errors"), r); return; }
+  showDiff($("config-diff"), r.data.diff);
+  pendingConfig = file;
+  $("apply").disabled = false;
+}
+
+async function applyConfig() {
+  if (!pendingConfig) return;
+  $("apply").disabled = true;
+  $("apply-results").innerHTML = `<p>applying to ${configIds.length} drones…</p>`;
+  const r = await Api.upload(`/api/formation/apply?force=${$("force").checked}`, pendingConfig);
+  if (!r.ok) { showErrors($("apply-results"), r); $("apply").disabled = false; return; }
+  showResults($("apply-results"), r.data);
+  pendingConfig = null;
+  loadFormation();
+}
+
+function parseEdges(text) {
+  return text.split(/[,;\s]+/).filter(Boolean).map(p => p.split("-").map(Number));
+}
+
+async function edit(kind, apply) {
+  const out = $(`${kind}-result`);
+  let body;
+  try {
+    body = kind === "edges" ? { edges: parseEdges($("edges").value) } : { gains: JSON.parse($("gains").value) };
+  } catch (err) { out.innerHTML = `<p class="error">${esc(err.message)}</p>`; return; }
+  const check = await Api.put(`/api/formation/${kind}`, Object.assign({ apply: false }, body));
+  if (!check.ok) { showErrors(out, check); out.classList.add("error"); return; }
+  out.classList.remove("error");
+  showDiff(out, check.data.diff);
+  if (!apply) return;
+  if (!confirm(`Apply these ${kind} changes to every drone?`)) return;
+  const r = await Api.put(`/api/formation/${kind}`, Object.assign({ apply: true }, body));
+  if (!r.ok) { showErrors(out, r); return; }
+  showResults(out, r.data);
+  loadFormation();
+}
+
+// ---- commands and links -----------------------------------------------------------------
+async function engage(on) {
+  const sysids = selected.size ? [...selected].sort((a, b) => a - b) : null;
+  const r = await Api.post("/api/commands/engage", { engage: on, sysids });
+  $("command-results").innerHTML = r.ok ? Object.entries(r.data.results).map(([id, x]) =>
+    `<span class="${x.state === "acked" ? "ok" : "bad"}">${id}: ${esc(x.state)}${x.reason ? ` (${esc(x.reason)})` : ""}</span>`).join(" ")
+    : Api.problems(r).map(esc).join("; ");
+}
+
+async function addLink(ev) {
+  ev.preventDefault();
+  const scheme = $("link-scheme").value;
+  const addr = scheme === "serial" && $("serial-ports").value ? `${$("serial-ports").value}:57600` : $("link-address").value;
+  const url = `${scheme}:${addr}${$("link-options").value}`;
+  const r = await Api.post("/api/links", { url });
+  $("link-error").textContent = r.ok ? "" : Api.problems(r).join("; ");
+}
+
+async function serialPicker() {
+  const show = $("link-scheme").value === "serial";
+  $("serial-ports").hidden = !show;
+  if (!show) return;
+  const r = await Api.get("/api/links/serial-ports");
+  const ports = r.ok ? r.data : [];
+  $("serial-ports").innerHTML = `<option value="">type DEVICE:BAUD →</option>` +
+    ports.map(p => `<option value="${esc(p.device)}">${esc(p.device)} ${esc(p.description)}</option>`).join("");
+}
+
+// ---- wiring ---------------------------------------------------------------------------
+function wire() {
+  $("fleet").addEventListener("change", ev => {
+    const id = Number(ev.target.dataset.select);
+    if (!id) return;
+    if (ev.target.checked) selected.add(id); else selected.delete(id);
+  });
+  $("select-all").addEventListener("change", ev => {
+    selected.clear();
+    if (ev.target.checked && last) last.vehicles.forEach(v => selected.add(v.sysid));
+  });
+  $("engage").onclick = () => engage(true);
+  $("disengage").onclick = () => engage(false);
+  $("pause").onclick = () => { Plots.setPaused(!Plots.paused); $("pause").textContent = Plots.paused ? "Resume" : "Pause"; };
+  $("window").onchange = ev => Plots.setWindow(Number(ev.target.value));
+  $("config-file").onchange = ev => ev.target.files[0] && checkConfig(ev.target.files[0]);
+  const drop = $("drop");
+  drop.addEventListener("dragover", ev => { ev.preventDefault(); drop.classList.add("over"); });
+  drop.addEventListener("dragleave", () => drop.classList.remove("over"));
+  drop.addEventListener("drop", ev => { ev.preventDefault(); drop.classList.remove("over"); if (ev.dataTransfer.files[0]) checkConfig(ev.dataTransfer.files[0]); });
+  $("apply").onclick = applyConfig;
+  $("edges-check").onclick = () => edit("edges", false);
+  $("edges-apply").onclick = () => edit("edges", true);
+  $("gains-check").onclick = () => edit("gains", false);
+  $("gains-apply").onclick = () => edit("gains", true);
+  $("link-form").addEventListener("submit", addLink);
+  $("link-scheme").onchange = serialPicker;
+  $("links").addEventListener("click", async ev => {
+    const name = ev.target.dataset.remove;
+    if (!name || !confirm(`Close link ${name}?`)) return;
+    const r = await Api.del(`/api/links/${encodeURIComponent(name)}`);
+    $("link-error").textContent = r.ok ? "" : Api.problems(r).join("; ");
+  });
+  window.addEventListener("resize", () => Plots.resize());
+}
+
+async function start() {
+  wire();
+  const who = await Api.get("/api/whoami");
+  const role = who.ok ? who.data.role : null;
+  $("role").textContent = role ? `${role} token` : "no valid token";
+  document.body.dataset.role = role || "none";
+  await loadFormation();
+  connect();
+}
+
+start();

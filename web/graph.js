@@ -1,0 +1,56 @@
+// The communication graph: drones on a circle in sysid order, edges coloured by the ground
+// monitor's |x̄_i − x̄_j| and dashed where an end is lost or absent.
+"use strict";
+
+const Graph = (() => {
+  const NS = "http://www.w3.org/2000/svg";
+
+  function el(name, attrs, text) {
+    const e = document.createElementNS(NS, name);
+    for (const [k, v] of Object.entries(attrs)) e.setAttribute(k, v);
+    if (text !== undefined) e.textContent = text;
+    return e;
+  }
+
+  function colourOf(err) {
+    if (err === null || err === undefined) return "#999";
+    const a = Math.abs(err);
+    return a < 1 ? "#2ca02c" : a < 5 ? "#e6a100" : "#d62728";
+  }
+
+  function draw(svg, ids, edges, vehicles, selected) {
+    const up = new Set(vehicles.filter(v => !v.lost).map(v => v.sysid));
+    const n = Math.max(ids.length, 1);
+    const pos = {};
+    ids.forEach((id, k) => {
+      const a = -Math.PI / 2 + 2 * Math.PI * k / n;
+      pos[id] = [160 + 120 * Math.cos(a), 160 + 120 * Math.sin(a)];
+    });
+    svg.replaceChildren();
+    for (const e of edges) {
+      const [x1, y1] = pos[e.a] || [0, 0];
+      const [x2, y2] = pos[e.b] || [0, 0];
+      const stale = !up.has(e.a) || !up.has(e.b);
+      const line = el("line", {
+        x1, y1, x2, y2, stroke: stale ? "#999" : colourOf(e.error_m), "stroke-width": 3,
+        "data-edge": `${e.a}-${e.b}`, "data-stale": String(stale),
+      });
+      if (stale) line.setAttribute("stroke-dasharray", "6 4");
+      const title = el("title", {}, stale ? `${e.a}-${e.b}: an end is lost`
+        : `${e.a}-${e.b}: ${e.error_m === null ? "-" : e.error_m.toFixed(2)} m`);
+      line.appendChild(title);
+      svg.appendChild(line);
+    }
+    for (const id of ids) {
+      const [x, y] = pos[id];
+      const g = el("g", { "data-node": String(id) });
+      g.appendChild(el("circle", { cx: x, cy: y, r: 14,
+        fill: !up.has(id) ? "#ddd" : selected.has(id) ? "#ffe08a" : "#fff",
+        stroke: "#333", "stroke-width": 1.5 }));
+      g.appendChild(el("text", { x, y: y + 4, "text-anchor": "middle", "font-size": 12 }, String(id)));
+      svg.appendChild(g);
+    }
+  }
+
+  return { draw, colourOf };
+})();

@@ -1,0 +1,78 @@
+// The paper's flight figure, live: one uPlot per panel over a scrolling window.
+// Series are keyed ("e1-2", "r3", "d3", ...); a new key adds a series, so drones and edges
+// appearing later get their own line. Pausing freezes the view; samples keep arriving.
+"use strict";
+
+const Plots = (() => {
+  const COLOURS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b",
+                   "#e377c2", "#7f7f7f", "#bcbd22", "#17becf"];
+  const panels = {};
+  let paused = false;
+  let windowS = 120;
+  const MAX_POINTS = 3000;
+
+  function colour(k) { return COLOURS[k % COLOURS.length]; }
+
+  function make(id) {
+    const el = document.getElementById(id);
+    const p = { el, keys: [], t: [], cols: {}, plot: null, styles: {} };
+    panels[id] = p;
+    return p;
+  }
+
+  function rebuild(p) {
+    if (p.plot) p.plot.destroy();
+    const series = [{}].concat(p.keys.map(k => Object.assign(
+      { label: k, stroke: p.styles[k].stroke, width: 1.5, points: { show: false } },
+      p.styles[k].dash ? { dash: [6, 4] } : {})));
+    const opts = {
+      width: Math.max(p.el.clientWidth, 300), height: 170, series,
+      scales: { x: { time: true } }, legend: { live: false },
+      axes: [{ grid: { stroke: "#eee" } }, { grid: { stroke: "#eee" }, size: 50 }],
+    };
+    p.plot = new uPlot(opts, data(p), p.el);
+  }
+
+  function data(p) {
+    return [p.t].concat(p.keys.map(k => p.cols[k]));
+  }
+
+  // values: {key: number|null}; styles: {key: {stroke, dash}}
+  function push(id, tS, values, styles) {
+    const p = panels[id] || make(id);
+    let added = false;
+    for (const k of Object.keys(values)) {
+      if (!(k in p.cols)) {
+        p.keys.push(k);
+        p.cols[k] = new Array(p.t.length).fill(null);
+        p.styles[k] = styles[k] || { stroke: colour(p.keys.length - 1) };
+        added = true;
+      }
+    }
+    p.t.push(tS);
+    for (const k of p.keys) p.cols[k].push(k in values ? values[k] : null);
+    const cutoff = tS - Math.max(windowS, 300);  // keep 300 s so a longer window can show
+    let drop = 0;
+    while (drop < p.t.length && (p.t[drop] < cutoff || p.t.length - drop > MAX_POINTS)) drop++;
+    if (drop) {
+      p.t.splice(0, drop);
+      for (const k of p.keys) p.cols[k].splice(0, drop);
+    }
+    p.el.dataset.points = String(p.t.length);
+    p.el.dataset.last = String(tS);
+    if (added || !p.plot) rebuild(p);
+    if (!paused) {
+      p.plot.setData(data(p), false);
+      p.plot.setScale("x", { min: tS - windowS, max: tS });
+    }
+  }
+
+  return {
+    push,
+    colour,
+    setPaused(v) { paused = v; },
+    setWindow(s) { windowS = s; },
+    get paused() { return paused; },
+    resize() { for (const p of Object.values(panels)) if (p.plot) p.plot.setSize({ width: Math.max(p.el.clientWidth, 300), height: 170 }); },
+  };
+})();
