@@ -7,6 +7,7 @@ let last = null;        // newest state from the WebSocket
 let configIds = [];
 let nominalV = null;
 let pendingConfig = null;  // a validated upload, waiting for Apply
+let proposed = null;       // edge edit being checked: {added, removed}, drawn on the graph
 
 const fmt = (x, d = 1) => (x === null || x === undefined || Number.isNaN(x)) ? "-" : Number(x).toFixed(d);
 const esc = s => String(s).replace(/[&<>"]/g, c => ({ "&": "&amp;", "<": "&lt;", ">": "&gt;", '"': "&quot;" }[c]));
@@ -34,7 +35,7 @@ function render(s) {
   renderAlerts(s.alerts);
   renderLinks(s.links);
   Graph.draw($("graph"), configIds.length ? configIds : s.vehicles.map(v => v.sysid),
-             s.edges, s.vehicles, selected);
+             s.edges, s.vehicles, selected, proposed);
   plot(s);
 }
 
@@ -162,6 +163,7 @@ async function edit(kind, apply) {
   try {
     body = kind === "edges" ? { edges: parseEdges($("edges").value) } : { gains: JSON.parse($("gains").value) };
   } catch (err) { out.innerHTML = `<p class="error">${esc(err.message)}</p>`; return; }
+  if (kind === "edges") proposed = proposedEdges(body.edges);
   const check = await Api.put(`/api/formation/${kind}`, Object.assign({ apply: false }, body));
   if (!check.ok) { showErrors(out, check); out.classList.add("error"); return; }
   out.classList.remove("error");
@@ -171,7 +173,18 @@ async function edit(kind, apply) {
   const r = await Api.put(`/api/formation/${kind}`, Object.assign({ apply: true }, body));
   if (!r.ok) { showErrors(out, r); return; }
   showResults(out, r.data);
+  proposed = null;
   loadFormation();
+}
+
+function proposedEdges(edges) {
+  const key = e => `${Math.min(e[0], e[1])}-${Math.max(e[0], e[1])}`;
+  const now = new Set((last ? last.edges : []).map(e => key([e.a, e.b])));
+  const next = new Set(edges.map(key));
+  return {
+    added: edges.filter(e => !now.has(key(e))),
+    removed: (last ? last.edges : []).filter(e => !next.has(key([e.a, e.b]))).map(e => [e.a, e.b]),
+  };
 }
 
 // ---- commands and links -----------------------------------------------------------------

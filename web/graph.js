@@ -18,7 +18,10 @@ const Graph = (() => {
     return a < 1 ? "#2ca02c" : a < 5 ? "#e6a100" : "#d62728";
   }
 
-  function draw(svg, ids, edges, vehicles, selected) {
+  // proposed: {added: [[a, b]], removed: [[a, b]]} from an edge edit being checked
+  function draw(svg, ids, edges, vehicles, selected, proposed) {
+    const key = (a, b) => `${Math.min(a, b)}-${Math.max(a, b)}`;
+    const removed = new Set((proposed && proposed.removed || []).map(e => key(e[0], e[1])));
     const up = new Set(vehicles.filter(v => !v.lost).map(v => v.sysid));
     const n = Math.max(ids.length, 1);
     const pos = {};
@@ -36,9 +39,22 @@ const Graph = (() => {
         "data-edge": `${e.a}-${e.b}`, "data-stale": String(stale),
       });
       if (stale) line.setAttribute("stroke-dasharray", "6 4");
+      if (removed.has(key(e.a, e.b))) {
+        line.setAttribute("data-proposed", "removed");
+        line.setAttribute("stroke-dasharray", "2 5");
+        line.setAttribute("stroke-width", 5);
+      }
       const title = el("title", {}, stale ? `${e.a}-${e.b}: an end is lost`
         : `${e.a}-${e.b}: ${e.error_m === null ? "-" : e.error_m.toFixed(2)} m`);
       line.appendChild(title);
+      svg.appendChild(line);
+    }
+    for (const [a, b] of (proposed && proposed.added) || []) {
+      if (!pos[a] || !pos[b]) continue;
+      const line = el("line", { x1: pos[a][0], y1: pos[a][1], x2: pos[b][0], y2: pos[b][1],
+        stroke: "#1565c0", "stroke-width": 3, "stroke-dasharray": "8 4",
+        "data-edge": `${a}-${b}`, "data-proposed": "added" });
+      line.appendChild(el("title", {}, `${a}-${b}: proposed`));
       svg.appendChild(line);
     }
     for (const id of ids) {

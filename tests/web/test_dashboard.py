@@ -1,0 +1,137 @@
+"""The dashboard in a real browser: Playwright driving Debian's /usr/bin/chromium against
+`fgcs demo` (the server plus 8 simulated drones on loopback) started as a process.
+
+Screenshots of each step go to ``test-artifacts/`` (or $FGCS_ARTIFACTS)."""
+
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parents[2]
+CHROMIUM = "/usr/bin/chromium"
+ARTIFACTS = Path(os.environ.get("FGCS_ARTIFACTS", ROOT / "test-artifacts"))
+TOKEN = "browser-test-token"
+FGCS = str(Path(sys.executable).with_name("fgcs"))
+
+pytestmark = pytest.mark.skipif(not Path(CHROMIUM).exists() and not shutil.which("chromium"),
+                                reason="Debian's chromium is not installed (.ci/run installs it)")
+
+
+def free_tcp_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def server():
+    port = free_tcp_port()
+    proc = subprocess.Popen([FGCS, "demo", "--port", str(port), "--speedup", "2", "--token",
+                             TOKEN], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    base = f"http://127.0.0.1:{port}"
+    end = time.monotonic() + 30
+    while True:
+        try:
+            urllib.request.urlopen(f"{base}/api/health", timeout=1)
+            break
+        except OSError:
+            assert proc.poll() is None, proc.stderr.read()
+            assert time.monotonic() < end, "the demo server did not start"
+            time.sleep(0.2)
+    yield base
+    proc.terminate()
+    proc.wait(timeout=20)
+
+
+@pytest.fixture(scope="module")
+def page(server):
+    from playwright.sync_api import sync_playwright
+
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=[
+            "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+            "--disable-background-networking", "--disable-component-update", "--disable-sync"])
+        pg = browser.new_page(viewport={"width": 1500, "height": 1000})
+        errors = []
+        pg.on("pageerror", lambda e: errors.append(str(e)))
+        pg.on("dialog", lambda d: d.accept())  # the operator confirms
+        pg.goto(f"{server}/?token={TOKEN}")
+        yield pg
+        assert errors == []
+        browser.close()
+
+
+def shot(pg, name):
+    pg.screenshot(path=str(ARTIFACTS / f"dashboard_{name}.png"), full_page=True)
+
+
+def test_the_dashboard_lists_8_vehicles_and_its_plots_move(page):
+    page.wait_for_selector("#fleet tbody tr:nth-child(8)", timeout=20_000)
+    assert page.locator("#fleet tbody tr").count() == 8
+    assert page.locator("#conn").inner_text() == "live"
+    points = page.locator("#plot-error").get_attribute("data-points")
+    page.wait_for_timeout(1500)
+    later = page.locator("#plot-error").get_attribute("data-points")
+    assert int(later) > int(points) > 0
+    assert page.locator("#plot-error canvas").count() == 1
+    assert page.locator("#graph line[data-edge]").count() == 7
+    shot(page, "1_live")
+
+
+def test_a_broken_config_shows_the_field_error_and_changes_nothing(page, tmp_path):
+    bad = yaml.safe_load((ROOT / "configs/default_8.yaml").read_text())
+    bad["graph"]["edges"][2] = [3, 9]
+    f = tmp_path / "broken.yaml"
+    f.write_text(yaml.safe_dump(bad))
+    page.set_input_files("#config-file", str(f))
+    page.wait_for_selector("#config-errors li")
+    assert "graph.edges[2]: drone 9 is not in drones" in page.locator("#config-errors").inner_text()
+    assert page.locator("#apply").is_disabled()
+    assert page.locator("#revision").inner_text() == "0"
+    shot(page, "2_broken_config")
+
+
+def test_a_good_config_shows_its_diff_and_the_drones_report_the_new_revision(page, tmp_path):
+    good = yaml.safe_load((ROOT / "configs/default_8.yaml").read_text())
+    good["drones"][7]["path"]["origin_m"] = [0.0, 170.0]
+    f = tmp_path / "good.yaml"
+    f.write_text(yaml.safe_dump(good))
+    page.set_input_files("#config-file", str(f))
+    page.wait_for_selector("#config-diff li")
+    assert "drone 8 path" in page.locator("#config-diff").inner_text()
+    shot(page, "3_diff")
+    page.click("#apply")
+    page.wait_for_selector("#apply-results tr[data-drone]", timeout=20_000)
+    assert "applied: revision 1" in page.locator("#apply-results").inner_text()
+    assert page.locator("#apply-results tr.ok").count() == 8
+    page.wait_for_function("""() => [...document.querySelectorAll('#fleet tbody tr')]
+        .every(tr => tr.lastElementChild.textContent === '1')""", timeout=10_000)
+    assert page.locator("#revision").inner_text() == "1"
+    shot(page, "4_applied")
+
+
+def test_deleting_an_edge_marks_the_graph(page):
+    page.fill("#edges", "1-2, 2-3, 3-4, 3-5, 4-6, 5-7")  # 6-8 deleted: 8 is cut off
+    page.click("#edges-check")
+    page.wait_for_selector("#graph line[data-proposed='removed']", state="attached")
+    assert page.locator("#graph line[data-proposed='removed']").get_attribute(
+        "data-edge") == "6-8"
+    assert "disconnected" in page.locator("#edges-result").inner_text()
+    shot(page, "5_edge_deleted")
+    page.fill("#edges", "1-2, 2-3, 3-4, 3-5, 4-6, 5-7, 7-8")  # re-attach 8 through 7
+    page.click("#edges-apply")
+    page.wait_for_selector("#edges-result tr[data-drone]", timeout=20_000)
+    assert "applied: revision 2" in page.locator("#edges-result").inner_text()
+    page.wait_for_selector("#graph line[data-edge='7-8']:not([data-proposed])", state="attached")
+    assert page.locator("#graph line[data-edge='6-8']").count() == 0
+    shot(page, "6_edge_moved")
