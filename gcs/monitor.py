@@ -39,6 +39,9 @@ class GroundTrack:
     phi_m: float = float("nan")
     x_bar_m: float = float("nan")
     x_bar_dot_mps: float = 0.0
+    east_m: float = 0.0  # local ENU position of the last fix
+    north_m: float = 0.0
+    course_rad: float = 0.0  # ENU angle of the ground velocity (from east, counter-clockwise)
     t_s: float = 0.0  # drone clock of the last fix
     wall_s: float = 0.0
     rate: float = 1.0  # drone s per wall s (from the fleet)
@@ -66,11 +69,12 @@ class GroundMonitor:
         self._pending: list[tuple] = []  # fixes not yet processed
 
     def on_position(self, sysid: int, time_boot_ms: int, lat_deg: float, lon_deg: float,
-                    now_wall_s: float, clock_rate: float = 1.0) -> None:
+                    now_wall_s: float, clock_rate: float = 1.0,
+                    course_rad: float = 0.0) -> None:
         """Queue a fix; ``flush`` converts the queue in one vectorised pymap3d call."""
         if sysid in self.tracks:
             self._pending.append((sysid, time_boot_ms / 1000.0, lat_deg, lon_deg, now_wall_s,
-                                  clock_rate))
+                                  clock_rate, course_rad))
 
     def flush(self) -> None:
         """Process the queued fixes (the station calls this every relay tick)."""
@@ -81,8 +85,8 @@ class GroundMonitor:
         lon = np.array([p[3] for p in pending])
         east, north, _ = pymap3d.geodetic2enu(lat, lon, np.full(lat.size, self.home[2]),
                                               *self.home)
-        for (sysid, t_s, _, _, wall_s, rate), e, n in zip(pending, np.atleast_1d(east),
-                                                          np.atleast_1d(north), strict=True):
+        for (sysid, t_s, _, _, wall_s, rate, course), e, n in zip(
+                pending, np.atleast_1d(east), np.atleast_1d(north), strict=True):
             tr = self.tracks[sysid]
             if t_s < tr.t_s:  # the drone rebooted: its window restarts
                 tr.average = MovingAverage(1, tr.average.window_s)
@@ -94,6 +98,7 @@ class GroundMonitor:
             tr.x_m, tr.phi_m = float(tr.x[0]), float(ev.phi[0])
             tr.x_bar_m, tr.x_bar_dot_mps = float(x_bar[0]), float(x_bar_dot[0])
             tr.t_s, tr.wall_s, tr.rate = t_s, wall_s, rate
+            tr.east_m, tr.north_m, tr.course_rad = float(e), float(n), course
 
     def update(self, now_wall_s: float, present: set[int]) -> str:
         """Edge errors and state now; ``present``: sysids seen and not lost."""

@@ -19,6 +19,7 @@ from __future__ import annotations
 import asyncio
 import dataclasses
 import json
+import math
 import statistics
 import time
 from pathlib import Path
@@ -156,7 +157,7 @@ class Station:
                            course_deg=msg.hdg / 100 if msg.hdg != 65535 else None)
         v.position_wall_s = now_s
         self.monitor.on_position(v.sysid, msg.time_boot_ms, lat_deg, lon_deg, now_s,
-                                 v.clock_rate)
+                                 v.clock_rate, math.atan2(msg.vx, msg.vy))  # vx north, vy east
 
     def _on_vfr_hud(self, v: Vehicle, msg, now_s: float) -> None:
         v.telemetry.update(airspeed_mps=msg.airspeed, groundspeed_mps=msg.groundspeed)

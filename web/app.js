@@ -257,6 +257,7 @@ async function start() {
   const role = who.ok ? who.data.role : null;
   $("role").textContent = role ? `${role} token` : "no valid token";
   document.body.dataset.role = role || "none";
+  $("viser-link").href = `/viser/?token=${encodeURIComponent(Api.token())}`;
   await loadFormation();
   connect();
 }

@@ -26,6 +26,7 @@ from fastapi.responses import FileResponse
 from fastapi.staticfiles import StaticFiles
 
 from gcs.formation_ops import FormationManager
+from gcs.server import viser_proxy
 from gcs.server.auth import websocket_role
 from gcs.server.live import LiveHub
 from gcs.server.routes import commands, events, formation, links, vehicles
@@ -64,11 +65,19 @@ async def lifespan(app: FastAPI):
     app.state.bound = bound
     stop = asyncio.Event()
     swarm = _swarm_process(s, bound[1]) if s.demo_swarm else None
+    app.state.viser_proxy_stats = {"clients": 0, "refused_share": 0}
+    app.state.scene = scene = None
+    if s.viser:
+        from gcs.scene import Scene, run_scene
+
+        app.state.scene = scene = Scene(app.state, asyncio.get_running_loop())
     try:
         async with asyncio.TaskGroup() as tg:
             tg.create_task(station.run(stop))
             tg.create_task(hub.run(app.state, s.live_hz, stop))
             tg.create_task(_pending_loop(app.state.manager, stop))
+            if scene is not None:
+                tg.create_task(run_scene(scene, s.scene_hz, stop))
             try:
                 yield
             finally:
@@ -78,6 +87,8 @@ async def lifespan(app: FastAPI):
             swarm.terminate()
             with contextlib.suppress(subprocess.TimeoutExpired):
                 swarm.wait(timeout=10)
+        if scene is not None:
+            scene.stop()
         station.close()
 
 
@@ -91,7 +102,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     if settings.cors_origins:
         app.add_middleware(CORSMiddleware, allow_origins=settings.cors_origins,
                            allow_methods=["*"], allow_headers=["Authorization", "Content-Type"])
-    for r in (vehicles, links, formation, commands, events):
+    for r in (vehicles, links, formation, commands, events, viser_proxy):
         app.include_router(r.router)
 
     @app.websocket("/ws")

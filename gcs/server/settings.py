@@ -33,6 +33,7 @@ class Settings(BaseModel):
     live_hz: float = 10.0  # WebSocket fleet state rate
     cors_origins: list[str] = []  # none by default
     web_dir: Path = WEB_DIR
-    viser: bool = True
+    viser: bool = True  # the 3D scene at /viser/ (viser on 127.0.0.1, proxied)
+    scene_hz: float = 10.0
     demo_swarm: bool = False  # start a simulated swarm of the config on loopback
     demo_speedup: float = 1.0

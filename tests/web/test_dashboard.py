@@ -61,7 +61,7 @@ def page(server):
         browser = p.chromium.launch(executable_path=CHROMIUM, args=[
             "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
             "--disable-background-networking", "--disable-component-update", "--disable-sync"])
-        pg = browser.new_page(viewport={"width": 1500, "height": 1000})
+        pg = browser.new_context(viewport={"width": 1500, "height": 1000}).new_page()
         errors = []
         pg.on("pageerror", lambda e: errors.append(str(e)))
         pg.on("dialog", lambda d: d.accept())  # the operator confirms
@@ -135,3 +135,29 @@ def test_deleting_an_edge_marks_the_graph(page):
     page.wait_for_selector("#graph line[data-edge='7-8']:not([data-proposed])", state="attached")
     assert page.locator("#graph line[data-edge='6-8']").count() == 0
     shot(page, "6_edge_moved")
+
+
+def test_the_viser_page_connects_through_the_proxy_and_shows_8_drones(page, server):
+    import json
+
+    def scene():
+        req = urllib.request.Request(f"{server}/api/scene",
+                                     headers={"Authorization": f"Bearer {TOKEN}"})
+        return json.load(urllib.request.urlopen(req, timeout=5))
+
+    viser_page = page.context.new_page()
+    logs = []
+    viser_page.on("console", lambda m: logs.append(m.text))
+    href = page.locator("#viser-link").get_attribute("href")  # the dashboard's own link
+    assert href.startswith("/viser/?token=")
+    viser_page.goto(f"{server}{href}")
+    end = time.monotonic() + 30
+    while not any(t.startswith("Connected!") for t in logs):
+        assert time.monotonic() < end, logs
+        viser_page.wait_for_timeout(200)
+    assert "/viser/ws?token=" in next(t for t in logs if t.startswith("Connected!"))
+    stats = scene()
+    assert stats["drones"] == 8 and stats["proxied"]["clients"] >= 1
+    viser_page.wait_for_timeout(2000)  # a few frames of trails
+    viser_page.screenshot(path=str(ARTIFACTS / "viser_scene.png"))
+    viser_page.close()

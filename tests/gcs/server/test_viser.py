@@ -1,0 +1,65 @@
+"""The viser scene behind the station's auth: page and WebSocket proxied, share refused."""
+
+import time
+
+import msgspec
+import pytest
+import viser
+import zstandard
+from fastapi.testclient import TestClient
+from starlette.websockets import WebSocketDisconnect
+
+from gcs.server.app import create_app
+from gcs.server.settings import Settings
+from tests.gcs.server.test_api import DELTA, READ, TOKEN, Flying, R, wait_for
+
+PROTOCOL = f"viser-v{viser.__version__}"
+
+
+def window(frame: bytes) -> list[dict]:
+    """viser's server-to-client frame: 8-byte sizes, zstd(msgpack), raw buffers after."""
+    size = int.from_bytes(frame[8:16], "little")
+    inner = zstandard.ZstdDecompressor().decompress(frame[16:16 + size],
+                                                    max_output_size=1 << 26)
+    return list(msgspec.msgpack.decode(inner)["messages"])
+
+
+@pytest.fixture
+def client():
+    app = create_app(Settings(config_path=DELTA, links=["udpin:127.0.0.1:0"], token=TOKEN,
+                              read_token=READ, record_dir=None, scene_hz=20.0))
+    with TestClient(app) as c:
+        yield c
+
+
+def test_the_page_needs_a_token_and_learns_where_its_socket_is(client):
+    assert client.get("/viser/").status_code == 401
+    r = client.get(f"/viser/?token={READ}", follow_redirects=False)
+    assert r.status_code == 307
+    assert "websocket=ws%3A%2F%2Ftestserver%2Fviser%2Fws%3Ftoken%3D" in r.headers["location"]
+    page = client.get(r.headers["location"])
+    assert page.status_code == 200 and "<html" in page.text.lower()
+    with pytest.raises(WebSocketDisconnect) as err, client.websocket_connect(
+            "/viser/ws", subprotocols=[PROTOCOL]) as ws:
+        ws.receive_bytes()
+    assert err.value.code == 4401
+
+
+def test_the_proxied_scene_carries_the_drones_and_refuses_share_requests(client):
+    fly = Flying(client)
+    try:
+        wait_for(lambda: client.get("/api/scene", headers=R).json()["drones"] == 3)
+        with client.websocket_connect(f"/viser/ws?token={READ}",
+                                      subprotocols=[PROTOCOL]) as ws:
+            assert ws.accepted_subprotocol == PROTOCOL
+            kinds = set()
+            end = time.monotonic() + 10
+            while "BatchedMeshesMessage" not in kinds and time.monotonic() < end:
+                kinds |= {m.get("type") for m in window(ws.receive_bytes())}
+            ws.send_bytes(msgspec.msgpack.encode({"type": "ShareUrlRequest"}))
+            wait_for(lambda: client.get("/api/scene", headers=R).json()["proxied"][
+                "refused_share"] == 1)
+            assert client.get("/api/scene", headers=R).json()["proxied"]["clients"] == 1
+        assert "BatchedMeshesMessage" in kinds, sorted(k for k in kinds if k)
+    finally:
+        fly.close()
