@@ -33,8 +33,8 @@ def app_for(config=DELTA):
 class Flying:
     """A swarm of the config's drones (or ``only``) against the app's station, in a thread."""
 
-    def __init__(self, client, only=None, seconds=60.0, speedup=4.0):
-        cfg = load_config(DELTA)
+    def __init__(self, client, only=None, seconds=60.0, speedup=4.0, config=DELTA):
+        cfg = load_config(config)
         self.swarm = Swarm(build_drones(cfg, 0, only), cfg.sim.dt_s)
         self.stop = None
         addr = client.app.state.bound
