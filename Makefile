@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint bench clean
+.PHONY: demo figures test lint bench clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -14,6 +14,9 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
+	$(BIN)/fgcs demo --config configs/default_8.yaml
+
+figures: $(STAMP)
 	$(BIN)/fgcs simulate configs/paper_sim_8.yaml --duration 400
 	$(BIN)/fgcs simulate configs/default_8.yaml
 	$(BIN)/fgcs reproduce --out figures
@@ -28,6 +31,7 @@ lint: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python benchmarks/sim_speed.py
 	$(BIN)/python benchmarks/station_load.py
+	$(BIN)/python benchmarks/station_web.py
 
 clean:
 	rm -rf $(VENV) figures .pytest_cache

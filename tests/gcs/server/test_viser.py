@@ -63,3 +63,28 @@ def test_the_proxied_scene_carries_the_drones_and_refuses_share_requests(client)
         assert "BatchedMeshesMessage" in kinds, sorted(k for k in kinds if k)
     finally:
         fly.close()
+
+
+def test_releasing_a_path_gizmo_proposes_a_revision_the_operator_applies(client):
+    import math
+    from types import SimpleNamespace
+
+    fly = Flying(client)
+    scene = client.app.state.scene
+    try:
+        wait_for(lambda: len(client.get("/api/vehicles", headers=R).json()) == 3)
+        yaw = 0.2
+        scene._on_gizmo(2, SimpleNamespace(position=(5.0, 30.0, 0.0),
+                                           wxyz=(math.cos(yaw / 2), 0.0, 0.0,
+                                                 math.sin(yaw / 2))))
+        path = next(d for d in scene.proposal.drones if d.id == 2).path
+        assert path.origin_m == (5.0, 30.0) and path.heading_rad == pytest.approx(yaw)
+        assert "drone 2's path" in scene.proposal_md.content and not scene.apply_btn.disabled
+        assert client.get("/api/formation", headers=R).json()["revision"] == 0  # not yet
+        scene._submit(scene.proposal)  # the operator confirms
+        wait_for(lambda: client.get("/api/formation", headers=R).json()["revision"] == 1)
+        assert scene.proposal is None and "applied" in scene.result_md.content
+        agent = {d.sysid: d.agent for d in fly.swarm.drones}[2]
+        assert agent.path.heading_rad == pytest.approx(yaw, abs=1e-6)
+    finally:
+        fly.close()
