@@ -10,8 +10,9 @@ ellipse as a closed polyline), the ±A envelope along each path at its drone's c
 amplitude, the drones as **one** batched mesh node (a dart pointing along the course), trails
 in frozen chunks plus one open chunk (only the open chunk is re-sent), the communication graph
 between drones coloured by the ground monitor's edge error, and labels for the drones listed
-in the GUI. Ellipse envelopes are the ellipses with semi-axes ± A, an approximation of the
-true offset curves.
+in the GUI (all by default up to 20 drones). Nodes are created once and then updated by
+property; envelopes are re-sent only when the amplitude moved by 0.25 m. Ellipse envelopes are
+the ellipses with semi-axes ± A, an approximation of the true offset curves.
 
 Editing: a transform gizmo on each path's origin (line) or centre (ellipse), yaw only;
 releasing it proposes a revision (that path moved and turned), shown in the GUI panel with
@@ -30,9 +31,12 @@ import numpy as np
 from guidance.pathset import LineSpec
 
 LINE_HALF_M = 1500.0
-TRAIL_EVERY_S = 1.0
-CHUNK_POINTS = 60
-MAX_CHUNKS = 30  # per drone: 30 min of trail at one point a second
+TRAIL_EVERY_S = 2.0
+ENVELOPE_STEP_M = 0.25  # re-send a drone's envelope when its amplitude moved this much
+LABEL_EVERY_FRAMES = 5  # label positions at a fifth of the frame rate
+MAX_DEFAULT_LABELS = 20  # label every drone by default only up to this many
+CHUNK_POINTS = 30
+MAX_CHUNKS = 30  # per drone: 30 min of trail at one point every 2 s
 TRAIL_RGB = (240, 150, 60)
 DART_SCALE = 4.0  # a 5 m dart x 4: visible at formation scale
 
@@ -86,6 +90,9 @@ class Scene:
         self.proposal = None
         self.paths_drawn: object = None
         self._label_nodes: dict[int, object] = {}
+        self._env: dict[int, tuple] = {}  # sysid -> (handle, path spec, amplitude drawn)
+        self._graph_node = None
+        self.frame = 0
         self._gui()
 
     def _frame_camera(self, cfg) -> None:
@@ -107,7 +114,8 @@ class Scene:
     def _gui(self) -> None:
         gui = self.server.gui
         g = self.app_state.station.cfg.gains
-        self.labels = gui.add_text("Labelled drones", initial_value="all")
+        many = len(self.app_state.station.cfg.drones) > MAX_DEFAULT_LABELS
+        self.labels = gui.add_text("Labelled drones", initial_value="" if many else "all")
         self.slope = gui.add_number("Consensus slope [1/s]", g.consensus.slope_mps_per_m,
                                     min=0.001, max=10.0, step=0.001)
         self.k_e = gui.add_number("k_e [1/s]", g.k_e_per_s, min=0.001, max=10.0, step=0.01)
@@ -208,23 +216,41 @@ class Scene:
             pos = np.array([[t.east_m, t.north_m, 0.0] for _, t in tracks], np.float32)
             wxyz = np.array([_yaw_wxyz(t.course_rad) for _, t in tracks], np.float32)
             self._drones(pos, wxyz)
-            sc = self.server.scene
             for (i, t), p in zip(tracks, pos, strict=True):
-                a = float(amp.get(i, 0.0))
-                env = np.concatenate([segments(path_points(specs[i], +a)),
-                                      segments(path_points(specs[i], -a))])
-                sc.add_line_segments(f"/envelope/{i}", env, (120, 170, 255), thickness=1.0,
-                                     thickness_units="screen")
+                self._envelope(i, specs[i], float(amp.get(i, 0.0)))
                 self._trail(i, t.t_s, p)
             where = {i: p for (i, _), p in zip(tracks, pos, strict=True)}
-            edges = [(a, b) for a, b in station.edges if a in where and b in where]
-            if edges:
-                pts = np.array([[where[a], where[b]] for a, b in edges], np.float32)
-                cols = np.array([[error_colour(mon.edge_error_m.get((a, b)))] * 2
-                                 for a, b in edges], np.uint8)
-                sc.add_line_segments("/graph", pts, cols, thickness=3.0,
-                                     thickness_units="screen")
-            self._labels(where)
+            self._graph(where, station.edges, mon.edge_error_m)
+            self.frame += 1
+            if self.frame % LABEL_EVERY_FRAMES == 0:
+                self._labels(where)
+
+    # Node handles are created once and then updated through their properties: creating a
+    # node costs ~0.5 ms (viser builds its handle with type hints), an update a message.
+    def _envelope(self, sysid: int, spec, a: float) -> None:
+        old = self._env.get(sysid)
+        if old is not None and old[1] == spec and abs(old[2] - a) < ENVELOPE_STEP_M:
+            return
+        env = np.concatenate([segments(path_points(spec, +a)), segments(path_points(spec, -a))])
+        if old is not None and old[1] == spec:
+            old[0].points = env.astype(np.float32)
+            self._env[sysid] = (old[0], spec, a)
+        else:
+            h = self.server.scene.add_line_segments(f"/envelope/{sysid}", env, (120, 170, 255),
+                                                    thickness=1.0, thickness_units="screen")
+            self._env[sysid] = (h, spec, a)
+
+    def _graph(self, where: dict, edges: list, errors: dict) -> None:
+        edges = [(a, b) for a, b in edges if a in where and b in where]
+        if not edges:
+            return
+        pts = np.array([[where[a], where[b]] for a, b in edges], np.float32)
+        cols = np.array([[error_colour(errors.get((a, b)))] * 2 for a, b in edges], np.uint8)
+        if self._graph_node is not None and len(self._graph_node.points) == len(edges):
+            self._graph_node.points, self._graph_node.colors = pts, cols
+        else:
+            self._graph_node = self.server.scene.add_line_segments(
+                "/graph", pts, cols, thickness=3.0, thickness_units="screen")
 
     def _drones(self, pos: np.ndarray, wxyz: np.ndarray) -> None:
         if self.drones_node is None or self.n_drones != len(pos):
@@ -265,8 +291,10 @@ class Scene:
             int(x) for x in text.replace(",", " ").split() if x.isdigit()}
         sc = self.server.scene
         for i, p in where.items():
-            if i in wanted:
-                above = tuple(float(v) for v in p + np.array([0.0, 0.0, 4.0]))
+            above = tuple(float(v) for v in p + np.array([0.0, 0.0, 4.0]))
+            if i in wanted and i in self._label_nodes:
+                self._label_nodes[i].position = above
+            elif i in wanted:
                 self._label_nodes[i] = sc.add_label(f"/labels/{i}", f"drone {i}",
                                                     position=above)
             elif i in self._label_nodes:
@@ -283,8 +311,11 @@ class Scene:
 async def run_scene(scene: Scene, hz: float, stop: asyncio.Event) -> None:
     import contextlib
 
+    loop = asyncio.get_running_loop()
+    start, k = loop.time(), 0
     while not stop.is_set():
         scene.update()
+        k = max(k + 1, int((loop.time() - start) * hz))  # fixed schedule, no bursts
         with contextlib.suppress(TimeoutError):
-            await asyncio.wait_for(stop.wait(), 1.0 / hz)
+            await asyncio.wait_for(stop.wait(), max(start + k / hz - loop.time(), 0.0))
 

@@ -17,7 +17,6 @@ vehicle at 1 Hz; the round trips give the transit estimates the relay stamps.
 from __future__ import annotations
 
 import asyncio
-import dataclasses
 import json
 import math
 import statistics
@@ -279,7 +278,7 @@ class Station:
                 "loss_pct": route.link.stats.loss_pct(v.sysid) if route else 0.0,
                 "clock_rate": v.clock_rate, "rtt_ms": v.one_way_s * 2000,
                 "telemetry": dict(v.telemetry), "heartbeat": dict(v.heartbeat),
-                "status": None if s is None else dataclasses.asdict(s),
+                "status": None if s is None else dict(vars(s)),
                 "ground": None if tr is None else {"x_m": tr.x_m, "phi_m": tr.phi_m,
                                                    "x_bar_m": tr.x_bar_m},
             })
