@@ -215,6 +215,13 @@ async function serialPicker() {
     ports.map(p => `<option value="${esc(p.device)}">${esc(p.device)} ${esc(p.description)}</option>`).join("");
 }
 
+async function swarm(on) {
+  const r = on ? await Api.post("/api/swarm", { speedup: Number($("swarm-speedup").value) || 1 })
+               : await Api.del("/api/swarm");
+  $("swarm-state").textContent = r.ok ? (r.data.running ? `running (pid ${r.data.pid})` : "stopped")
+                                      : Api.problems(r).join("; ");
+}
+
 // ---- wiring ---------------------------------------------------------------------------
 function wire() {
   $("fleet").addEventListener("change", ev => {
@@ -242,6 +249,8 @@ function wire() {
   $("gains-apply").onclick = () => edit("gains", true);
   $("link-form").addEventListener("submit", addLink);
   $("link-scheme").onchange = serialPicker;
+  $("swarm-start").onclick = () => swarm(true);
+  $("swarm-stop").onclick = () => swarm(false);
   $("links").addEventListener("click", async ev => {
     const name = ev.target.dataset.remove;
     if (!name || !confirm(`Close link ${name}?`)) return;

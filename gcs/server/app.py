@@ -29,7 +29,8 @@ from gcs.formation_ops import FormationManager
 from gcs.server import viser_proxy
 from gcs.server.auth import websocket_role
 from gcs.server.live import LiveHub
-from gcs.server.routes import commands, events, formation, links, vehicles
+from gcs.server.routes import commands, events, formation, links, swarm, vehicles
+from gcs.server.routes.swarm import stop_process
 from gcs.server.settings import Settings
 from gcs.station import Station
 from sim.config import load_config
@@ -83,10 +84,9 @@ async def lifespan(app: FastAPI):
             finally:
                 stop.set()
     finally:
-        if swarm is not None:
-            swarm.terminate()
-            with contextlib.suppress(subprocess.TimeoutExpired):
-                swarm.wait(timeout=10)
+        for proc in (swarm, getattr(app.state, "swarm_proc", None)):
+            if proc is not None and proc.poll() is None:
+                stop_process(proc)
         if scene is not None:
             scene.stop()
         station.close()
@@ -102,7 +102,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     if settings.cors_origins:
         app.add_middleware(CORSMiddleware, allow_origins=settings.cors_origins,
                            allow_methods=["*"], allow_headers=["Authorization", "Content-Type"])
-    for r in (vehicles, links, formation, commands, events, viser_proxy):
+    for r in (vehicles, links, formation, commands, events, swarm, viser_proxy):
         app.include_router(r.router)
 
     @app.websocket("/ws")

@@ -231,3 +231,14 @@ def test_the_websocket_streams_the_fleet_state(client):
         assert states[-1]["t_unix_s"] > states[0]["t_unix_s"]
     finally:
         fly.close()
+
+
+def test_a_simulated_swarm_starts_and_stops_from_the_api(client):
+    r = client.post("/api/swarm", json={"speedup": 4}, headers=W)
+    assert r.status_code == 201 and r.json()["running"]
+    assert client.post("/api/swarm", json={}, headers=W).status_code == 409  # one at a time
+    wait_for(lambda: len(client.get("/api/vehicles", headers=R).json()) == 3, 20.0)
+    r = client.delete("/api/swarm", headers=W)
+    assert r.status_code == 200 and not r.json()["running"]
+    assert client.delete("/api/swarm", headers=W).status_code == 409
+    assert client.post("/api/swarm", json={"speedup": 0}, headers=W).status_code == 422
