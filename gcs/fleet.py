@@ -29,6 +29,7 @@ from gcs.protocol.messages import FormationStatus
 DEDUP_WINDOW_S = 2.0
 ROUTE_ACTIVE_S = 2.0
 BUSY_FRAMES = 5  # frames a route must carry in a second to judge redundancy / conflict
+CLOCK_SAMPLES = 30  # recent status arrivals that bound a drone's clock (3 s at 10 Hz)
 
 
 @dataclass
@@ -77,6 +78,7 @@ class Vehicle:
     conflict: str | None = None
     _conflict_streak: int = 0
     _recent: dict = field(default_factory=dict)  # frame key -> (route key, wall s)
+    _clock: deque = field(default_factory=lambda: deque(maxlen=CLOCK_SAMPLES))  # (wall, drone s)
 
     @property
     def addr(self):
@@ -85,7 +87,26 @@ class Vehicle:
         return None if r is None else r.key
 
     def held_ms(self, now_wall_s: float) -> int:
-        return round((now_wall_s - self.status_wall_s) * self.clock_rate * 1000)
+        """Age of the last status in this drone's clock, now: its clock estimated from the
+        least delayed recent arrivals (``drone_now_s``) minus the status's time_boot_ms."""
+        if self.status is None:
+            return 0
+        return max(round((self.drone_now_s(now_wall_s) - self.status.time_boot_ms / 1000)
+                         * 1000), 0)
+
+    def drone_now_s(self, now_wall_s: float) -> float:
+        """This drone's clock now [s], from its recent FORMATION_STATUS stamps.
+
+        Every arrival bounds the drone's clock from below: it was at least time_boot_ms when
+        the frame arrived, later by a delay that is never negative (transit, and any time the
+        datagram waited in the socket while the station's loop was busy). The estimate is the
+        tightest bound over the last ``CLOCK_SAMPLES`` arrivals, each advanced at the clock
+        rate; so a burst of queued statuses processed late does not make them look young
+        (which, taken from the arrival time, biased gaps by v x queueing: 1-2 m under load)."""
+        if not self._clock:
+            return self.status.time_boot_ms / 1000 if self.status else 0.0
+        r = self.clock_rate
+        return max(tb + r * (now_wall_s - w) for w, tb in self._clock)
 
     @property
     def one_way_s(self) -> float:
@@ -106,10 +127,12 @@ class Vehicle:
     def observe_clock(self, time_boot_ms: int, now_s: float) -> None:
         if self.first_clock is None or time_boot_ms < self.first_clock[0]:
             self.first_clock = (time_boot_ms, now_s)  # first, or the drone rebooted
+            self._clock.clear()
         else:
             tb0, w0 = self.first_clock
             if now_s - w0 > 0.5:
                 self.clock_rate = (time_boot_ms - tb0) / 1000.0 / (now_s - w0)
+        self._clock.append((now_s, time_boot_ms / 1000.0))
 
 
 class Fleet:

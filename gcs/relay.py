@@ -1,7 +1,8 @@
 """The paper's ground relay: for every graph edge (i, j), j's state to i alone.
 
 Each FORMATION_NEIGHBOR carries j's last FORMATION_STATUS, how long the station held it
-(``held_ms``, the station's wall time converted to j's clock rate) and the station's estimate
+(``held_ms``: its age now in j's clock, estimated from j's least delayed recent arrivals,
+so time a datagram waited in the station's socket counts) and the station's estimate
 of its time on the wire (``transit_ms``): j -> station plus station -> i, each half that
 drone's median TIMESYNC round trip. Half a round trip is exact for symmetric links; for
 asymmetric ones the *sum* is still exact when all links share the same split (the usual case:

@@ -234,14 +234,14 @@ class Station:
             route.link.send(mavlink.MAVLink_timesync_message(0, ts1), route.key)
 
     def _record_gap(self, now_s: float) -> None:
-        """Largest edge gap from the drones' own x_bar reports, each extrapolated from when
-        the station received it plus its uplink transit, in that drone's clock rate."""
+        """Largest edge gap from the drones' own x_bar reports, each extrapolated over its age
+        in that drone's clock (``Vehicle.held_ms``) plus its uplink transit."""
         vs = {i: v for i, v in self.vehicles.items() if v.status is not None and not v.lost}
         if not self.edges or any(i not in vs or j not in vs for i, j in self.edges):
             return
         x, t = {}, []
         for i, v in vs.items():
-            age_s = (now_s - v.status_wall_s) * v.clock_rate + v.one_way_drone_ms / 1000
+            age_s = v.held_ms(now_s) / 1000 + v.one_way_drone_ms / 1000
             x[i] = v.status.x_bar_m + v.status.x_bar_dot_mps * age_s
             t.append(v.status.time_boot_ms / 1000.0 + age_s)
         self.gap_history.append((statistics.median(t),

@@ -153,8 +153,8 @@ def test_a_killed_drone_is_lost_then_rejoins_and_the_formation_reconverges():
     assert not lost and rejoins == 1 and new_addr != old_addr  # followed to its new socket
     # re-converges while the restarted drone flies (it came back ~35 m behind), and stays so
     # apart from brief spikes: before transit was stamped, some runs drifted apart again by
-    # several metres ~10 s later; now 95 % of the last 30 s is under 1 m, and the distributed
-    # law's residual limit cycle has rare spikes to ~2 m (README), so none beyond 3 m.
+    # several metres ~10 s later; now 95 % of the last 30 s is under 1 m and none beyond 3 m
+    # (one loaded run showed 1.95 m, before the station's own measurement was fixed: README).
     flying = [g for t, g in station.gap_history if restart_t < t < end_t]
     assert max(flying[:25]) > 10.0  # the rejoin really disturbed the formation
     assert min(flying) < 1.0
