@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from gcs.links import SeqTracker
+from gcs.linkstats import SeqTracker
 from gcs.protocol.codec import Codec
 from gcs.protocol.messages import AGENT_COMPID
 from sim.config import parse_config

@@ -7,7 +7,8 @@ import time
 
 import pytest
 
-from gcs.links import REMOTE, Budget, SeqTracker, StreamLink, UdpLink
+from gcs.links import REMOTE, StreamLink, UdpLink
+from gcs.linkstats import Budget, SeqTracker
 from gcs.protocol import formation_dialect as mavlink
 from gcs.protocol.codec import Codec
 from gcs.urls import parse_link
