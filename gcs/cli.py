@@ -71,10 +71,12 @@ def _station(args: argparse.Namespace) -> int:
     if problems:
         raise ConfigError(args.config if not args.link else "--link", problems)
     record = None if args.record_dir in ("", "none") else Path(args.record_dir)
+    db = (None if args.db == "none" else Path(args.db) if args.db
+          else record / "sessions.sqlite" if record else None)
     try:
         asyncio.run(serve(cfg, [u for _, u in links], relay_hz, args.duration,
                           out=lambda s: print(s, flush=True), record_dir=record,
-                          forwards=[u for _, u in forwards]))
+                          forwards=[u for _, u in forwards], db_path=db))
     except OSError as exc:  # e.g. the port is taken, the serial device is missing
         raise ConfigError("--link", [("--link", f"cannot open: {exc}")]) from None
     except ValueError as exc:
@@ -186,6 +188,8 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--duration", type=float, help="stop after this many wall seconds")
     st.add_argument("--record-dir", default="records",
                     help="tlog folder, one file per link per run (default: records; none: off)")
+    st.add_argument("--db", help="session database (SQLite; default RECORD_DIR/sessions.sqlite,"
+                    " none: off)")
     st.set_defaults(func=_station)
 
     simp = sub.add_parser("sim", help="simulated drones")

@@ -143,10 +143,13 @@ class Fleet:
         self.lost_after_s = lost_after_s  # of drone time
         self.vehicles: dict[int, Vehicle] = {}
         self.events: list[tuple[str, int, str]] = []  # (kind, sysid, text), oldest first
+        self.listeners: list = []  # called with each new event (the session recorder)
 
     def _event(self, kind: str, sysid: int, text: str) -> None:
         self.events.append((kind, sysid, text))
         del self.events[:-1000]
+        for listener in self.listeners:
+            listener(kind, sysid, text)
 
     def on_frame(self, msg, link: Link, key, now_s: float) -> Vehicle | None:
         """Book one decoded frame; returns its vehicle, or None for a redundant copy."""

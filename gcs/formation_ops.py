@@ -177,6 +177,9 @@ class FormationManager:
                 outcome = "rolled_back"
             self.station.fleet._event("formation", 0, f"{who}: revision {rev} {outcome} "
                                       f"({len(live)} drones, {len(missing)} pending)")
+            if self.station.recorder is not None:
+                self.station.recorder.record_revision(
+                    self.revision, who, outcome, new if outcome == "applied" else old)
             return {"outcome": outcome, "revision": self.revision, "diff": d.as_dict(),
                     "drones": {str(k): v for k, v in sorted(drones.items())}}
 

@@ -17,10 +17,10 @@ from sim.config import FormationConfig
 
 async def serve(cfg: FormationConfig, links: list[str], relay_hz: float = 5.0,
                 duration_s: float | None = None, out=print, record_dir: Path | None = None,
-                forwards: list[str] = ()) -> Station:
+                forwards: list[str] = (), db_path: Path | None = None) -> Station:
     st = cfg.station
     station = Station(cfg, links, relay_hz, sysid=st.sysid, lost_after_s=st.lost_after_s,
-                      record_dir=record_dir, forwards=forwards)
+                      record_dir=record_dir, forwards=forwards, db_path=db_path)
     await station.start()
     for link in station.links:
         signed = " (signed)" if link.signed else ""
@@ -31,6 +31,10 @@ async def serve(cfg: FormationConfig, links: list[str], relay_hz: float = 5.0,
     for link in station.links + station.forwards:
         if link.tlog is not None:
             out(f"recording {link.tlog.path}")
+    if station.recorder is not None:
+        r = station.recorder
+        ended = f", ended {len(r.unclean)} unclean session(s) {r.unclean}" if r.unclean else ""
+        out(f"session {r.session_id} in {r.path}{ended}")
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGINT, signal.SIGTERM):

@@ -42,7 +42,7 @@ class Station:
     def __init__(self, cfg: FormationConfig, links: list[LinkUrl | str] | None = None,
                  relay_hz: float = 5.0, sysid: int = STATION_SYSID, lost_after_s: float = 3.0,
                  record_dir: Path | None = None, forwards: list[LinkUrl | str] = (),
-                 state_dir: Path | None = None) -> None:
+                 state_dir: Path | None = None, db_path: Path | None = None) -> None:
         if not relay_hz > 0:
             raise ValueError(f"relay rate must be > 0 Hz, got {relay_hz}")
         if not 1 <= sysid <= 255:
@@ -87,6 +87,8 @@ class Station:
             "STATUSTEXT": self._on_statustext,
         }
         self.requests = Requests(self)
+        self.db_path = db_path
+        self.recorder = None  # opened in start(): gcs.records
         self._text_chunks: dict[tuple[int, int], list[str]] = {}
 
     def reconfigure(self, cfg: FormationConfig) -> None:
@@ -206,6 +208,11 @@ class Station:
         """One relay round (redundancy and conflicts are judged once a second, in ``run``)."""
         self.fleet.check_lost(now_s)
         self.monitor.flush()
+        if self.recorder is not None:
+            unix_s = time.time()
+            for v in self.vehicles.values():
+                if not v.lost:
+                    self.recorder.record_status(v, unix_s)
         sent = self.relay.once(now_s)
         self._record_gap(now_s)
         return sent
@@ -316,6 +323,15 @@ class Station:
                                       time_scale=self.fleet.clock_rate)
         for link in self.links + self.forwards:
             await link.open()
+        if self.db_path is not None:
+            from gcs.records import Recorder
+
+            self.recorder = Recorder(self.db_path, self.cfg.name)
+            self.fleet.listeners.append(self.recorder.record_event)
+            for link in self.links + self.forwards:
+                self.recorder.record_link(link.describe(),
+                                          str(link.tlog.path) if link.tlog else None)
+            self.recorder.record_revision(0, "start", "running", self.cfg)
         first = self.links[0]
         return first.bound if isinstance(first, UdpLink) and first.url.scheme == "udpin" else (
             first.url.host, first.url.port)
@@ -374,6 +390,8 @@ class Station:
     def close(self) -> None:
         for link in self.links + self.forwards:
             link.close()
+        if self.recorder is not None:
+            self.recorder.close()
         signed = {link.name: link.signing_timestamp() for link in self.links + self.forwards
                   if link.signed}
         if signed and self.state_dir is not None:

@@ -1,0 +1,175 @@
+"""Flight records: one SQLite database (WAL) of sessions, written off the event loop.
+
+Per session: every config revision and who applied it, events (alerts, edits, commands with
+their results), the links used with their tlog files, and every drone's formation status
+decimated to ``STATUS_HZ`` (x, x_bar, phi, A, e, x_bar_dot_d, ground speed, position).
+
+Writes go through a queue to one writer thread that commits every ``COMMIT_EVERY_S``: a
+``kill -9`` of the station loses at most that much. Opening the store ends any session left
+open (a crash) as *unclean*, at its last stored row, and opens a new one.
+
+Schema migrations are versioned: ``MIGRATIONS[k]`` upgrades version k - 1 to k, applied in
+order inside one transaction each; a database newer than this code is refused (never
+dropped and recreated).
+"""
+
+from __future__ import annotations
+
+import json
+import queue
+import sqlite3
+import threading
+import time
+from pathlib import Path
+
+SCHEMA_VERSION = 2
+STATUS_HZ = 2.0
+COMMIT_EVERY_S = 0.5
+
+MIGRATIONS: dict[int, list[str]] = {
+    1: [
+        "CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL)",
+        """CREATE TABLE sessions (id INTEGER PRIMARY KEY, started_unix_s REAL NOT NULL,
+            ended_unix_s REAL, clean INTEGER, config_name TEXT NOT NULL)""",
+        """CREATE TABLE revisions (session_id INTEGER NOT NULL REFERENCES sessions(id),
+            revision INTEGER NOT NULL, t_unix_s REAL NOT NULL, who TEXT NOT NULL,
+            outcome TEXT NOT NULL, config_json TEXT NOT NULL)""",
+        """CREATE TABLE events (session_id INTEGER NOT NULL REFERENCES sessions(id),
+            t_unix_s REAL NOT NULL, kind TEXT NOT NULL, sysid INTEGER, text TEXT NOT NULL)""",
+        """CREATE TABLE links (session_id INTEGER NOT NULL REFERENCES sessions(id),
+            name TEXT NOT NULL, opened_unix_s REAL NOT NULL, tlog_path TEXT)""",
+        """CREATE TABLE status (session_id INTEGER NOT NULL REFERENCES sessions(id),
+            t_unix_s REAL NOT NULL, sysid INTEGER NOT NULL, time_boot_ms INTEGER NOT NULL,
+            x_m REAL, x_bar_m REAL, phi_m REAL, amplitude_m REAL, e_m REAL,
+            x_bar_dot_d_mps REAL, groundspeed_mps REAL, lat_deg REAL, lon_deg REAL)""",
+        "CREATE INDEX status_by_session ON status (session_id, sysid, t_unix_s)",
+    ],
+    2: [  # altitude and the drone's revision joined the decimated status
+        "ALTER TABLE status ADD COLUMN alt_m REAL",
+        "ALTER TABLE status ADD COLUMN revision INTEGER",
+    ],
+}
+
+STATUS_COLUMNS = ("session_id", "t_unix_s", "sysid", "time_boot_ms", "x_m", "x_bar_m", "phi_m",
+                  "amplitude_m", "e_m", "x_bar_dot_d_mps", "groundspeed_mps", "lat_deg",
+                  "lon_deg", "alt_m", "revision")
+
+
+def schema_version(db: sqlite3.Connection) -> int:
+    has_meta = db.execute("SELECT 1 FROM sqlite_master WHERE name = 'meta'").fetchone()
+    if not has_meta:
+        return 0
+    row = db.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone()
+    return int(row[0]) if row else 0
+
+
+def migrate(db: sqlite3.Connection) -> int:
+    """Upgrade ``db`` to ``SCHEMA_VERSION``; returns the version it had."""
+    found = schema_version(db)
+    if found > SCHEMA_VERSION:
+        raise RuntimeError(f"records database is schema {found}, newer than this station "
+                           f"({SCHEMA_VERSION}): upgrade formation-gcs, nothing was changed")
+    for k in range(found + 1, SCHEMA_VERSION + 1):
+        with db:
+            for stmt in MIGRATIONS[k]:
+                db.execute(stmt)
+            db.execute("INSERT OR REPLACE INTO meta VALUES ('schema_version', ?)", (str(k),))
+    return found
+
+
+class Recorder:
+    """The session store. ``record_*`` calls only enqueue (safe on the event loop)."""
+
+    def __init__(self, path: str | Path, config_name: str) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        db = sqlite3.connect(self.path)
+        db.execute("PRAGMA journal_mode=WAL")
+        self.migrated_from = migrate(db)
+        self.unclean = self._end_unclean(db)
+        with db:
+            cur = db.execute("INSERT INTO sessions (started_unix_s, config_name) VALUES (?, ?)",
+                             (time.time(), config_name))
+        self.session_id = int(cur.lastrowid)
+        db.close()
+        self._q: queue.Queue = queue.Queue()
+        self._last_status: dict[int, float] = {}
+        self.rows_written = 0
+        self._thread = threading.Thread(target=self._writer, name="fgcs-recorder", daemon=True)
+        self._thread.start()
+
+    @staticmethod
+    def _end_unclean(db: sqlite3.Connection) -> list[int]:
+        """Sessions left open by a crash: ended at their last row, marked unclean."""
+        open_ids = [r[0] for r in db.execute("SELECT id FROM sessions WHERE ended_unix_s IS NULL")]
+        with db:
+            for sid in open_ids:
+                last = max((db.execute(f"SELECT MAX(t_unix_s) FROM {t} WHERE session_id = ?",
+                                       (sid,)).fetchone()[0] or 0.0)
+                           for t in ("status", "events", "revisions"))
+                start = db.execute("SELECT started_unix_s FROM sessions WHERE id = ?",
+                                   (sid,)).fetchone()[0]
+                db.execute("UPDATE sessions SET ended_unix_s = ?, clean = 0 WHERE id = ?",
+                           (max(last, start), sid))
+        return open_ids
+
+    # -- what the station records -----------------------------------------------------------
+    def record_status(self, v, now_unix_s: float) -> None:
+        """A drone's status, at most ``STATUS_HZ`` per drone."""
+        s = v.status
+        if s is None or now_unix_s - self._last_status.get(v.sysid, -1e9) < 1.0 / STATUS_HZ:
+            return
+        self._last_status[v.sysid] = now_unix_s
+        tel = v.telemetry
+        self._q.put(("status", (self.session_id, now_unix_s, v.sysid, s.time_boot_ms, s.x_m,
+                                s.x_bar_m, s.phi_m, s.amplitude_m, s.e_m, s.x_bar_dot_d_mps,
+                                tel.get("groundspeed_mps"), tel.get("lat_deg"),
+                                tel.get("lon_deg"), tel.get("alt_m"), s.revision)))
+
+    def record_event(self, kind: str, sysid: int | None, text: str) -> None:
+        self._q.put(("events", (self.session_id, time.time(), kind, sysid, text)))
+
+    def record_revision(self, revision: int, who: str, outcome: str, config) -> None:
+        self._q.put(("revisions", (self.session_id, revision, time.time(), who, outcome,
+                                   json.dumps(config.model_dump(mode="json")))))
+
+    def record_link(self, name: str, tlog_path: str | None) -> None:
+        self._q.put(("links", (self.session_id, name, time.time(), tlog_path)))
+
+    # -- the writer thread -------------------------------------------------------------------
+    def _writer(self) -> None:
+        db = sqlite3.connect(self.path)
+        db.execute("PRAGMA journal_mode=WAL")
+        db.execute("PRAGMA synchronous=NORMAL")
+        sql = {"status": f"INSERT INTO status ({', '.join(STATUS_COLUMNS)}) VALUES "
+                         f"({', '.join('?' * len(STATUS_COLUMNS))})",
+               "events": "INSERT INTO events VALUES (?, ?, ?, ?, ?)",
+               "revisions": "INSERT INTO revisions VALUES (?, ?, ?, ?, ?, ?)",
+               "links": "INSERT INTO links VALUES (?, ?, ?, ?)"}
+        done = False
+        while not done:
+            batch = []
+            deadline = time.monotonic() + COMMIT_EVERY_S
+            while time.monotonic() < deadline:
+                try:
+                    item = self._q.get(timeout=max(deadline - time.monotonic(), 0.001))
+                except queue.Empty:
+                    break
+                if item is None:
+                    done = True
+                    break
+                batch.append(item)
+            if batch:
+                with db:
+                    for table, row in batch:
+                        db.execute(sql[table], row)
+                self.rows_written += len(batch)
+        with db:
+            db.execute("UPDATE sessions SET ended_unix_s = ?, clean = 1 WHERE id = ?",
+                       (time.time(), self.session_id))
+        db.close()
+
+    def close(self) -> None:
+        """Flush what is queued, end the session cleanly."""
+        self._q.put(None)
+        self._thread.join(timeout=10)

@@ -1,0 +1,113 @@
+"""The session store: migrations, crash recovery, and a real `kill -9` of a station."""
+
+import signal
+import socket
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+from types import SimpleNamespace
+
+import pytest
+
+from gcs.protocol.messages import FormationStatus
+from gcs.records import MIGRATIONS, SCHEMA_VERSION, Recorder, migrate, schema_version
+
+ROOT = Path(__file__).resolve().parents[2]
+FGCS = str(Path(sys.executable).with_name("fgcs"))
+
+
+def vehicle(sysid, ms):
+    return SimpleNamespace(sysid=sysid, telemetry={"groundspeed_mps": 8.0, "lat_deg": 37.0,
+                                                   "lon_deg": -3.5, "alt_m": 720.0},
+                           status=FormationStatus(ms, 3, 10.0, 9.0, 8.0, 0.1, 0.2, 1.5, 0.3, 7.9))
+
+
+def test_a_version_1_database_is_migrated_in_place_keeping_its_rows(tmp_path):
+    path = tmp_path / "old.sqlite"
+    db = sqlite3.connect(path)
+    for stmt in MIGRATIONS[1]:
+        db.execute(stmt)
+    db.execute("INSERT INTO meta VALUES ('schema_version', '1')")
+    db.execute("INSERT INTO sessions VALUES (1, 100.0, 200.0, 1, 'old')")
+    db.execute("INSERT INTO status VALUES (1, 150.0, 2, 5000, 1, 2, 3, 4, 5, 6, 7, 8, 9)")
+    db.commit()
+    db.close()
+    rec = Recorder(path, "new")
+    rec.close()
+    db = sqlite3.connect(path)
+    assert rec.migrated_from == 1 and schema_version(db) == SCHEMA_VERSION
+    assert db.execute("SELECT sysid, x_m, alt_m FROM status WHERE session_id = 1").fetchall() \
+        == [(2, 1.0, None)]
+    assert [r[0] for r in db.execute("SELECT config_name FROM sessions ORDER BY id")] == \
+        ["old", "new"]
+
+
+def test_a_newer_database_is_refused_untouched(tmp_path):
+    db = sqlite3.connect(tmp_path / "future.sqlite")
+    migrate(db)
+    db.execute("UPDATE meta SET value = '99' WHERE key = 'schema_version'")
+    db.commit()
+    with pytest.raises(RuntimeError, match="schema 99, newer than this station"):
+        migrate(db)
+
+
+def test_status_is_decimated_and_a_crash_leaves_an_unclean_session(tmp_path):
+    path = tmp_path / "s.sqlite"
+    rec = Recorder(path, "delta_3")
+    t0 = time.time()
+    for k in range(50):  # 10 Hz for 5 s of statuses: 2 Hz kept
+        rec.record_status(vehicle(1, k * 100), t0 + k * 0.1)
+    rec.record_event("lost", 1, "drone 1 lost")
+    time.sleep(0.8)  # one commit period, then "crash": the writer never closes
+    again = Recorder(path, "delta_3")
+    again.close()
+    db = sqlite3.connect(path)
+    assert again.unclean == [rec.session_id]
+    rows = db.execute("SELECT t_unix_s FROM status WHERE session_id = ?",
+                      (rec.session_id,)).fetchall()
+    assert len(rows) == 10
+    clean, ended = db.execute("SELECT clean, ended_unix_s FROM sessions WHERE id = ?",
+                              (rec.session_id,)).fetchone()
+    assert clean == 0 and ended == pytest.approx(max(r[0] for r in rows), abs=1.0)
+    assert db.execute("SELECT clean FROM sessions WHERE id = ?",
+                      (again.session_id,)).fetchone()[0] == 1
+
+
+def test_a_station_killed_with_sigkill_loses_at_most_the_last_second(tmp_path):
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    args = [FGCS, "station", "--config", "configs/delta_3.yaml", "--link",
+            f"udpin:127.0.0.1:{port}", "--record-dir", str(tmp_path)]
+    station = subprocess.Popen(args, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                               text=True)
+    swarm = subprocess.Popen([FGCS, "sim", "swarm", "configs/delta_3.yaml", "--gcs",
+                              f"udp:127.0.0.1:{port}", "--speedup", "2", "--duration", "40"],
+                             cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        time.sleep(8.0)
+        killed_at = time.time()
+        station.send_signal(signal.SIGKILL)
+        station.wait(timeout=10)
+        db = sqlite3.connect(tmp_path / "sessions.sqlite")
+        (sid,) = db.execute("SELECT id FROM sessions").fetchone()
+        last = {r[0]: r[1] for r in db.execute(
+            "SELECT sysid, MAX(t_unix_s) FROM status WHERE session_id = ? GROUP BY sysid",
+            (sid,))}
+        assert sorted(last) == [1, 2, 3]
+        assert all(killed_at - t < 1.0 + 1.0 / 2.0 for t in last.values()), (killed_at, last)
+        assert db.execute("SELECT ended_unix_s FROM sessions").fetchone()[0] is None
+        db.close()
+        again = subprocess.run([*args, "--duration", "2"], cwd=ROOT, capture_output=True,
+                               text=True, timeout=60)
+        assert again.returncode == 0, again.stderr
+        assert f"ended 1 unclean session(s) [{sid}]" in again.stdout
+    finally:
+        swarm.kill()
+        swarm.wait()
+        if station.poll() is None:
+            station.kill()
+    db = sqlite3.connect(tmp_path / "sessions.sqlite")
+    assert db.execute("SELECT clean FROM sessions ORDER BY id").fetchall() == [(0,), (1,)]
