@@ -145,6 +145,30 @@ def _serve(args: argparse.Namespace, demo: bool = False) -> int:
     return 0
 
 
+def _replay(args: argparse.Namespace) -> int:
+    from gcs.replay import Replay
+    from gcs.server.settings import DEFAULT_CONFIG
+    from gcs.station import Station
+
+    cfg = load_config(args.config or DEFAULT_CONFIG)
+    if not Path(args.tlog).is_file():
+        raise ConfigError(args.tlog, [("", "no such tlog file")])
+    if args.speed is not None and not 0 < args.speed <= 1000:
+        raise ConfigError("--speed", [("--speed", "must be in (0, 1000]")])
+    station = Station(cfg, ["udpin:127.0.0.1:0"])  # never opened: the replay replaces it
+    replay = Replay(station, args.tlog)
+    end = replay.run(args.speed, out=lambda s: print(s, flush=True) if args.speed else None)
+    vs = sorted(station.vehicles)
+    gap = station.max_gap_m()
+    print(f"replayed {end.frames} frames, {replay.now_s:.1f} s of {args.tlog}: vehicles {vs}, "
+          f"state {station.monitor.state}, max gap "
+          f"{'-' if gap is None else f'{gap:.2f} m'}", flush=True)
+    if end.stopped_at is not None:
+        print(f"stopped at byte {end.stopped_at}: {end.reason} (everything before it replayed)",
+              flush=True)
+    return 0
+
+
 def _schema(args: argparse.Namespace) -> int:
     text = json.dumps(FormationConfig.model_json_schema(), indent=2)
     if args.output:
@@ -224,6 +248,13 @@ def build_parser() -> argparse.ArgumentParser:
     dm.add_argument("--token", help="write token (default: FGCS_TOKEN, else generated)")
     dm.add_argument("--record-dir", default="none", help="tlog folder (default: none)")
     dm.set_defaults(func=lambda a: _serve(a, demo=True))
+
+    rp = sub.add_parser("replay", help="replay a tlog through the station's pipeline (sends "
+                        "nothing)")
+    rp.add_argument("tlog", help="a tlog (ours, QGroundControl's, MAVProxy's, mavlogdump's)")
+    rp.add_argument("--speed", type=float, help="x real time (default: as fast as possible)")
+    rp.add_argument("--config", help="formation config (default: configs/default_8.yaml)")
+    rp.set_defaults(func=_replay)
 
     c = sub.add_parser("schema", help="print the formation config's JSON Schema")
     c.add_argument("--output", help="write it to this file instead")

@@ -1,0 +1,151 @@
+"""Replay a tlog through the same pipeline as a live link, sending nothing anywhere.
+
+``read_tlog`` walks the standard tlog format (big-endian uint64 Unix µs, then one MAVLink 1
+or 2 frame; ours, QGroundControl's, MAVProxy's, mavlogdump's) and stops at the first damage,
+saying at which byte and why (a truncated last frame after a crash, a bad magic byte, a
+timestamp running backwards by more than a day). ``Replay`` feeds the frames to a ``Station``
+through a ``ReplayLink`` whose transport does not exist, on a virtual clock taken from the
+tlog's timestamps, so the registry, the ground monitor, the gap history and the web app's
+views work on it exactly as live. The relay, heartbeats and TIMESYNC are off: a replay never
+sends anything to a real link. Frames the station itself sent (its own sysid) are skipped by
+the station as they are live.
+"""
+
+from __future__ import annotations
+
+import struct
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+from gcs.links import Link
+from gcs.urls import LinkUrl
+
+_STAMP = struct.Struct(">Q")
+MAX_BACKWARDS_US = 86_400 * 10**6
+
+
+@dataclass
+class TlogEnd:
+    frames: int = 0
+    stopped_at: int | None = None  # byte offset of the damage, None if read to the end
+    reason: str = ""
+
+
+def frame_length(buf: bytes, at: int) -> int | None:
+    """Length of the MAVLink frame starting at ``at`` (None if there is no frame magic)."""
+    magic = buf[at]
+    if magic == 0xFD:  # v2: 10-byte header + payload + 2 CRC (+ 13 signature)
+        if at + 3 > len(buf):
+            return 12
+        return 12 + buf[at + 1] + (13 if buf[at + 2] & 0x01 else 0)
+    if magic == 0xFE:  # v1: 6-byte header + payload + 2 CRC
+        if at + 2 > len(buf):
+            return 8
+        return 8 + buf[at + 1]
+    return None
+
+
+def read_tlog(path: str | Path, end: TlogEnd | None = None) -> Iterator[tuple[int, bytes]]:
+    """(unix µs, frame) pairs; ``end`` reports how many and where reading stopped."""
+    end = end if end is not None else TlogEnd()
+    buf = Path(path).read_bytes()
+    at, last_us = 0, None
+    while at < len(buf):
+        if at + 8 > len(buf):
+            end.stopped_at, end.reason = at, "truncated timestamp"
+            return
+        (us,) = _STAMP.unpack_from(buf, at)
+        if at + 9 > len(buf):
+            end.stopped_at, end.reason = at, "truncated frame"
+            return
+        n = frame_length(buf, at + 8)
+        if n is None:
+            end.stopped_at = at
+            end.reason = f"no MAVLink frame at byte {at + 8} (0x{buf[at + 8]:02x})"
+            return
+        if last_us is not None and us + MAX_BACKWARDS_US < last_us:
+            end.stopped_at, end.reason = at, "timestamp runs backwards: not a tlog record"
+            return
+        if at + 8 + n > len(buf):
+            end.stopped_at, end.reason = at, f"truncated frame ({len(buf) - at - 8} of {n} bytes)"
+            return
+        yield us, buf[at + 8:at + 8 + n]
+        end.frames += 1
+        last_us = us
+        at += 8 + n
+
+
+class ReplayLink(Link):
+    """A link with no transport: what the station would send goes nowhere (counted)."""
+
+    async def open(self) -> None:
+        self.up = True
+
+    def _transmit(self, data: bytes, addr) -> bool:
+        return False
+
+    def describe(self) -> str:
+        return f"replay:{self.url.host}"
+
+
+class Replay:
+    """Drive a station from a tlog: ``step()`` one frame at a time, or ``run(speed)``."""
+
+    def __init__(self, station, path: str | Path) -> None:
+        self.station, self.path = station, Path(path)
+        self.end = TlogEnd()
+        url = LinkUrl("udpin", str(self.path.name), 0)
+        self.link = ReplayLink(url, station._on_frame, station.sysid, 190)
+        station.links = [self.link]
+        self.link.up = True
+        self._frames = read_tlog(self.path, self.end)
+        self.t0_us: int | None = None
+        self.now_s = 0.0
+        self._next_relay_s = 0.0
+        self._next_second_s = 0.0
+        self.paused = False
+
+    def step(self) -> bool:
+        """Feed one frame; False at the end (or at the damage)."""
+        try:
+            us, frame = next(self._frames)
+        except StopIteration:
+            return False
+        if self.t0_us is None:
+            self.t0_us = us
+        self.now_s = (us - self.t0_us) / 1e6
+        src = frame[5] if frame[0] == 0xFD else frame[3]
+        self.link.received(frame, ("replay", src), self.now_s)
+        self._tick()
+        return True
+
+    def _tick(self) -> None:
+        st, now = self.station, self.now_s
+        while now >= self._next_relay_s:  # what run() does live, minus anything it sends
+            st.fleet.check_lost(self._next_relay_s)
+            st.monitor.flush()
+            st._record_gap(self._next_relay_s)
+            self._next_relay_s += 1.0 / st.relay_hz
+        if now >= self._next_second_s:
+            st.fleet.evaluate(now)
+            st.monitor.update(now, {i for i, v in st.vehicles.items() if not v.lost})
+            self._next_second_s = now + 1.0
+
+    def run(self, speed: float | None = None, out=None) -> TlogEnd:
+        """Replay to the end; ``speed`` x real time (None: as fast as possible)."""
+        start, next_line = time.monotonic(), 1.0
+        while True:
+            while self.paused:
+                time.sleep(0.05)
+            if not self.step():
+                break
+            if speed:
+                wait = start + self.now_s / speed - time.monotonic()
+                if wait > 0:
+                    time.sleep(wait)
+            if out is not None and self.now_s >= next_line:
+                out(self.station.status_line(self.now_s))
+                next_line += 1.0
+        return self.end

@@ -1,0 +1,99 @@
+"""Replay: a recorded tlog through the same pipeline reproduces the live monitor; tlogs
+written by pymavlink's own tools replay; damage stops the replay where it is, and says so."""
+
+import asyncio
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from gcs.replay import Replay, TlogEnd, read_tlog
+from gcs.station import Station
+from sim.config import load_config
+from sim.swarm import Swarm, build_drones
+
+ROOT = Path(__file__).resolve().parents[2]
+CFG = load_config(ROOT / "configs" / "delta_3.yaml")
+FGCS = str(Path(sys.executable).with_name("fgcs"))
+
+
+@pytest.fixture(scope="module")
+def live(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("tlog")
+
+    async def fly():
+        station = Station(CFG, ["udpin:127.0.0.1:0"], record_dir=folder)
+        addr = await station.start()
+        stop = asyncio.Event()
+        task = asyncio.create_task(station.run(stop))
+        await Swarm(build_drones(CFG, 0), CFG.sim.dt_s).run(addr, 30.0, speedup=5.0)
+        stop.set()
+        await task
+        station.close()
+        return station
+
+    station = asyncio.run(fly())
+    return station, station.links[0].tlog.path
+
+
+def replayed(path):
+    station = Station(CFG, ["udpin:127.0.0.1:0"])
+    replay = Replay(station, path)
+    end = replay.run()
+    return station, replay, end
+
+
+def test_a_replay_reproduces_the_live_ground_monitor(live):
+    station, path = live
+    again, replay, end = replayed(path)
+    assert end.stopped_at is None and end.frames > 3000
+    assert sorted(again.vehicles) == [1, 2, 3]
+    assert replay.link.stats.frames_out == 0  # nothing sent anywhere
+    for sysid, tr in station.monitor.tracks.items():  # same fixes, same x_bar
+        assert again.monitor.tracks[sysid].x_bar_m == pytest.approx(tr.x_bar_m, abs=1e-9)
+    live_err = {e: station.monitor.tracks[e[0]].x_bar_m - station.monitor.tracks[e[1]].x_bar_m
+                for e in station.edges}
+    for (i, j), err in live_err.items():
+        assert again.monitor.tracks[i].x_bar_m - again.monitor.tracks[j].x_bar_m == \
+            pytest.approx(err, abs=1e-9)
+    assert [s for _, s in again.monitor.transitions] == \
+        [s for _, s in station.monitor.transitions]
+
+
+def test_a_tlog_written_by_mavlogdump_replays(live, tmp_path):
+    _, path = live
+    out = tmp_path / "mavlogdump.tlog"
+    r = subprocess.run([str(Path(sys.executable).with_name("mavlogdump.py")), "--types",
+                        "HEARTBEAT,GLOBAL_POSITION_INT", "-o", str(out), str(path)],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    again, _, end = replayed(out)
+    assert end.stopped_at is None and end.frames > 1000
+    assert sorted(again.vehicles) == [1, 2, 3]
+    assert all(again.monitor.tracks[i].wall_s > 0 for i in (1, 2, 3))  # positions tracked
+
+
+def test_a_damaged_tlog_replays_up_to_the_damage_and_says_where(live, tmp_path):
+    _, path = live
+    data = path.read_bytes()
+    records = []  # offsets of every record
+    end = TlogEnd()
+    at = 0
+    for _, frame in read_tlog(path, end):
+        records.append(at)
+        at += 8 + len(frame)
+    cut = records[1000] + 8 + 5  # mid-frame: a crash while writing
+    (tmp_path / "cut.tlog").write_bytes(data[:cut])
+    _, _, e = replayed(tmp_path / "cut.tlog")
+    assert e.frames == 1000 and e.stopped_at == records[1000]
+    assert e.reason.startswith("truncated frame")
+    bad = bytearray(data)
+    bad[records[2000] + 8] = 0x00  # a corrupt magic byte
+    (tmp_path / "bad.tlog").write_bytes(bytes(bad))
+    r = subprocess.run([FGCS, "replay", str(tmp_path / "bad.tlog"), "--config",
+                        str(ROOT / "configs/delta_3.yaml")], capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert "replayed 2000 frames" in r.stdout
+    assert f"stopped at byte {records[2000]}: no MAVLink frame" in r.stdout
