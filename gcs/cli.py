@@ -169,6 +169,39 @@ def _replay(args: argparse.Namespace) -> int:
     return 0
 
 
+def _export(args: argparse.Namespace) -> int:
+    from gcs.records import export_status
+
+    db = Path(args.db)
+    if not db.is_file():
+        raise ConfigError("--db", [("--db", f"{db}: no such session database")])
+    out = args.out or f"session_{args.session}.{args.format}"
+    try:
+        n = export_status(db, args.session, out, args.format)
+    except KeyError as exc:
+        raise ConfigError("SESSION_ID", [("", str(exc.args[0]))]) from None
+    except RuntimeError as exc:
+        raise ConfigError("--format", [("--format", str(exc))]) from None
+    print(f"wrote {n} rows to {out}")
+    return 0
+
+
+def _sessions(args: argparse.Namespace) -> int:
+    from datetime import UTC, datetime
+
+    from gcs.records import sessions
+
+    if not Path(args.db).is_file():
+        raise ConfigError("--db", [("--db", f"{args.db}: no such session database")])
+    for s in sessions(args.db):
+        start = datetime.fromtimestamp(s["started_unix_s"], UTC).strftime("%Y-%m-%d %H:%M:%S")
+        end = "open" if s["ended_unix_s"] is None else (
+            f"{s['ended_unix_s'] - s['started_unix_s']:.0f} s, "
+            + ("clean" if s["clean"] else "ended uncleanly"))
+        print(f"{s['id']:4d}  {start} UTC  {s['config']:<16} {s['status_rows']:7d} rows  {end}")
+    return 0
+
+
 def _schema(args: argparse.Namespace) -> int:
     text = json.dumps(FormationConfig.model_json_schema(), indent=2)
     if args.output:
@@ -255,6 +288,17 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--speed", type=float, help="x real time (default: as fast as possible)")
     rp.add_argument("--config", help="formation config (default: configs/default_8.yaml)")
     rp.set_defaults(func=_replay)
+
+    ex = sub.add_parser("export", help="a recorded session's 2 Hz formation status")
+    ex.add_argument("session", type=int, metavar="SESSION_ID")
+    ex.add_argument("--format", choices=["csv", "parquet"], default="csv")
+    ex.add_argument("--db", default="records/sessions.sqlite", help="session database")
+    ex.add_argument("--out", help="output file (default: session_ID.FORMAT)")
+    ex.set_defaults(func=_export)
+
+    ss = sub.add_parser("sessions", help="list the recorded sessions")
+    ss.add_argument("--db", default="records/sessions.sqlite", help="session database")
+    ss.set_defaults(func=_sessions)
 
     c = sub.add_parser("schema", help="print the formation config's JSON Schema")
     c.add_argument("--output", help="write it to this file instead")

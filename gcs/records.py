@@ -173,3 +173,50 @@ class Recorder:
         """Flush what is queued, end the session cleanly."""
         self._q.put(None)
         self._thread.join(timeout=10)
+
+
+# -- reading back ------------------------------------------------------------------------------
+def sessions(path: str | Path) -> list[dict]:
+    db = sqlite3.connect(path)
+    try:
+        rows = db.execute("SELECT s.id, s.started_unix_s, s.ended_unix_s, s.clean, "
+                          "s.config_name, COUNT(t.sysid) FROM sessions s LEFT JOIN status t "
+                          "ON t.session_id = s.id GROUP BY s.id ORDER BY s.id").fetchall()
+    finally:
+        db.close()
+    return [{"id": r[0], "started_unix_s": r[1], "ended_unix_s": r[2],
+             "clean": None if r[3] is None else bool(r[3]), "config": r[4], "status_rows": r[5]}
+            for r in rows]
+
+
+def export_status(path: str | Path, session_id: int, out: str | Path, fmt: str = "csv") -> int:
+    """Write a session's decimated status to ``out`` (csv or parquet); returns the rows."""
+    db = sqlite3.connect(path)
+    try:
+        if db.execute("SELECT 1 FROM sessions WHERE id = ?", (session_id,)).fetchone() is None:
+            known = [r[0] for r in db.execute("SELECT id FROM sessions ORDER BY id")]
+            raise KeyError(f"no session {session_id} in {path} (sessions: {known})")
+        cols = STATUS_COLUMNS[1:]
+        rows = db.execute(f"SELECT {', '.join(cols)} FROM status WHERE session_id = ? "
+                          "ORDER BY t_unix_s, sysid", (session_id,)).fetchall()
+    finally:
+        db.close()
+    if fmt == "csv":
+        import csv
+
+        with Path(out).open("w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(cols)
+            w.writerows(rows)
+    elif fmt == "parquet":
+        try:
+            import pyarrow as pa
+            import pyarrow.parquet as pq
+        except ImportError:
+            raise RuntimeError("parquet export needs pyarrow: pip install "
+                               "'formation-gcs[parquet]'") from None
+        table = pa.table({c: [r[k] for r in rows] for k, c in enumerate(cols)})
+        pq.write_table(table, out)
+    else:
+        raise ValueError(f"format {fmt!r}: expected csv or parquet")
+    return len(rows)

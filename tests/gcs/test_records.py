@@ -111,3 +111,35 @@ def test_a_station_killed_with_sigkill_loses_at_most_the_last_second(tmp_path):
             station.kill()
     db = sqlite3.connect(tmp_path / "sessions.sqlite")
     assert db.execute("SELECT clean FROM sessions ORDER BY id").fetchall() == [(0,), (1,)]
+
+
+def test_a_session_exports_to_csv_and_parquet(tmp_path):
+    import csv
+
+    import pyarrow.parquet as pq
+
+    path = tmp_path / "s.sqlite"
+    rec = Recorder(path, "delta_3")
+    t0 = time.time()
+    for k in range(20):
+        for sysid in (1, 2):
+            rec.record_status(vehicle(sysid, k * 500), t0 + k * 0.5)
+    rec.close()
+    csv_out, pq_out = tmp_path / "s.csv", tmp_path / "s.parquet"
+    r = subprocess.run([FGCS, "export", str(rec.session_id), "--db", str(path), "--out",
+                        str(csv_out)], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0 and "wrote 40 rows" in r.stdout, r.stderr
+    rows = list(csv.DictReader(csv_out.open()))
+    assert len(rows) == 40 and rows[0]["x_bar_m"] == "9.0" and rows[0]["alt_m"] == "720.0"
+    r = subprocess.run([FGCS, "export", str(rec.session_id), "--db", str(path), "--format",
+                        "parquet", "--out", str(pq_out)], capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode == 0, r.stderr
+    table = pq.read_table(pq_out)
+    assert table.num_rows == 40 and table.column("sysid").to_pylist()[:2] == [1, 2]
+    r = subprocess.run([FGCS, "export", "7", "--db", str(path)], capture_output=True,
+                       text=True, timeout=60)
+    assert r.returncode == 2 and "no session 7" in r.stderr
+    r = subprocess.run([FGCS, "sessions", "--db", str(path)], capture_output=True, text=True,
+                       timeout=60)
+    assert "delta_3" in r.stdout and "40 rows" in r.stdout and "clean" in r.stdout
