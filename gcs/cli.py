@@ -202,6 +202,34 @@ def _sessions(args: argparse.Namespace) -> int:
     return 0
 
 
+def _report(args: argparse.Namespace) -> int:
+    from gcs import report
+    from gcs.server.settings import DEFAULT_CONFIG
+
+    cfg = load_config(args.config) if args.config else None
+    src = args.source
+    try:
+        if src.isdigit():
+            if not Path(args.db).is_file():
+                raise ConfigError("--db", [("--db", f"{args.db}: no such session database")])
+            rows, events, recorded = report.rows_from_session(args.db, int(src))
+            cfg = cfg or recorded or load_config(DEFAULT_CONFIG)
+            title = f"session {src}: {cfg.name}"
+        elif Path(src).is_file():
+            cfg = cfg or load_config(DEFAULT_CONFIG)
+            rows, events = report.rows_from_tlog(src, cfg)
+            title = f"{Path(src).name}: {cfg.name}"
+        else:
+            raise ConfigError(src, [("", "neither a session id nor a tlog file")])
+        m = report.write_report(rows, events, cfg, title, args.out, args.png)
+    except (KeyError, ValueError) as exc:
+        raise ConfigError(src, [("", str(exc.args[0]))]) from None
+    conv = m["converged_below_1m_at_s"]
+    print(f"wrote {args.out}: converged at {'-' if conv is None else f'{conv:.1f} s'}, "
+          f"residual RMS {m['residual_rms_m'] or 0:.2f} m")
+    return 0
+
+
 def _schema(args: argparse.Namespace) -> int:
     text = json.dumps(FormationConfig.model_json_schema(), indent=2)
     if args.output:
@@ -295,6 +323,15 @@ def build_parser() -> argparse.ArgumentParser:
     ex.add_argument("--db", default="records/sessions.sqlite", help="session database")
     ex.add_argument("--out", help="output file (default: session_ID.FORMAT)")
     ex.set_defaults(func=_export)
+
+    rep = sub.add_parser("report", help="flight report (HTML, PNGs) of a session or a tlog")
+    rep.add_argument("source", metavar="SESSION_ID|FILE.tlog")
+    rep.add_argument("--out", default="report.html")
+    rep.add_argument("--png", help="also write the panels as PNGs into this folder")
+    rep.add_argument("--db", default="records/sessions.sqlite", help="session database")
+    rep.add_argument("--config", help="formation config (default: the session's, else "
+                     "configs/default_8.yaml)")
+    rep.set_defaults(func=_report)
 
     ss = sub.add_parser("sessions", help="list the recorded sessions")
     ss.add_argument("--db", default="records/sessions.sqlite", help="session database")

@@ -148,4 +148,5 @@ class Replay:
             if out is not None and self.now_s >= next_line:
                 out(self.station.status_line(self.now_s))
                 next_line += 1.0
+        self.station.monitor.flush()  # every fix read is processed
         return self.end

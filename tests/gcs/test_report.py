@@ -1,0 +1,69 @@
+"""Flight reports: metrics that agree with `fgcs simulate`, and reports of a recorded session
+and of its tlog."""
+
+import asyncio
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from gcs import report
+from gcs.station import Station
+from sim.config import load_config
+from sim.swarm import Swarm, build_drones
+
+ROOT = Path(__file__).resolve().parents[2]
+DELTA = ROOT / "configs" / "delta_3.yaml"
+FGCS = str(Path(sys.executable).with_name("fgcs"))
+
+
+def test_report_metrics_agree_with_the_simulators_summary(tmp_path):
+    csv = tmp_path / "run.csv"
+    r = subprocess.run([FGCS, "simulate", str(DELTA), "--duration", "60", "--output", str(csv),
+                        "--log-every", "50", "--json"], capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 0, r.stderr
+    summary = json.loads(r.stdout[r.stdout.index("{"):])  # after "wrote N rows to ..."
+    cfg = load_config(DELTA)
+    rows = report.rows_from_simulation_csv(csv, cfg)
+    m = report.metrics(report.from_rows(rows), [tuple(e) for e in cfg.graph.edges],
+                       cfg.gains.gains().amplitude_cap)
+    assert summary["converged_below_1m_at_s"] is not None
+    assert m["converged_below_1m_at_s"] == pytest.approx(summary["converged_below_1m_at_s"])
+    for edge, gap in summary["final_gaps_m"].items():
+        assert m["final_gaps_m"][edge] == pytest.approx(gap, abs=1e-6)
+    assert m["residual_max_m"] < 1.0 and 0 < m["amplitude_max_m"] <= cfg.gains.gains().amplitude_cap
+
+
+def test_reports_of_a_recorded_session_and_of_its_tlog(tmp_path):
+    cfg = load_config(DELTA)
+
+    async def fly():
+        station = Station(cfg, ["udpin:127.0.0.1:0"], record_dir=tmp_path,
+                          db_path=tmp_path / "sessions.sqlite")
+        addr = await station.start()
+        stop = asyncio.Event()
+        task = asyncio.create_task(station.run(stop))
+        await Swarm(build_drones(cfg, 0), cfg.sim.dt_s).run(addr, 40.0, speedup=5.0)
+        stop.set()
+        await task
+        station.close()
+        return station.recorder.session_id, station.links[0].tlog.path
+
+    sid, tlog = asyncio.run(fly())
+    for source, out in ((str(sid), tmp_path / "session.html"), (str(tlog), tmp_path / "t.html")):
+        r = subprocess.run([FGCS, "report", source, "--db", str(tmp_path / "sessions.sqlite"),
+                            "--config", str(DELTA), "--out", str(out), "--png",
+                            str(tmp_path / f"png_{out.stem}")], capture_output=True, text=True,
+                           timeout=180)
+        assert r.returncode == 0, r.stderr
+        assert "converged at" in r.stdout
+        page = out.read_text()
+        assert "time to converge" in page and page.count("data:image/png;base64,") == 5
+        assert "http" not in page.replace("charset", "")  # self-contained: no external asset
+        assert len(list((tmp_path / f"png_{out.stem}").glob("*.png"))) == 5
+    r = subprocess.run([FGCS, "report", "99", "--db", str(tmp_path / "sessions.sqlite")],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "no session 99" in r.stderr
