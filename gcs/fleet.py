@@ -145,7 +145,7 @@ class Fleet:
         self.events: list[tuple[str, int, str]] = []  # (kind, sysid, text), oldest first
         self.listeners: list = []  # called with each new event (the session recorder)
 
-    def _event(self, kind: str, sysid: int, text: str) -> None:
+    def event(self, kind: str, sysid: int, text: str) -> None:
         self.events.append((kind, sysid, text))
         del self.events[:-1000]
         for listener in self.listeners:
@@ -158,7 +158,7 @@ class Fleet:
         if v is None:
             v = self.vehicles[sysid] = Vehicle(sysid, sysid in self.config_ids)
             if not v.in_config:
-                self._event("unknown_drone", sysid,
+                self.event("unknown_drone", sysid,
                             f"sysid {sysid} on {link.name} is not in the config "
                             f"({self.config_ids}): tracked, never relayed")
         rkey = (link.name, key)
@@ -166,7 +166,7 @@ class Fleet:
         if route is None:
             route = v.routes[rkey] = Route(link, key)
             if len(v.routes) > 1:
-                self._event("new_route", sysid, f"sysid {sysid} also heard on {route.name}")
+                self.event("new_route", sysid, f"sysid {sysid} also heard on {route.name}")
         route.last_s = now_s
         route.frames += 1
         route.window_frames += 1
@@ -183,7 +183,7 @@ class Fleet:
         if v.lost:
             v.lost = False
             v.rejoins += 1
-            self._event("rejoined", sysid, f"drone {sysid} is back on {route.name}")
+            self.event("rejoined", sysid, f"drone {sysid} is back on {route.name}")
         v.last_wall_s = now_s
         v.messages_in += 1
         v.bytes_in += len(msg.get_msgbuf())
@@ -201,7 +201,7 @@ class Fleet:
             if not v.lost and now_s - v.last_wall_s > limit:
                 v.lost = True
                 newly.append(v.sysid)
-                self._event("lost", v.sysid, f"drone {v.sysid} silent for "
+                self.event("lost", v.sysid, f"drone {v.sysid} silent for "
                             f"{self.lost_after_s:g} s: lost")
         return newly
 
@@ -217,7 +217,7 @@ class Fleet:
                 copies = sum(r.window_copies for r in busy)
                 if copies:
                     if not v.redundant:
-                        self._event("redundant", v.sysid, f"drone {v.sysid} on redundant "
+                        self.event("redundant", v.sysid, f"drone {v.sysid} on redundant "
                                     f"links: {', '.join(r.name for r in busy)}")
                     v.redundant, v._conflict_streak = True, 0
                     v.conflict = None
@@ -225,13 +225,13 @@ class Fleet:
                     v._conflict_streak += 1
                     if v._conflict_streak >= 2 and v.conflict is None:
                         v.conflict = ", ".join(r.name for r in busy)
-                        self._event("conflict", v.sysid, f"two vehicles claim sysid {v.sysid}"
+                        self.event("conflict", v.sysid, f"two vehicles claim sysid {v.sysid}"
                                     f" ({v.conflict}): not relayed until one goes silent")
             elif v.conflict is not None and len(busy) <= 1 and all(
                     now_s - r.last_s > ROUTE_ACTIVE_S for r in v.routes.values()
                     if r not in busy):
                 v.conflict, v._conflict_streak = None, 0
-                self._event("conflict_cleared", v.sysid, f"sysid {v.sysid}: one route left")
+                self.event("conflict_cleared", v.sysid, f"sysid {v.sysid}: one route left")
             for r in v.routes.values():
                 r.window_frames = r.window_copies = 0
         return newly

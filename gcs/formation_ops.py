@@ -175,7 +175,7 @@ class FormationManager:
                     if i in drones:
                         drones[i]["rollback"] = r.state
                 outcome = "rolled_back"
-            self.station.fleet._event("formation", 0, f"{who}: revision {rev} {outcome} "
+            self.station.fleet.event("formation", 0, f"{who}: revision {rev} {outcome} "
                                       f"({len(live)} drones, {len(missing)} pending)")
             if self.station.recorder is not None:
                 self.station.recorder.record_revision(
@@ -190,5 +190,5 @@ class FormationManager:
             res = await self._push(self.config, self.revision, [], [sysid])
             if res[sysid].ok:
                 del self.pending[sysid]
-                self.station.fleet._event("formation", sysid, f"drone {sysid}: pending "
+                self.station.fleet.event("formation", sysid, f"drone {sysid}: pending "
                                           f"assignment r{self.revision} acked")

@@ -136,7 +136,7 @@ class Station:
             try:
                 fn(v, msg, now_s)
             except ValueError as exc:  # a well-formed frame with a bad value: say which
-                self.fleet._event("bad_value", v.sysid, f"{msg.get_type()} from {v.sysid}: {exc}")
+                self.fleet.event("bad_value", v.sysid, f"{msg.get_type()} from {v.sysid}: {exc}")
 
     def _on_forward_frame(self, msg, link: Link, key, now_s: float) -> None:
         self.forward_ignored += 1
@@ -201,7 +201,7 @@ class Station:
                 return
             text = "".join(self._text_chunks.pop((v.sysid, msg.id)))
         self.requests.statustext(v.sysid, text, now_s)
-        self.fleet._event("statustext", v.sysid, f"drone {v.sysid}: {text}")
+        self.fleet.event("statustext", v.sysid, f"drone {v.sysid}: {text}")
 
     # -- periodic ----------------------------------------------------------------------------
     def relay_once(self, now_s: float) -> int:

@@ -19,10 +19,10 @@ def get_manager(request: Request) -> FormationManager:
 
 
 def who(request: Request) -> str:
-    """Who asked, for the event log: the token's role and the client's address."""
-    role = "read" if request.state.__dict__.get("role") == "read" else "operator"
+    """Who asked, for the event log: the write token's holder ("operator", the only role
+    that may write) and the client's address."""
     host = request.client.host if request.client else "?"
-    return f"{role}@{host}"
+    return f"operator@{host}"
 
 
 Station = Annotated[StationCore, Depends(get_station)]

@@ -27,7 +27,7 @@ async def engage(body: EngageBody, station: Station, _: Writer, who: Who) -> dic
         i, mavlink.MAV_CMD_FORMATION_ENGAGE, (1.0 if body.engage else 0.0,),
         compid=AGENT_COMPID) for i in targets))
     verb = "engage" if body.engage else "disengage"
-    station.fleet._event("command", 0, f"{who}: {verb} {targets}: "
+    station.fleet.event("command", 0, f"{who}: {verb} {targets}: "
                          + ", ".join(f"{r.sysid} {r.state}" for r in results))
     return {"command": verb, "results": {str(r.sysid): {"state": r.state, "reason": r.reason}
                                          for r in results}}

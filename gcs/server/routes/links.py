@@ -56,7 +56,7 @@ async def add_link(body: NewLink, station: Station, _: Writer, who: Who) -> dict
         raise HTTPException(422, str(exc)) from None
     except OSError as exc:
         raise HTTPException(409, f"link {body.url}: cannot open: {exc}") from None
-    station.fleet._event("link", 0, f"{who}: opened {link.describe()}")
+    station.fleet.event("link", 0, f"{who}: opened {link.describe()}")
     return {"name": link.describe()}
 
 
@@ -66,7 +66,7 @@ def remove_link(name: str, station: Station, _: Writer, who: Who) -> dict:
     if link in station.links and len(station.links) == 1:
         raise HTTPException(409, "the station's last link cannot be removed")
     station.remove_link(link.name)
-    station.fleet._event("link", 0, f"{who}: closed {link.describe()}")
+    station.fleet.event("link", 0, f"{who}: closed {link.describe()}")
     return {"removed": link.describe()}
 
 
@@ -79,5 +79,5 @@ def set_faults(name: str, body: FaultSettings, station: Station, _: Writer, who:
                              seed=body.seed)
     except ValueError as exc:
         raise HTTPException(422, str(exc)) from None
-    station.fleet._event("link", 0, f"{who}: faults on {link.describe()}: {body.model_dump()}")
+    station.fleet.event("link", 0, f"{who}: faults on {link.describe()}: {body.model_dump()}")
     return {"name": link.describe(), "faults": body.model_dump()}

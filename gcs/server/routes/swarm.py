@@ -57,7 +57,7 @@ def start(body: SwarmBody, request: Request, station: Station, _: Writer, who: W
     request.app.state.swarm_proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL,
                                                     stderr=subprocess.DEVNULL)
     request.app.state.swarm_config = station.cfg.name
-    station.fleet._event("swarm", 0, f"{who}: started a simulated swarm of {station.cfg.name}"
+    station.fleet.event("swarm", 0, f"{who}: started a simulated swarm of {station.cfg.name}"
                          f" ({len(station.cfg.ids)} drones, x{body.speedup:g})")
     return _state(request)
 
@@ -68,7 +68,7 @@ def stop(request: Request, station: Station, _: Writer, who: Who) -> dict:
     if proc is None or proc.poll() is not None:
         raise HTTPException(409, "no simulated swarm is running")
     stop_process(proc)
-    station.fleet._event("swarm", 0, f"{who}: stopped the simulated swarm")
+    station.fleet.event("swarm", 0, f"{who}: stopped the simulated swarm")
     return _state(request)
 
 
