@@ -222,6 +222,20 @@ async function swarm(on) {
                                       : Api.problems(r).join("; ");
 }
 
+async function loadSessions() {
+  const r = await Api.get("/api/sessions");
+  const body = $("sessions").querySelector("tbody");
+  if (!r.ok) { body.innerHTML = `<tr><td colspan="6">${esc(Api.problems(r).join("; "))}</td></tr>`; return; }
+  const tok = encodeURIComponent(Api.token());
+  body.innerHTML = r.data.slice().reverse().map(s => `<tr data-session="${s.id}">
+    <td>${s.id}${s.current ? " (now)" : ""}</td>
+    <td>${new Date(s.started_unix_s * 1000).toISOString().slice(0, 19).replace("T", " ")}</td>
+    <td>${esc(s.config)}</td><td>${s.status_rows}</td>
+    <td>${s.ended_unix_s === null ? "open" : s.clean ? "clean" : "unclean"}</td>
+    <td><a target="_blank" href="/api/sessions/${s.id}/report?token=${tok}">report</a>
+        <a href="/api/sessions/${s.id}/export?format=csv&token=${tok}">csv</a></td></tr>`).join("");
+}
+
 // ---- wiring ---------------------------------------------------------------------------
 function wire() {
   $("fleet").addEventListener("change", ev => {
@@ -250,6 +264,7 @@ function wire() {
   $("link-form").addEventListener("submit", addLink);
   $("link-scheme").onchange = serialPicker;
   $("swarm-start").onclick = () => swarm(true);
+  $("sessions-refresh").onclick = loadSessions;
   $("swarm-stop").onclick = () => swarm(false);
   $("links").addEventListener("click", async ev => {
     const name = ev.target.dataset.remove;
@@ -268,6 +283,7 @@ async function start() {
   document.body.dataset.role = role || "none";
   $("viser-link").href = `/viser/?token=${encodeURIComponent(Api.token())}`;
   await loadFormation();
+  loadSessions();
   connect();
 }
 

@@ -29,7 +29,7 @@ from gcs.formation_ops import FormationManager
 from gcs.server import viser_proxy
 from gcs.server.auth import websocket_role
 from gcs.server.live import LiveHub
-from gcs.server.routes import commands, events, formation, links, swarm, vehicles
+from gcs.server.routes import commands, events, formation, links, sessions, swarm, vehicles
 from gcs.server.routes.swarm import stop_process
 from gcs.server.settings import Settings
 from gcs.station import Station
@@ -58,7 +58,8 @@ async def lifespan(app: FastAPI):
     forwards = s.forwards if s.forwards is not None else cfg.station.forwards
     station = Station(cfg, links, s.relay_hz or cfg.station.relay_hz, sysid=cfg.station.sysid,
                       lost_after_s=cfg.station.lost_after_s, record_dir=s.record_dir,
-                      forwards=forwards)
+                      forwards=forwards,
+                      db_path=Path(s.record_dir) / "sessions.sqlite" if s.record_dir else None)
     bound = await station.start()
     app.state.station = station
     app.state.manager = FormationManager(station)
@@ -102,7 +103,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     if settings.cors_origins:
         app.add_middleware(CORSMiddleware, allow_origins=settings.cors_origins,
                            allow_methods=["*"], allow_headers=["Authorization", "Content-Type"])
-    for r in (vehicles, links, formation, commands, events, swarm, viser_proxy):
+    for r in (vehicles, links, formation, commands, events, swarm, sessions, viser_proxy):
         app.include_router(r.router)
 
     @app.websocket("/ws")

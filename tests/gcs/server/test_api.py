@@ -242,3 +242,24 @@ def test_a_simulated_swarm_starts_and_stops_from_the_api(client):
     assert r.status_code == 200 and not r.json()["running"]
     assert client.delete("/api/swarm", headers=W).status_code == 409
     assert client.post("/api/swarm", json={"speedup": 0}, headers=W).status_code == 422
+
+
+def test_recorded_sessions_are_listed_reported_and_exported(tmp_path):
+    app = create_app(Settings(config_path=DELTA, links=["udpin:127.0.0.1:0"], token=TOKEN,
+                              read_token=READ, record_dir=tmp_path, viser=False))
+    with TestClient(app) as c:
+        fly = Flying(c, seconds=30.0)
+        try:
+            def rows():
+                return c.get("/api/sessions", headers=R).json()[-1]["status_rows"]
+            wait_for(lambda: rows() > 30, 20.0)
+        finally:
+            fly.close()
+        (s,) = c.get("/api/sessions", headers=R).json()
+        assert s["current"] and s["ended_unix_s"] is None and s["config"] == "delta_3"
+        page = c.get(f"/api/sessions/{s['id']}/report?token={READ}")
+        assert page.status_code == 200 and page.text.count("data:image/png;base64,") == 5
+        csv = c.get(f"/api/sessions/{s['id']}/export", headers=R)
+        assert csv.status_code == 200 and csv.text.startswith("t_unix_s,sysid,")
+        assert c.get("/api/sessions/99/report", headers=R).status_code == 404
+        assert c.get("/api/sessions/1/export?format=xls", headers=R).status_code == 422
