@@ -62,7 +62,6 @@ class Vehicle:
     params: dict[str, float] = field(default_factory=dict)  # PARAM_VALUEs heard
     position_wall_s: float | None = None
     status: FormationStatus | None = None
-    status_wall_s: float = 0.0
     first_clock: tuple[int, float] | None = None  # (time_boot_ms, wall s) of the first status
     clock_rate: float = 1.0  # drone seconds per wall second
     rtt_s: deque = field(default_factory=lambda: deque(maxlen=8))
@@ -79,6 +78,7 @@ class Vehicle:
     _conflict_streak: int = 0
     _recent: dict = field(default_factory=dict)  # frame key -> (route key, wall s)
     _clock: deque = field(default_factory=lambda: deque(maxlen=CLOCK_SAMPLES))  # (wall, drone s)
+    _now_cache: tuple[float, float] = (float("nan"), 0.0)  # (wall s asked, drone s)
 
     @property
     def addr(self):
@@ -105,8 +105,10 @@ class Vehicle:
         (which, taken from the arrival time, biased gaps by v x queueing: 1-2 m under load)."""
         if not self._clock:
             return self.status.time_boot_ms / 1000 if self.status else 0.0
-        r = self.clock_rate
-        return max(tb + r * (now_wall_s - w) for w, tb in self._clock)
+        if self._now_cache[0] != now_wall_s:  # asked once per neighbour each relay round
+            r = self.clock_rate
+            self._now_cache = (now_wall_s, max(tb + r * (now_wall_s - w) for w, tb in self._clock))
+        return self._now_cache[1]
 
     @property
     def one_way_s(self) -> float:
@@ -133,6 +135,7 @@ class Vehicle:
             if now_s - w0 > 0.5:
                 self.clock_rate = (time_boot_ms - tb0) / 1000.0 / (now_s - w0)
         self._clock.append((now_s, time_boot_ms / 1000.0))
+        self._now_cache = (float("nan"), 0.0)
 
 
 class Fleet:

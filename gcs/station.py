@@ -64,13 +64,9 @@ class Station:
         dup = {n for n in names if names.count(n) > 1}
         if dup:
             raise ValueError(f"link {sorted(dup)[0]} is given twice")
-        stamps = self._load_signing()
-        kw = dict(record_dir=record_dir, time_scale=self.fleet.clock_rate,
-                  signing_timestamps=stamps)
-        self.links: list[Link] = [make_link(u, self._on_frame, sysid, STATION_COMPID, **kw)
-                                  for u in urls]
-        self.forwards: list[Link] = [make_link(u, self._on_forward_frame, sysid,
-                                               STATION_COMPID, **kw) for u in fwd]
+        self._signing_stamps = self._load_signing()
+        self.links: list[Link] = [self._new_link(u) for u in urls]
+        self.forwards: list[Link] = [self._new_link(u, forward=True) for u in fwd]
         self.forward_ignored = 0
         self._timesync: dict[int, tuple[int, float]] = {}  # ts1 ns -> (sysid, sent wall s)
         self._handlers = {
@@ -148,7 +144,6 @@ class Station:
 
     def _on_status(self, v: Vehicle, msg, now_s: float) -> None:
         v.status = FormationStatus.from_message(msg)
-        v.status_wall_s = now_s
         v.observe_clock(v.status.time_boot_ms, now_s)
 
     def _on_position(self, v: Vehicle, msg, now_s: float) -> None:
@@ -313,14 +308,15 @@ class Station:
                 f"clock x{self.fleet_clock_rate():.2f}{extra}")
 
     # -- running -----------------------------------------------------------------------------
-    async def start(self, host: str | None = None, port: int | None = None) -> tuple[str, int]:
-        """Open every link; returns the first link's bound address. ``host``/``port`` replace
-        the first link (a udpin) for callers that only want one listening socket."""
-        if host is not None:
-            url = parse_link(f"udpin:{host}:{port}")
-            self.links[0] = make_link(url, self._on_frame, self.sysid, STATION_COMPID,
-                                      record_dir=self.record_dir,
-                                      time_scale=self.fleet.clock_rate)
+    def _new_link(self, url: LinkUrl, forward: bool = False) -> Link:
+        """A link (or a watch-only forward output) as this station makes them all."""
+        return make_link(url, self._on_forward_frame if forward else self._on_frame, self.sysid,
+                         STATION_COMPID, record_dir=self.record_dir,
+                         time_scale=self.fleet.clock_rate,
+                         signing_timestamps=self._signing_stamps)
+
+    async def start(self) -> tuple[str, int]:
+        """Open every link; returns the first link's bound address (a udpin's real port)."""
         for link in self.links + self.forwards:
             await link.open()
         if self.db_path is not None:
@@ -342,11 +338,11 @@ class Station:
         u = parse_link(url) if isinstance(url, str) else url
         if str(u) in {link.name for link in self.links + self.forwards} and u.port != 0:
             raise ValueError(f"link {u} is already open")
-        sink = self._on_forward_frame if forward else self._on_frame
-        link = make_link(u, sink, self.sysid, STATION_COMPID, record_dir=self.record_dir,
-                         time_scale=self.fleet.clock_rate, signing_timestamps=self._load_signing())
+        link = self._new_link(u, forward)
         await link.open()
         (self.forwards if forward else self.links).append(link)
+        if self.recorder is not None:
+            self.recorder.record_link(link.describe(), str(link.tlog.path) if link.tlog else None)
         return link
 
     def remove_link(self, name: str) -> Link:

@@ -3,7 +3,6 @@
 import asyncio
 import json
 import statistics
-import time
 from pathlib import Path
 
 import pytest
@@ -13,6 +12,7 @@ from gcs.station import Station
 from sim.config import load_config
 from sim.simulator import Simulation
 from sim.swarm import Swarm, build_drones
+from tests.gcs.flights import fly
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 # Drone time per wall second. Kept low for slack: a swarm ticker that falls behind the wall
@@ -21,20 +21,8 @@ CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 SPEEDUP = 2.0
 
 
-async def _fly(cfg, seed, duration_s, speedup, options=""):
-    station = Station(cfg, [f"udpin:127.0.0.1:0{options}"])  # a free port on loopback
-    addr = await station.start()
-    stop = asyncio.Event()
-    task = asyncio.create_task(station.run(stop))
-    swarm = Swarm(build_drones(cfg, seed), cfg.sim.dt_s)
-    try:
-        await swarm.run(addr, duration_s, speedup)
-    finally:
-        station.ended_s = time.monotonic()  # the flight's end, for snapshots read later
-        stop.set()
-        await task
-        station.close()
-    return station, swarm
+def _fly(cfg, seed, duration_s, speedup, options=""):
+    return fly(cfg, duration_s, speedup, seed, f"udpin:127.0.0.1:0{options}")
 
 
 def _converged(history, gap_m=1.0):

@@ -11,7 +11,7 @@ import pytest
 from gcs.replay import Replay, TlogEnd, read_tlog
 from gcs.station import Station
 from sim.config import load_config
-from sim.swarm import Swarm, build_drones
+from tests.gcs.flights import fly
 
 ROOT = Path(__file__).resolve().parents[2]
 CFG = load_config(ROOT / "configs" / "delta_3.yaml")
@@ -22,18 +22,7 @@ FGCS = str(Path(sys.executable).with_name("fgcs"))
 def live(tmp_path_factory):
     folder = tmp_path_factory.mktemp("tlog")
 
-    async def fly():
-        station = Station(CFG, ["udpin:127.0.0.1:0"], record_dir=folder)
-        addr = await station.start()
-        stop = asyncio.Event()
-        task = asyncio.create_task(station.run(stop))
-        await Swarm(build_drones(CFG, 0), CFG.sim.dt_s).run(addr, 30.0, speedup=5.0)
-        stop.set()
-        await task
-        station.close()
-        return station
-
-    station = asyncio.run(fly())
+    station, _ = asyncio.run(fly(CFG, 30.0, 5.0, record_dir=folder))
     return station, station.links[0].tlog.path
 
 

@@ -10,9 +10,8 @@ from pathlib import Path
 import pytest
 
 from gcs import report
-from gcs.station import Station
 from sim.config import load_config
-from sim.swarm import Swarm, build_drones
+from tests.gcs.flights import fly
 
 ROOT = Path(__file__).resolve().parents[2]
 DELTA = ROOT / "configs" / "delta_3.yaml"
@@ -40,19 +39,9 @@ def test_report_metrics_agree_with_the_simulators_summary(tmp_path):
 def test_reports_of_a_recorded_session_and_of_its_tlog(tmp_path):
     cfg = load_config(DELTA)
 
-    async def fly():
-        station = Station(cfg, ["udpin:127.0.0.1:0"], record_dir=tmp_path,
-                          db_path=tmp_path / "sessions.sqlite")
-        addr = await station.start()
-        stop = asyncio.Event()
-        task = asyncio.create_task(station.run(stop))
-        await Swarm(build_drones(cfg, 0), cfg.sim.dt_s).run(addr, 40.0, speedup=5.0)
-        stop.set()
-        await task
-        station.close()
-        return station.recorder.session_id, station.links[0].tlog.path
-
-    sid, tlog = asyncio.run(fly())
+    station, _ = asyncio.run(fly(cfg, 40.0, 5.0, record_dir=tmp_path,
+                                 db_path=tmp_path / "sessions.sqlite"))
+    sid, tlog = station.recorder.session_id, station.links[0].tlog.path
     for source, out in ((str(sid), tmp_path / "session.html"), (str(tlog), tmp_path / "t.html")):
         r = subprocess.run([FGCS, "report", source, "--db", str(tmp_path / "sessions.sqlite"),
                             "--config", str(DELTA), "--out", str(out), "--png",

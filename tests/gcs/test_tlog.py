@@ -12,10 +12,9 @@ from pymavlink import mavutil
 
 from gcs.protocol import formation_dialect as mavlink
 from gcs.protocol.codec import Codec
-from gcs.station import Station
 from gcs.tlog import TlogWriter, tlog_name
 from sim.config import load_config
-from sim.swarm import Swarm, build_drones
+from tests.gcs.flights import fly
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 
@@ -58,18 +57,7 @@ def test_a_run_never_overwrites_a_tlog(tmp_path):
 def test_station_records_what_it_receives_and_sends(tmp_path):
     cfg = load_config(CONFIGS / "delta_3.yaml")
 
-    async def run():
-        station = Station(cfg, ["udpin:127.0.0.1:0"], record_dir=tmp_path)
-        addr = await station.start()
-        stop = asyncio.Event()
-        task = asyncio.create_task(station.run(stop))
-        await Swarm(build_drones(cfg, 0), cfg.sim.dt_s).run(addr, 10.0, speedup=5.0)
-        stop.set()
-        await task
-        station.close()
-        return station
-
-    station = asyncio.run(run())
+    station, _ = asyncio.run(fly(cfg, 10.0, 5.0, record_dir=tmp_path))
     (path,) = tmp_path.glob("*.tlog")
     assert path == station.links[0].tlog.path and path.name.endswith(".tlog")
     log = mavutil.mavlink_connection(str(path))
