@@ -153,9 +153,12 @@ def _replay(args: argparse.Namespace) -> int:
     cfg = load_config(args.config or DEFAULT_CONFIG)
     if not Path(args.tlog).is_file():
         raise ConfigError(args.tlog, [("", "no such tlog file")])
+    if args.serve:
+        return _serve_replay(args)
     if args.speed is not None and not 0 < args.speed <= 1000:
         raise ConfigError("--speed", [("--speed", "must be in (0, 1000]")])
-    station = Station(cfg, ["udpin:127.0.0.1:0"])  # never opened: the replay replaces it
+    station = Station(cfg, [], relay_hz=cfg.station.relay_hz, sysid=cfg.station.sysid,
+                      lost_after_s=cfg.station.lost_after_s)  # no link: the replay brings its own
     replay = Replay(station, args.tlog)
     end = replay.run(args.speed, out=lambda s: print(s, flush=True) if args.speed else None)
     vs = sorted(station.vehicles)
@@ -166,6 +169,27 @@ def _replay(args: argparse.Namespace) -> int:
     if end.stopped_at is not None:
         print(f"stopped at byte {end.stopped_at}: {end.reason} (everything before it replayed)",
               flush=True)
+    return 0
+
+
+def _serve_replay(args: argparse.Namespace) -> int:
+    """The dashboard on a replay: no live link at all, nothing recorded, nothing sent."""
+    import uvicorn
+
+    from gcs.server.app import create_app
+    from gcs.server.replayer import SPEEDS
+    from gcs.server.settings import DEFAULT_CONFIG, Settings
+
+    if args.speed is not None and not SPEEDS[0] <= args.speed <= SPEEDS[1]:
+        raise ConfigError("--speed", [("--speed", f"must be in {SPEEDS[0]:g}..{SPEEDS[1]:g} "
+                                       "with --serve")])
+    kw = {"token": args.token} if args.token else {}
+    settings = Settings(config_path=Path(args.config) if args.config else DEFAULT_CONFIG,
+                        links=[], forwards=[], port=args.port, record_dir=None,
+                        replay=[Path(args.tlog)], replay_speed=args.speed or 1.0, **kw)
+    print(f"dashboard: http://127.0.0.1:{args.port}/?token={settings.token}", flush=True)
+    uvicorn.run(create_app(settings), host="127.0.0.1", port=args.port, workers=1,
+                log_level="warning", ws_max_size=1 << 20)
     return 0
 
 
@@ -315,6 +339,11 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("tlog", help="a tlog (ours, QGroundControl's, MAVProxy's, mavlogdump's)")
     rp.add_argument("--speed", type=float, help="x real time (default: as fast as possible)")
     rp.add_argument("--config", help="formation config (default: configs/default_8.yaml)")
+    rp.add_argument("--serve", action="store_true", help="show it on the dashboard (pause, "
+                    "seek, speed 1-50x) at http://127.0.0.1:PORT instead")
+    rp.add_argument("--port", type=int, default=8000, help="dashboard port with --serve")
+    rp.add_argument("--token", help="write token with --serve (default: FGCS_TOKEN, else "
+                    "generated)")
     rp.set_defaults(func=_replay)
 
     ex = sub.add_parser("export", help="a recorded session's 2 Hz formation status")

@@ -2,7 +2,8 @@
 
 Per session: every config revision and who applied it, events (alerts, edits, commands with
 their results), the links used with their tlog files, and every drone's formation status
-decimated to ``STATUS_HZ`` (x, x_bar, phi, A, e, x_bar_dot_d, ground speed, position).
+decimated to ``STATUS_HZ`` (x, x_bar, phi, A, e, x_bar_dot_d, ground speed, position, link
+loss).
 
 Writes go through a queue to one writer thread that commits every ``COMMIT_EVERY_S``: a
 ``kill -9`` of the station loses at most that much. Opening the store ends any session left
@@ -22,7 +23,7 @@ import threading
 import time
 from pathlib import Path
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 STATUS_HZ = 2.0
 COMMIT_EVERY_S = 0.5
 
@@ -48,11 +49,14 @@ MIGRATIONS: dict[int, list[str]] = {
         "ALTER TABLE status ADD COLUMN alt_m REAL",
         "ALTER TABLE status ADD COLUMN revision INTEGER",
     ],
+    3: [  # link loss per drone (sequence gaps on its primary link, since the link opened)
+        "ALTER TABLE status ADD COLUMN loss_pct REAL",
+    ],
 }
 
 STATUS_COLUMNS = ("session_id", "t_unix_s", "sysid", "time_boot_ms", "x_m", "x_bar_m", "phi_m",
                   "amplitude_m", "e_m", "x_bar_dot_d_mps", "groundspeed_mps", "lat_deg",
-                  "lon_deg", "alt_m", "revision")
+                  "lon_deg", "alt_m", "revision", "loss_pct")
 
 
 def schema_version(db: sqlite3.Connection) -> int:
@@ -114,8 +118,8 @@ class Recorder:
         return open_ids
 
     # -- what the station records -----------------------------------------------------------
-    def record_status(self, v, now_unix_s: float) -> None:
-        """A drone's status, at most ``STATUS_HZ`` per drone."""
+    def record_status(self, v, now_unix_s: float, loss_pct: float | None = None) -> None:
+        """A drone's status, at most ``STATUS_HZ`` per drone; ``loss_pct`` [%] its link's."""
         s = v.status
         if s is None or now_unix_s - self._last_status.get(v.sysid, -1e9) < 1.0 / STATUS_HZ:
             return
@@ -124,7 +128,7 @@ class Recorder:
         self._q.put(("status", (self.session_id, now_unix_s, v.sysid, s.time_boot_ms, s.x_m,
                                 s.x_bar_m, s.phi_m, s.amplitude_m, s.e_m, s.x_bar_dot_d_mps,
                                 tel.get("groundspeed_mps"), tel.get("lat_deg"),
-                                tel.get("lon_deg"), tel.get("alt_m"), s.revision)))
+                                tel.get("lon_deg"), tel.get("alt_m"), s.revision, loss_pct)))
 
     def record_event(self, kind: str, sysid: int | None, text: str) -> None:
         self._q.put(("events", (self.session_id, time.time(), kind, sysid, text)))
@@ -187,6 +191,24 @@ def sessions(path: str | Path) -> list[dict]:
     return [{"id": r[0], "started_unix_s": r[1], "ended_unix_s": r[2],
              "clean": None if r[3] is None else bool(r[3]), "config": r[4], "status_rows": r[5]}
             for r in rows]
+
+
+def session_sources(path: str | Path, session_id: int) -> tuple[list[Path], dict | None]:
+    """A session's tlogs (those still on disk) and its last running config (as stored)."""
+    db = sqlite3.connect(path)
+    try:
+        if db.execute("SELECT 1 FROM sessions WHERE id = ?", (session_id,)).fetchone() is None:
+            known = [r[0] for r in db.execute("SELECT id FROM sessions ORDER BY id")]
+            raise KeyError(f"no session {session_id} in {path} (sessions: {known})")
+        tlogs = [Path(r[0]) for r in db.execute(
+            "SELECT tlog_path FROM links WHERE session_id = ? AND tlog_path IS NOT NULL "
+            "ORDER BY opened_unix_s", (session_id,))]
+        row = db.execute("SELECT config_json FROM revisions WHERE session_id = ? AND outcome "
+                         "IN ('running', 'applied') ORDER BY t_unix_s DESC",
+                         (session_id,)).fetchone()
+    finally:
+        db.close()
+    return [t for t in tlogs if t.is_file()], json.loads(row[0]) if row else None
 
 
 def export_status(path: str | Path, session_id: int, out: str | Path, fmt: str = "csv") -> int:

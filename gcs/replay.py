@@ -13,6 +13,7 @@ the station as they are live.
 
 from __future__ import annotations
 
+import heapq
 import struct
 import time
 from collections.abc import Iterator
@@ -91,34 +92,92 @@ class ReplayLink(Link):
 
 
 class Replay:
-    """Drive a station from a tlog: ``step()`` one frame at a time, or ``run(speed)``."""
+    """Drive a station from one tlog or several (one per link, merged on their timestamps):
+    ``step()`` one frame at a time, ``advance(t_s)`` up to a replay time, or ``run(speed)``.
 
-    def __init__(self, station, path: str | Path) -> None:
-        self.station, self.path = station, Path(path)
-        self.end = TlogEnd()
-        url = LinkUrl("udpin", str(self.path.name), 0)
-        self.link = ReplayLink(url, station._on_frame, station.sysid, 190)
-        station.links = [self.link]
-        self.link.up = True
-        self._frames = read_tlog(self.path, self.end)
+    Each tlog gets its own ``ReplayLink``, so a drone heard on two links is seen as redundant
+    exactly as it was live. Replay time ``now_s`` [s] counts from the first frame of all;
+    ``t0_unix_s`` is that frame's Unix time.
+    """
+
+    def __init__(self, station, path: str | Path | list[str | Path]) -> None:
+        paths = [Path(p) for p in (path if isinstance(path, list | tuple) else [path])]
+        if not paths:
+            raise ValueError("nothing to replay: no tlog given")
+        self.station, self.paths = station, paths
+        self.ends = [TlogEnd() for _ in paths]
+        self.links = [ReplayLink(LinkUrl("udpin", p.name, 0), station._on_frame, station.sysid,
+                                 190) for p in paths]
+        station.links = list(self.links)
+        for link in self.links:
+            link.up = True
+        self._frames = heapq.merge(*(((us, k, f) for us, f in read_tlog(p, e))
+                                     for k, (p, e) in enumerate(zip(paths, self.ends,
+                                                                    strict=True))))
+        self._next: tuple[int, int, bytes] | None = None
         self.t0_us: int | None = None
         self.now_s = 0.0
+        self.frames = 0
         self._next_relay_s = 0.0
         self._next_second_s = 0.0
         self.paused = False
 
+    @property
+    def link(self) -> ReplayLink:
+        return self.links[0]
+
+    @property
+    def end(self) -> TlogEnd:
+        """Where reading stopped: the first damaged tlog's end, else the first tlog's."""
+        return next((e for e in self.ends if e.stopped_at is not None), self.ends[0])
+
+    @property
+    def t0_unix_s(self) -> float | None:
+        return None if self.t0_us is None else self.t0_us / 1e6
+
+    def _peek(self) -> tuple[int, int, bytes] | None:
+        if self._next is None:
+            self._next = next(self._frames, None)
+        return self._next
+
+    def next_s(self) -> float | None:
+        """Replay time of the next frame (None at the end)."""
+        nxt = self._peek()
+        if nxt is None:
+            return None
+        return 0.0 if self.t0_us is None else (nxt[0] - self.t0_us) / 1e6
+
     def step(self) -> bool:
         """Feed one frame; False at the end (or at the damage)."""
-        try:
-            us, frame = next(self._frames)
-        except StopIteration:
+        nxt = self._peek()
+        if nxt is None:
             return False
+        self._next = None
+        us, k, frame = nxt
         if self.t0_us is None:
             self.t0_us = us
-        self.now_s = (us - self.t0_us) / 1e6
+        self.now_s = max(self.now_s, (us - self.t0_us) / 1e6)  # merged tlogs: never back
         src = frame[5] if frame[0] == 0xFD else frame[3]
-        self.link.received(frame, ("replay", src), self.now_s)
+        self.links[k].received(frame, ("replay", src), self.now_s)
+        self.frames += 1
         self._tick()
+        return True
+
+    def advance(self, t_s: float, max_frames: int | None = None) -> bool:
+        """Feed every frame up to replay time ``t_s`` (at most ``max_frames``); False once the
+        tlogs are exhausted."""
+        n = 0
+        while max_frames is None or n < max_frames:
+            nxt = self.next_s()
+            if nxt is None:
+                self.station.monitor.flush()
+                return False
+            if nxt > t_s:
+                self.now_s = max(self.now_s, t_s)
+                self._tick()
+                break
+            self.step()
+            n += 1
         return True
 
     def _tick(self) -> None:
@@ -131,6 +190,7 @@ class Replay:
         if now >= self._next_second_s:
             st.fleet.evaluate(now)
             st.monitor.update(now, {i for i, v in st.vehicles.items() if not v.lost})
+            st.watch_alerts()
             self._next_second_s = now + 1.0
 
     def run(self, speed: float | None = None, out=None) -> TlogEnd:
@@ -150,3 +210,15 @@ class Replay:
                 next_line += 1.0
         self.station.monitor.flush()  # every fix read is processed
         return self.end
+
+
+def tlog_span_s(paths: list[str | Path]) -> tuple[float, float]:
+    """(first, last) Unix time [s] over the tlogs' readable records."""
+    lo, hi = float("inf"), float("-inf")
+    for p in paths:
+        for us, _ in read_tlog(p):
+            lo = min(lo, us / 1e6)
+            hi = max(hi, us / 1e6)
+    if lo == float("inf"):
+        raise ValueError(f"no readable MAVLink record in {', '.join(map(str, paths))}")
+    return lo, hi

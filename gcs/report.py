@@ -69,8 +69,36 @@ def metrics(s: Series, edges: list[tuple[int, int]], amplitude_cap_m: float) -> 
         "amplitude_mean_m": float(np.nanmean(amp)),
         "amplitude_max_m": float(np.nanmax(amp)),
         "time_at_cap_s": {str(i): float(at_cap[k[i]]) for i in s.ids},
+        "loss_pct": _last_per_drone(s, "loss_pct"),
         "edge_errors": err,
     }
+
+
+def _last_per_drone(s: Series, name: str) -> dict[str, float | None]:
+    """The last recorded value of a cumulative column per drone (None where never known)."""
+    col = s.cols.get(name)
+    out: dict[str, float | None] = {}
+    for j, i in enumerate(s.ids):
+        known = np.flatnonzero(~np.isnan(col[:, j])) if col is not None else np.zeros(0, int)
+        out[str(i)] = float(col[known[-1], j]) if known.size else None
+    return out
+
+
+def alert_spans(events: list[dict]) -> list[dict]:
+    """Alerts as spans: {text, sysid, raised_s, cleared_s (None: still up at the end)}, from
+    the station's ``alert`` events ("raised: ...", "cleared: ...")."""
+    spans, open_ = [], {}
+    for e in events:
+        if e["kind"] != "alert":
+            continue
+        what, _, text = e["text"].partition(": ")
+        if what == "raised":
+            open_[text] = {"text": text, "sysid": e["sysid"], "raised_s": e["t_s"],
+                           "cleared_s": None}
+            spans.append(open_[text])
+        elif what == "cleared" and text in open_:
+            open_.pop(text)["cleared_s"] = e["t_s"]
+    return spans
 
 
 def _png(fig) -> bytes:
@@ -127,28 +155,42 @@ def figures(s: Series, edges, v_mps: float, paths_enu, home) -> dict[str, bytes]
     return out
 
 
-def html_report(title: str, m: dict, pngs: dict[str, bytes], events: list[str]) -> str:
+def html_report(title: str, m: dict, pngs: dict[str, bytes], events: list[dict]) -> str:
+    """One self-contained page: metrics, alerts, figures, events (``events``: dicts with
+    t_s [s from the first sample, None if unknown], kind, sysid, text)."""
     def fmt(v):
         return "-" if v is None else f"{v:.2f}" if isinstance(v, float) else html.escape(str(v))
+
+    def per_drone(d: dict, unit: str = "") -> str:
+        return ", ".join(f"{k}: {fmt(v)}{unit}" for k, v in d.items()) or "-"
 
     rows = [("time to converge (all gaps < 1 m for good)", fmt(m["converged_below_1m_at_s"])
              + " s"), ("residual after convergence, RMS", fmt(m["residual_rms_m"]) + " m"),
             ("residual after convergence, max", fmt(m["residual_max_m"]) + " m"),
             ("amplitude mean / max", f"{fmt(m['amplitude_mean_m'])} / "
              f"{fmt(m['amplitude_max_m'])} m"),
-            ("time at the amplitude cap [s per drone]",
-             ", ".join(f"{k}: {v:.1f}" for k, v in m["time_at_cap_s"].items())),
-            ("final gaps [m]", ", ".join(f"{k}: {v:.2f}" for k, v in m["final_gaps_m"].items())),
+            ("time at the amplitude cap [s per drone]", per_drone(m["time_at_cap_s"])),
+            ("link loss per drone (sequence gaps)", per_drone(m["loss_pct"], " %")),
+            ("final gaps [m]", per_drone(m["final_gaps_m"])),
+            ("alerts raised", str(sum(1 for e in events if e["kind"] == "alert"
+                                      and e["text"].startswith("raised")))),
             ("duration", fmt(m["duration_s"]) + " s")]
     imgs = "".join(f'<figure><img alt="{k}" src="data:image/png;base64,'
                    f'{base64.b64encode(v).decode()}"></figure>' for k, v in pngs.items())
-    ev = "".join(f"<li>{html.escape(e)}</li>" for e in events) or "<li>none</li>"
+    spans = alert_spans(events)
+    al = "".join(f"<tr><td>{fmt(a['raised_s'])}</td><td>{fmt(a['cleared_s'])}</td>"
+                 f"<td>{fmt(a['sysid'])}</td><td>{html.escape(a['text'])}</td></tr>"
+                 for a in spans) or "<tr><td colspan='4'>none</td></tr>"
+    ev = "".join(f"<li>{fmt(e['t_s'])} s · {html.escape(e['kind'])}: {html.escape(e['text'])}"
+                 "</li>" for e in events if e["kind"] != "alert") or "<li>none</li>"
     table = "".join(f"<tr><th>{html.escape(a)}</th><td>{b}</td></tr>" for a, b in rows)
     return (f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}"
             "</title><style>body{font:14px system-ui;margin:2em}th{text-align:left;"
-            "padding-right:1em}img{max-width:100%}</style></head><body>"
-            f"<h1>{html.escape(title)}</h1><table>{table}</table>{imgs}"
-            f"<h2>Events and alerts</h2><ul>{ev}</ul></body></html>")
+            "padding-right:1em}td{padding-right:1em}img{max-width:100%}</style></head><body>"
+            f"<h1>{html.escape(title)}</h1><table id='metrics'>{table}</table>"
+            "<h2>Alerts</h2><table id='alerts'><tr><th>raised [s]</th><th>cleared [s]</th>"
+            f"<th>drone</th><th>alert</th></tr>{al}</table>{imgs}"
+            f"<h2>Events</h2><ul id='events'>{ev}</ul></body></html>")
 
 
 # -- sources ---------------------------------------------------------------------------------
@@ -165,11 +207,10 @@ def rows_from_session(db_path, session_id: int):
             known = [r[0] for r in db.execute("SELECT id FROM sessions ORDER BY id")]
             raise KeyError(f"no session {session_id} in {db_path} (sessions: {known})")
         raw = db.execute("SELECT t_unix_s, sysid, x_bar_m, amplitude_m, x_bar_dot_d_mps, "
-                         "groundspeed_mps, lat_deg, lon_deg FROM status WHERE session_id = ? "
-                         "ORDER BY t_unix_s", (session_id,)).fetchall()
-        events = [f"{kind}: {text}" for kind, text in db.execute(
-            "SELECT kind, text FROM events WHERE session_id = ? ORDER BY t_unix_s",
-            (session_id,))]
+                         "groundspeed_mps, lat_deg, lon_deg, loss_pct FROM status WHERE "
+                         "session_id = ? ORDER BY t_unix_s", (session_id,)).fetchall()
+        stored = db.execute("SELECT t_unix_s, kind, sysid, text FROM events WHERE "
+                            "session_id = ? ORDER BY t_unix_s", (session_id,)).fetchall()
         cfg_row = db.execute("SELECT config_json FROM revisions WHERE session_id = ? AND "
                              "outcome IN ('running', 'applied') ORDER BY t_unix_s DESC",
                              (session_id,)).fetchone()
@@ -177,7 +218,8 @@ def rows_from_session(db_path, session_id: int):
         db.close()
     t0 = raw[0][0] if raw else 0.0
     names = ("x_bar_m", "amplitude_m", "x_bar_dot_d_mps", "groundspeed_mps", "lat_deg",
-             "lon_deg")
+             "lon_deg", "loss_pct")
+    events = [{"t_s": t - t0, "kind": k, "sysid": i, "text": x} for t, k, i, x in stored]
     rows = [{"t_s": r[0] - t0, "sysid": r[1], **dict(zip(names, r[2:], strict=True))}
             for r in raw]
     cfg = parse_config(json.loads(cfg_row[0]), "recorded config") if cfg_row else None
@@ -185,12 +227,17 @@ def rows_from_session(db_path, session_id: int):
 
 
 def rows_from_tlog(path, cfg, every_s: float = 0.5):
-    """Replay a tlog and sample every drone's reported status every ``every_s`` [s]."""
+    """Replay a tlog (or several, merged) and sample every drone's reported status every
+    ``every_s`` [s]; events are the station's own as the replay raises them."""
     from gcs.replay import Replay
     from gcs.station import Station
 
-    station = Station(cfg, ["udpin:127.0.0.1:0"])
+    station = Station(cfg, [], relay_hz=cfg.station.relay_hz, sysid=cfg.station.sysid,
+                      lost_after_s=cfg.station.lost_after_s)
     replay = Replay(station, path)
+    events: list[dict] = []
+    station.fleet.listeners.append(lambda kind, sysid, text: events.append(
+        {"t_s": replay.now_s, "kind": kind, "sysid": sysid, "text": text}))
     rows, next_t = [], 0.0
     while replay.step():
         if replay.now_s < next_t:
@@ -198,16 +245,18 @@ def rows_from_tlog(path, cfg, every_s: float = 0.5):
         next_t = replay.now_s + every_s
         for v in station.vehicles.values():
             s = v.status
-            if s is None or v.lost:
+            route = None if v.lost else v.primary(replay.now_s)
+            if s is None or route is None:
                 continue
             tel = v.telemetry
             rows.append({"t_s": replay.now_s, "sysid": v.sysid, "x_bar_m": s.x_bar_m,
                          "amplitude_m": s.amplitude_m, "x_bar_dot_d_mps": s.x_bar_dot_d_mps,
                          "groundspeed_mps": tel.get("groundspeed_mps"),
-                         "lat_deg": tel.get("lat_deg"), "lon_deg": tel.get("lon_deg")})
-    events = [f"{k}: {t}" for k, _, t in station.fleet.events]
+                         "lat_deg": tel.get("lat_deg"), "lon_deg": tel.get("lon_deg"),
+                         "loss_pct": route.link.stats.loss_pct(v.sysid)})
     if replay.end.stopped_at is not None:
-        events.append(f"tlog stopped at byte {replay.end.stopped_at}: {replay.end.reason}")
+        events.append({"t_s": replay.now_s, "kind": "tlog", "sysid": None,
+                       "text": f"stopped at byte {replay.end.stopped_at}: {replay.end.reason}"})
     return rows, events
 
 
@@ -222,7 +271,8 @@ def rows_from_simulation_csv(path, cfg):
     lat, lon, _ = pymap3d.enu2geodetic(c["x_m"], c["y_m"], np.zeros(c["x_m"].size), *home)
     return [{"t_s": float(c["t_s"][k]), "sysid": int(c["drone"][k]), "x_bar_m": c["x_bar"][k],
              "amplitude_m": c["amplitude"][k], "x_bar_dot_d_mps": c["x_bar_dot_d"][k],
-             "groundspeed_mps": None, "lat_deg": float(lat[k]), "lon_deg": float(lon[k])}
+             "groundspeed_mps": None, "lat_deg": float(lat[k]), "lon_deg": float(lon[k]),
+             "loss_pct": None}
             for k in range(c["t_s"].size)]
 
 

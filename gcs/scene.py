@@ -28,6 +28,7 @@ import math
 
 import numpy as np
 
+from gcs.server.deps import view
 from guidance.pathset import LineSpec
 
 LINE_HALF_M = 1500.0
@@ -83,7 +84,7 @@ class Scene:
         self.server = viser.ViserServer(host="127.0.0.1", port=0, label="formation-gcs",
                                         verbose=False)
         self.server.gui.configure_theme(show_share_button=False)
-        self._frame_camera(app_state.station.cfg)
+        self._frame_camera(view(app_state).cfg)
         self.drones_node = None
         self.n_drones = 0
         self.trails: dict[int, dict] = {}
@@ -93,6 +94,7 @@ class Scene:
         self._env: dict[int, tuple] = {}  # sysid -> (handle, path spec, amplitude drawn)
         self._graph_node = None
         self.frame = 0
+        self._shown: tuple = ()
         self._gui()
 
     def _frame_camera(self, cfg) -> None:
@@ -113,8 +115,8 @@ class Scene:
     # -- GUI -----------------------------------------------------------------------------
     def _gui(self) -> None:
         gui = self.server.gui
-        g = self.app_state.station.cfg.gains
-        many = len(self.app_state.station.cfg.drones) > MAX_DEFAULT_LABELS
+        g = view(self.app_state).cfg.gains
+        many = len(view(self.app_state).cfg.drones) > MAX_DEFAULT_LABELS
         self.labels = gui.add_text("Labelled drones", initial_value="" if many else "all")
         self.slope = gui.add_number("Consensus slope [1/s]", g.consensus.slope_mps_per_m,
                                     min=0.001, max=10.0, step=0.001)
@@ -131,7 +133,7 @@ class Scene:
     def _gains_config(self):
         from sim.config import parse_config
 
-        data = self.app_state.station.cfg.model_dump()
+        data = view(self.app_state).cfg.model_dump()
         data["gains"]["consensus"]["slope_mps_per_m"] = float(self.slope.value)
         data["gains"]["k_e_per_s"] = float(self.k_e.value)
         return parse_config(data, "viser gains panel")
@@ -143,6 +145,10 @@ class Scene:
 
     def _submit(self, cfg) -> None:
         manager = self.app_state.manager
+        if getattr(self.app_state, "player", None) is not None:
+            self.result_md.content = "**refused**: a replay is shown; stop it to edit the " \
+                "live formation"
+            return
 
         async def go():
             try:
@@ -160,7 +166,7 @@ class Scene:
     def _on_gizmo(self, sysid: int, handle) -> None:
         from sim.config import parse_config
 
-        data = self.app_state.station.cfg.model_dump()
+        data = view(self.app_state).cfg.model_dump()
         d = next(x for x in data["drones"] if x["id"] == sysid)
         w, _, _, z = handle.wxyz
         yaw = 2 * math.atan2(z, w)
@@ -202,9 +208,14 @@ class Scene:
 
     def update(self) -> None:
         """One frame from the station's state (called on the app loop, ~10 Hz)."""
-        station = self.app_state.station
+        station = view(self.app_state)
         cfg, mon = station.cfg, station.monitor
+        player = getattr(self.app_state, "player", None)
+        shown = (id(station), player.epoch if player is not None else 0)
         with self.server.atomic():
+            if shown != self._shown:  # live <-> replay, or a seek: the old trails are wrong
+                self._reset_trails()
+                self._shown = shown
             if self.paths_drawn is not cfg:
                 self._draw_paths(cfg)
             tracks = [(i, t) for i, t in mon.tracks.items() if t.wall_s]
@@ -265,6 +276,14 @@ class Scene:
             self.drones_node.batched_positions = pos
             self.drones_node.batched_wxyzs = wxyz
 
+    def _reset_trails(self) -> None:
+        for tr in self.trails.values():
+            for h in tr["frozen"]:
+                h.remove()
+            if tr.get("open_node") is not None:
+                tr["open_node"].remove()
+        self.trails.clear()
+
     def _trail(self, sysid: int, t_s: float, p: np.ndarray) -> None:
         tr = self.trails.setdefault(sysid, {"open": [], "frozen": [], "last_t": -1e9, "k": 0})
         if t_s - tr["last_t"] < TRAIL_EVERY_S and t_s >= tr["last_t"]:
@@ -273,8 +292,9 @@ class Scene:
         tr["open"].append(p.copy())
         sc = self.server.scene
         if len(tr["open"]) >= 2:
-            sc.add_line_segments(f"/trails/{sysid}/open", segments(np.array(tr["open"])),
-                                 TRAIL_RGB, thickness=1.5, thickness_units="screen")
+            tr["open_node"] = sc.add_line_segments(
+                f"/trails/{sysid}/open", segments(np.array(tr["open"])), TRAIL_RGB,
+                thickness=1.5, thickness_units="screen")
         if len(tr["open"]) >= CHUNK_POINTS:  # freeze: a new node that is never re-sent
             tr["k"] += 1
             name = f"/trails/{sysid}/chunk{tr['k']}"

@@ -23,6 +23,7 @@ import statistics
 import time
 from pathlib import Path
 
+from gcs.alerts import alerts
 from gcs.fleet import Fleet, Vehicle
 from gcs.links import REMOTE, Link, UdpLink, make_link
 from gcs.monitor import GroundMonitor
@@ -58,7 +59,7 @@ class Station:
         self.monitor = GroundMonitor(cfg)
         self.gap_history: list[tuple[float, float]] = []  # (drone time s, max edge gap m)
         urls = [parse_link(u) if isinstance(u, str) else u
-                for u in (links or ["udpin:127.0.0.1:14550"])]
+                for u in (["udpin:127.0.0.1:14550"] if links is None else links)]
         fwd = [parse_link(u) if isinstance(u, str) else u for u in forwards]
         names = [str(u) for u in urls + fwd if u.port != 0 or u.scheme == "serial"]
         dup = {n for n in names if names.count(n) > 1}
@@ -86,6 +87,7 @@ class Station:
         self.db_path = db_path
         self.recorder = None  # opened in start(): gcs.records
         self._text_chunks: dict[tuple[int, int], list[str]] = {}
+        self._alerts_up: dict[tuple[str, int | None], str] = {}  # (kind, sysid) -> text
 
     def reconfigure(self, cfg: FormationConfig) -> None:
         """Switch to a new (already applied) config: relay edges, config ids, ground monitor.
@@ -206,8 +208,9 @@ class Station:
         if self.recorder is not None:
             unix_s = time.time()
             for v in self.vehicles.values():
-                if not v.lost:
-                    self.recorder.record_status(v, unix_s)
+                route = None if v.lost else v.primary(now_s)
+                if route is not None:
+                    self.recorder.record_status(v, unix_s, route.link.stats.loss_pct(v.sysid))
         sent = self.relay.once(now_s)
         self._record_gap(now_s)
         return sent
@@ -234,6 +237,18 @@ class Station:
                 ts1 += 1
             self._timesync[ts1] = (v.sysid, now_s)
             route.link.send(mavlink.MAVLink_timesync_message(0, ts1), route.key)
+
+    def watch_alerts(self) -> None:
+        """Record each alert as an event when it is raised and when it clears (once a
+        second), so sessions and reports keep what the dashboard showed."""
+        now = {(a["kind"], a["sysid"]): a["text"] for a in alerts(self)}
+        for key, text in now.items():
+            if key not in self._alerts_up:
+                self.fleet.event("alert", key[1], f"raised: {text}")
+        for key, text in self._alerts_up.items():
+            if key not in now:
+                self.fleet.event("alert", key[1], f"cleared: {text}")
+        self._alerts_up = now
 
     def _record_gap(self, now_s: float) -> None:
         """Largest edge gap from the drones' own x_bar reports, each extrapolated over its age
@@ -328,6 +343,8 @@ class Station:
                 self.recorder.record_link(link.describe(),
                                           str(link.tlog.path) if link.tlog else None)
             self.recorder.record_revision(0, "start", "running", self.cfg)
+        if not self.links:  # a replay-only app: nothing to listen on
+            return ("", 0)
         first = self.links[0]
         return first.bound if isinstance(first, UdpLink) and first.url.scheme == "udpin" else (
             first.url.host, first.url.port)
@@ -366,6 +383,7 @@ class Station:
             if now >= next_s:
                 self._each_second(now)
                 self.monitor.update(now, {i for i, v in self.vehicles.items() if not v.lost})
+                self.watch_alerts()
                 next_s = now + 1.0
             self.relay_once(now)
             try:

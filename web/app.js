@@ -24,8 +24,15 @@ function connect() {
   ws.onmessage = ev => render(JSON.parse(ev.data));
 }
 
+let shownEpoch = null;  // "live", or the replay's source and epoch: a change clears the plots
+
 function render(s) {
   last = s;
+  const epoch = s.replay ? `${s.replay.source}#${s.replay.epoch}` : "live";
+  if (shownEpoch !== null && epoch !== shownEpoch) Plots.clear();
+  if (shownEpoch === null || (epoch === "live") !== (shownEpoch === "live")) loadFormation();
+  shownEpoch = epoch;
+  renderReplay(s.replay);
   $("config-name").textContent = s.config_name;
   $("revision").textContent = s.revision;
   $("state").textContent = s.state;
@@ -233,11 +240,68 @@ async function loadSessions() {
     <td>${esc(s.config)}</td><td>${s.status_rows}</td>
     <td>${s.ended_unix_s === null ? "open" : s.clean ? "clean" : "unclean"}</td>
     <td><a target="_blank" href="/api/sessions/${s.id}/report?token=${tok}">report</a>
-        <a href="/api/sessions/${s.id}/export?format=csv&token=${tok}">csv</a></td></tr>`).join("");
+        <a href="/api/sessions/${s.id}/export?format=csv&token=${tok}">csv</a>
+        ${s.current ? "" : `<button class="small write" data-replay="${s.id}">replay</button>`}</td></tr>`).join("");
+}
+
+// ---- replay -----------------------------------------------------------------------------
+const clock = t => `${Math.floor(t / 60)}:${String(Math.floor(t % 60)).padStart(2, "0")}`;
+let seeking = false;  // the operator holds the slider: do not move it under them
+
+function renderReplay(r) {
+  $("replay-bar").hidden = $("replay-pill").hidden = !r;
+  document.body.dataset.replay = r ? "on" : "off";
+  if (!r) return;
+  $("replay-source").textContent = `replay of ${r.source}`;
+  $("replay-play").textContent = r.paused ? "Play" : "Pause";
+  if (document.activeElement !== $("replay-speed")) $("replay-speed").value = String(r.speed);
+  const seek = $("replay-seek");
+  seek.max = String(Math.max(r.duration_s, 0.1));
+  if (!seeking) seek.value = String(r.t_s);
+  $("replay-time").textContent = `${clock(r.t_s)} / ${clock(r.duration_s)}`;
+  $("replay-note").textContent = r.stopped_at !== null
+    ? `tlog damaged at byte ${r.stopped_at}: ${r.stop_reason} (replayed up to it)`
+    : r.finished ? "end of recording" : r.behind ? "cannot keep up with this speed" : "";
+}
+
+async function replayControl(body) {
+  const r = await Api.put("/api/replay", body);
+  $("replay-note").textContent = r.ok ? "" : Api.problems(r).join("; ");
+  if (r.ok) renderReplay(r.data);
+}
+
+async function replayStart(body) {
+  const r = await Api.post("/api/replay", body);
+  $("replay-error").textContent = r.ok ? "" : Api.problems(r).join("; ");
+}
+
+async function replayUpload(file) {
+  const up = await Api.upload("/api/replay/upload", file);
+  if (!up.ok) { $("replay-error").textContent = Api.problems(up).join("; "); return; }
+  await replayStart({ upload: up.data.upload });
+}
+
+function wireReplay() {
+  $("replay-play").onclick = () => last && last.replay && replayControl({ paused: !last.replay.paused });
+  $("replay-speed").onchange = ev => replayControl({ speed: Number(ev.target.value) });
+  const seek = $("replay-seek");
+  seek.addEventListener("pointerdown", () => { seeking = true; });
+  seek.addEventListener("input", () => { $("replay-time").textContent = clock(Number(seek.value)); });
+  seek.addEventListener("change", async () => { await replayControl({ seek_s: Number(seek.value) }); seeking = false; });
+  $("replay-stop").onclick = async () => {
+    const r = await Api.del("/api/replay");
+    $("replay-error").textContent = r.ok ? "" : Api.problems(r).join("; ");
+  };
+  $("replay-file").onchange = ev => ev.target.files[0] && replayUpload(ev.target.files[0]);
+  $("sessions").addEventListener("click", ev => {
+    const id = ev.target.dataset.replay;
+    if (id) replayStart({ session_id: Number(id) });
+  });
 }
 
 // ---- wiring ---------------------------------------------------------------------------
 function wire() {
+  wireReplay();
   $("fleet").addEventListener("change", ev => {
     const id = Number(ev.target.dataset.select);
     if (!id) return;

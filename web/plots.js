@@ -67,8 +67,18 @@ const Plots = (() => {
     }
   }
 
+  // Forget every sample (a replay started, stopped or sought: the old ones are another time).
+  function clear() {
+    for (const [id, p] of Object.entries(panels)) {
+      if (p.plot) p.plot.destroy();
+      p.el.dataset.points = "0";
+      delete panels[id];
+    }
+  }
+
   return {
     push,
+    clear,
     colour,
     setPaused(v) { paused = v; },
     setWindow(s) { windowS = s; },

@@ -29,7 +29,7 @@ from gcs.formation_ops import FormationManager
 from gcs.server import viser_proxy
 from gcs.server.auth import websocket_role
 from gcs.server.live import LiveHub
-from gcs.server.routes import commands, events, formation, links, sessions, swarm, vehicles
+from gcs.server.routes import commands, events, formation, links, replay, sessions, swarm, vehicles
 from gcs.server.routes.swarm import stop_process
 from gcs.server.settings import Settings
 from gcs.station import Station
@@ -69,6 +69,13 @@ async def lifespan(app: FastAPI):
     swarm = _swarm_process(s, bound[1]) if s.demo_swarm else None
     app.state.viser_proxy_stats = {"clients": 0, "refused_share": 0}
     app.state.scene = scene = None
+    app.state.player = app.state.player_task = None
+    if s.replay:  # fgcs replay --serve: the app opens on the replay
+        from gcs.server.replayer import Player
+
+        player = Player(cfg, s.replay, s.replay[0].name)
+        player.set_speed(s.replay_speed)
+        await replay.start_player(app.state, player, "start")
     if s.viser:
         from gcs.scene import Scene, run_scene
 
@@ -84,6 +91,7 @@ async def lifespan(app: FastAPI):
                 yield
             finally:
                 stop.set()
+                await replay.stop_player(app.state)
     finally:
         for proc in (swarm, getattr(app.state, "swarm_proc", None)):
             if proc is not None and proc.poll() is None:
@@ -103,7 +111,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     if settings.cors_origins:
         app.add_middleware(CORSMiddleware, allow_origins=settings.cors_origins,
                            allow_methods=["*"], allow_headers=["Authorization", "Content-Type"])
-    for r in (vehicles, links, formation, commands, events, swarm, sessions, viser_proxy):
+    for r in (vehicles, links, formation, commands, events, swarm, sessions, replay,
+              viser_proxy):
         app.include_router(r.router)
 
     @app.websocket("/ws")

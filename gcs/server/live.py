@@ -38,10 +38,20 @@ class LiveHub:
         self.ticks = 0
 
     def state(self, app_state) -> str:
-        station, manager = app_state.station, app_state.manager
-        snap = station.snapshot()
-        snap.update(t_unix_s=time.time(), revision=manager.revision, alerts=alerts(station),
-                    config_name=station.cfg.name, pending=sorted(manager.pending),
+        """What the views show: the live station, or the replay being shown, whose time is
+        the recording's (``t_unix_s`` from the tlog's stamps, ``replay`` its position)."""
+        player, manager = getattr(app_state, "player", None), app_state.manager
+        if player is None:
+            station = app_state.station
+            snap = station.snapshot()
+            snap.update(t_unix_s=time.time(), revision=manager.revision,
+                        pending=sorted(manager.pending), replay=None)
+        else:
+            station = player.station
+            snap = station.snapshot(player.now_s)
+            snap.update(t_unix_s=(player.replay.t0_unix_s or 0.0) + player.now_s,
+                        revision="replay", pending=[], replay=player.state())
+        snap.update(alerts=alerts(station), config_name=station.cfg.name,
                     events=len(station.fleet.events))
         return json.dumps(clean(snap), allow_nan=False)
 

@@ -37,3 +37,5 @@ class Settings(BaseModel):
     scene_hz: float = 10.0
     demo_swarm: bool = False  # start a simulated swarm of the config on loopback
     demo_speedup: float = 1.0
+    replay: list[Path] | None = None  # open on a replay of these tlogs (fgcs replay --serve)
+    replay_speed: float = 1.0

@@ -44,6 +44,26 @@ def test_a_version_1_database_is_migrated_in_place_keeping_its_rows(tmp_path):
         ["old", "new"]
 
 
+def test_a_version_2_database_gains_link_loss_and_keeps_its_rows(tmp_path):
+    path = tmp_path / "v2.sqlite"
+    db = sqlite3.connect(path)
+    for k in (1, 2):
+        for stmt in MIGRATIONS[k]:
+            db.execute(stmt)
+    db.execute("INSERT INTO meta VALUES ('schema_version', '2')")
+    db.execute("INSERT INTO sessions VALUES (1, 100.0, 200.0, 1, 'v2')")
+    db.execute("INSERT INTO status VALUES (1, 150.0, 4, 5000, 1, 2, 3, 4, 5, 6, 7, 8, 9, 700, 2)")
+    db.commit()
+    db.close()
+    rec = Recorder(path, "v3")
+    rec.record_status(vehicle(4, 1000), time.time(), loss_pct=12.5)
+    rec.close()
+    db = sqlite3.connect(path)
+    assert rec.migrated_from == 2 and schema_version(db) == SCHEMA_VERSION == 3
+    assert db.execute("SELECT session_id, alt_m, revision, loss_pct FROM status ORDER BY "
+                      "session_id").fetchall() == [(1, 700.0, 2, None), (2, 720.0, 3, 12.5)]
+
+
 def test_a_newer_database_is_refused_untouched(tmp_path):
     db = sqlite3.connect(tmp_path / "future.sqlite")
     migrate(db)

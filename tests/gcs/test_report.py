@@ -56,3 +56,51 @@ def test_reports_of_a_recorded_session_and_of_its_tlog(tmp_path):
     r = subprocess.run([FGCS, "report", "99", "--db", str(tmp_path / "sessions.sqlite")],
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "no session 99" in r.stderr
+
+
+def doctored_tlog(src: Path, out: Path, drop_every: int, drop_sysid: int, silent_sysid: int,
+                  silent_s: tuple[float, float]) -> None:
+    """A copy of ``src`` with every ``drop_every``-th frame of one drone removed (sequence
+    gaps: link loss) and another drone silent for a while (lost, then back)."""
+    from gcs.replay import read_tlog
+
+    t0, n, kept = None, 0, bytearray()
+    for us, frame in read_tlog(src):
+        t0 = us if t0 is None else t0
+        sysid = frame[5] if frame[0] == 0xFD else frame[3]
+        if sysid == drop_sysid:
+            n += 1
+            if n % drop_every == 0:
+                continue
+        if sysid == silent_sysid and silent_s[0] <= (us - t0) / 1e6 < silent_s[1]:
+            continue
+        kept += us.to_bytes(8, "big") + frame
+    out.write_bytes(bytes(kept))
+
+
+def test_the_report_gives_link_loss_per_drone_and_alerts_with_their_times(tmp_path):
+    cfg = load_config(DELTA)
+    station, _ = asyncio.run(fly(cfg, 40.0, 5.0, record_dir=tmp_path,
+                                 db_path=tmp_path / "sessions.sqlite"))
+    # live, on loopback: every drone's loss is recorded, and it is ~0
+    rows, events, _ = report.rows_from_session(tmp_path / "sessions.sqlite",
+                                               station.recorder.session_id)
+    m = report.metrics(report.from_rows(rows), [tuple(e) for e in cfg.graph.edges], 10.0)
+    assert set(m["loss_pct"]) == {"1", "2", "3"} and all(v < 1.0 for v in m["loss_pct"].values())
+
+    bad = tmp_path / "doctored.tlog"
+    doctored_tlog(station.links[0].tlog.path, bad, 5, 2, 3, (3.0, 5.0))  # 10 s of drone time
+    rows, events = report.rows_from_tlog(bad, cfg)
+    m = report.metrics(report.from_rows(rows), [tuple(e) for e in cfg.graph.edges], 10.0)
+    assert m["loss_pct"]["2"] == pytest.approx(20.0, abs=1.0)
+    assert m["loss_pct"]["1"] < 0.5
+    spans = report.alert_spans(events)
+    lost = [a for a in spans if a["text"].startswith("drone 3 lost")]
+    assert len(lost) == 1 and lost[0]["sysid"] == 3
+    assert 3.0 < lost[0]["raised_s"] < 4.5 and 5.0 <= lost[0]["cleared_s"] < 5.5
+    out = tmp_path / "r.html"
+    report.write_report(rows, events, cfg, "doctored", out)
+    page = out.read_text()
+    assert "link loss per drone" in page
+    assert f"2: {m['loss_pct']['2']:.2f} %" in page
+    assert "drone 3 lost" in page[page.index("id='alerts'"):page.index("<figure>")]

@@ -10,7 +10,7 @@ from pydantic import BaseModel
 from gcs.protocol import formation_dialect as mavlink
 from gcs.protocol.messages import AGENT_COMPID
 from gcs.server.auth import Writer
-from gcs.server.deps import Station, Who
+from gcs.server.deps import Live, Who
 
 router = APIRouter(prefix="/api/commands", tags=["commands"])
 
@@ -21,7 +21,7 @@ class EngageBody(BaseModel):
 
 
 @router.post("/engage")
-async def engage(body: EngageBody, station: Station, _: Writer, who: Who) -> dict:
+async def engage(body: EngageBody, station: Live, _: Writer, who: Who) -> dict:
     targets = body.sysids if body.sysids is not None else station.cfg.ids
     results = await asyncio.gather(*(station.requests.command(
         i, mavlink.MAV_CMD_FORMATION_ENGAGE, (1.0 if body.engage else 0.0,),

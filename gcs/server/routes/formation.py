@@ -17,7 +17,7 @@ from pydantic import BaseModel
 
 from gcs.formation_ops import ApplyRefusedError, diff
 from gcs.server.auth import Reader, Writer
-from gcs.server.deps import Manager, Station, Who
+from gcs.server.deps import Live, LiveManager, Manager, Station, Who
 from sim.config import ConfigError, FormationConfig, parse_config
 
 router = APIRouter(prefix="/api/formation", tags=["formation"])
@@ -89,7 +89,7 @@ async def validate(request: Request, station: Station, _: Reader) -> dict:
 
 
 @router.post("/apply")
-async def apply(request: Request, manager: Manager, _: Writer, who: Who,
+async def apply(request: Request, manager: LiveManager, _: Writer, who: Who,
                 force: bool = False) -> dict:
     return await _apply(manager, await config_from_request(request), who, force)
 
@@ -107,7 +107,7 @@ class GainsBody(BaseModel):
 
 
 @router.put("/edges")
-async def edges(body: EdgesBody, station: Station, manager: Manager, _: Writer,
+async def edges(body: EdgesBody, station: Live, manager: LiveManager, _: Writer,
                 who: Who) -> dict:
     cfg = _variant(station, edges=[list(e) for e in body.edges])
     if not body.apply:
@@ -116,7 +116,7 @@ async def edges(body: EdgesBody, station: Station, manager: Manager, _: Writer,
 
 
 @router.put("/gains")
-async def gains(body: GainsBody, station: Station, manager: Manager, _: Writer,
+async def gains(body: GainsBody, station: Live, manager: LiveManager, _: Writer,
                 who: Who) -> dict:
     cfg = _variant(station, gains=body.gains)
     if not body.apply:

@@ -7,7 +7,7 @@ from pydantic import BaseModel, Field
 
 from gcs.faults import Faults
 from gcs.server.auth import Reader, Writer
-from gcs.server.deps import Station, Who
+from gcs.server.deps import Live, Station, Who
 from gcs.server.live import clean
 
 router = APIRouter(prefix="/api/links", tags=["links"])
@@ -49,7 +49,7 @@ def serial_ports(_: Reader) -> list[dict]:
 
 
 @router.post("", status_code=201)
-async def add_link(body: NewLink, station: Station, _: Writer, who: Who) -> dict:
+async def add_link(body: NewLink, station: Live, _: Writer, who: Who) -> dict:
     try:
         link = await station.add_link(body.url, body.forward)
     except ValueError as exc:
@@ -61,7 +61,7 @@ async def add_link(body: NewLink, station: Station, _: Writer, who: Who) -> dict
 
 
 @router.delete("/{name:path}")
-def remove_link(name: str, station: Station, _: Writer, who: Who) -> dict:
+def remove_link(name: str, station: Live, _: Writer, who: Who) -> dict:
     link = _find(station, name)
     if link in station.links and len(station.links) == 1:
         raise HTTPException(409, "the station's last link cannot be removed")
@@ -71,7 +71,7 @@ def remove_link(name: str, station: Station, _: Writer, who: Who) -> dict:
 
 
 @router.put("/{name:path}/faults")
-def set_faults(name: str, body: FaultSettings, station: Station, _: Writer, who: Who) -> dict:
+def set_faults(name: str, body: FaultSettings, station: Live, _: Writer, who: Who) -> dict:
     link = _find(station, name)
     try:
         link.faults = Faults(loss=body.loss, delay_s=body.delay_ms / 1000,

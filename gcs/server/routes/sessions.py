@@ -9,7 +9,7 @@ from fastapi import APIRouter, HTTPException
 from fastapi.responses import FileResponse, HTMLResponse
 
 from gcs.server.auth import Reader
-from gcs.server.deps import Station
+from gcs.server.deps import Store
 
 router = APIRouter(prefix="/api/sessions", tags=["sessions"])
 
@@ -21,7 +21,7 @@ def _db(station) -> Path:
 
 
 @router.get("")
-def list_sessions(station: Station, _: Reader) -> list[dict]:
+def list_sessions(station: Store, _: Reader) -> list[dict]:
     from gcs.records import sessions
 
     current = station.recorder.session_id if station.recorder else None
@@ -29,7 +29,7 @@ def list_sessions(station: Station, _: Reader) -> list[dict]:
 
 
 @router.get("/{session_id}/report", response_class=HTMLResponse)
-def session_report(session_id: int, station: Station, _: Reader) -> HTMLResponse:
+def session_report(session_id: int, station: Store, _: Reader) -> HTMLResponse:
     from gcs import report
 
     try:
@@ -46,7 +46,7 @@ def session_report(session_id: int, station: Station, _: Reader) -> HTMLResponse
 
 
 @router.get("/{session_id}/export")
-def session_export(session_id: int, station: Station, _: Reader,
+def session_export(session_id: int, station: Store, _: Reader,
                    format: str = "csv") -> FileResponse:
     from gcs.records import export_status
 

@@ -16,7 +16,7 @@ from fastapi import APIRouter, HTTPException, Request
 from pydantic import BaseModel, Field
 
 from gcs.server.auth import Reader, Writer
-from gcs.server.deps import Station, Who
+from gcs.server.deps import Live, Who
 
 router = APIRouter(prefix="/api/swarm", tags=["swarm"])
 
@@ -41,7 +41,7 @@ def status(request: Request, _: Reader) -> dict:
 
 
 @router.post("", status_code=201)
-def start(body: SwarmBody, request: Request, station: Station, _: Writer, who: Who) -> dict:
+def start(body: SwarmBody, request: Request, station: Live, _: Writer, who: Who) -> dict:
     if _state(request)["running"]:
         raise HTTPException(409, "a simulated swarm is already running: stop it first")
     udp = [link for link in station.links if link.url.scheme == "udpin" and link.up]
@@ -63,7 +63,7 @@ def start(body: SwarmBody, request: Request, station: Station, _: Writer, who: W
 
 
 @router.delete("")
-def stop(request: Request, station: Station, _: Writer, who: Who) -> dict:
+def stop(request: Request, station: Live, _: Writer, who: Who) -> dict:
     proc = getattr(request.app.state, "swarm_proc", None)
     if proc is None or proc.poll() is not None:
         raise HTTPException(409, "no simulated swarm is running")
