@@ -24,12 +24,13 @@ function connect() {
   ws.onmessage = ev => render(JSON.parse(ev.data));
 }
 
-let shownEpoch = null;  // "live", or the replay's source and epoch: a change clears the plots
+let shownEpoch = null;
+let lastPlotT = null;  // a paused replay repeats its time: plot each instant once  // "live", or the replay's source and epoch: a change clears the plots
 
 function render(s) {
   last = s;
   const epoch = s.replay ? `${s.replay.source}#${s.replay.epoch}` : "live";
-  if (shownEpoch !== null && epoch !== shownEpoch) Plots.clear();
+  if (shownEpoch !== null && epoch !== shownEpoch) { Plots.clear(); lastPlotT = null; }
   if (shownEpoch === null || (epoch === "live") !== (shownEpoch === "live")) loadFormation();
   shownEpoch = epoch;
   renderReplay(s.replay);
@@ -87,6 +88,8 @@ function renderLinks(links) {
 
 function plot(s) {
   const t = s.t_unix_s;
+  if (lastPlotT !== null && t <= lastPlotT) return;
+  lastPlotT = t;
   const err = {}, rate = {}, amp = {}, speed = {}, styles = {};
   for (const e of s.edges) err[`${e.a}-${e.b}`] = e.error_m;
   const shown = s.vehicles.filter(v => !selected.size || selected.has(v.sysid));

@@ -1,0 +1,112 @@
+"""A recorded flight replayed on the dashboard in a real browser (Debian's chromium):
+`fgcs replay TLOG --serve` started as a process; play/pause, speed, seek, back to live.
+
+Screenshots go to ``test-artifacts/`` (or $FGCS_ARTIFACTS)."""
+
+import asyncio
+import json
+import subprocess
+import time
+import urllib.request
+from pathlib import Path
+
+import pytest
+
+from sim.config import load_config
+from tests.gcs.flights import fly
+from tests.web.test_dashboard import ARTIFACTS, CHROMIUM, FGCS, ROOT, free_tcp_port, pytestmark
+
+__all__ = ["pytestmark"]
+TOKEN = "replay-browser-token"
+DELTA = ROOT / "configs" / "delta_3.yaml"
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory):
+    d = tmp_path_factory.mktemp("flight")
+    station, _ = asyncio.run(fly(load_config(DELTA), 60.0, 4.0, record_dir=d))  # 15 s wall
+    tlog = Path(station.links[0].tlog.path)
+    port = free_tcp_port()
+    proc = subprocess.Popen([FGCS, "replay", str(tlog), "--serve", "--port", str(port),
+                             "--token", TOKEN, "--config", str(DELTA)], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    base = f"http://127.0.0.1:{port}"
+    end = time.monotonic() + 30
+    while True:
+        try:
+            urllib.request.urlopen(f"{base}/api/health", timeout=1)
+            break
+        except OSError:
+            assert proc.poll() is None, proc.stderr.read()
+            assert time.monotonic() < end, "the replay server did not start"
+            time.sleep(0.2)
+    yield base
+    proc.terminate()
+    proc.wait(timeout=20)
+
+
+def api(base, path):
+    req = urllib.request.Request(f"{base}{path}", headers={"Authorization": f"Bearer {TOKEN}"})
+    return json.load(urllib.request.urlopen(req, timeout=5))
+
+
+def test_the_replay_bar_plays_pauses_seeks_and_goes_back_to_live(server):
+    from playwright.sync_api import sync_playwright
+
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=[
+            "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+            "--disable-background-networking", "--disable-component-update", "--disable-sync"])
+        page = browser.new_context(viewport={"width": 1500, "height": 1000}).new_page()
+        errors = []
+        page.on("pageerror", lambda e: errors.append(str(e)))
+        page.goto(f"{server}/?token={TOKEN}")
+
+        page.wait_for_selector("#replay-bar:not([hidden])", timeout=10_000)
+        assert page.locator("#replay-pill").is_visible()
+        assert "replay of" in page.locator("#replay-source").inner_text()
+        page.wait_for_selector("#fleet tbody tr:nth-child(3)", timeout=10_000)
+        assert page.locator("#revision").inner_text() == "replay"
+        # the live-only controls are dimmed and inert
+        assert page.locator("#engage").evaluate("e => getComputedStyle(e).opacity") == "0.4"
+        assert api(server, "/api/scene")["drones"] == 3  # the 3D scene shows the replay too
+        page.wait_for_function("() => Number(document.getElementById('plot-error')"
+                               ".dataset.points || 0) > 5", timeout=10_000)
+        shot = lambda name: page.screenshot(path=str(ARTIFACTS / f"replay_{name}.png"),  # noqa
+                                            full_page=True)
+        shot("1_playing")
+
+        page.click("#replay-play")  # pause
+        page.wait_for_function("() => document.getElementById('replay-play').textContent"
+                               " === 'Play'")
+        t = api(server, "/api/replay")["t_s"]
+        page.wait_for_timeout(600)
+        assert api(server, "/api/replay")["t_s"] == t
+
+        page.select_option("#replay-speed", "5")
+        page.wait_for_function("() => document.getElementById('replay-speed').value === '5'")
+        assert api(server, "/api/replay")["speed"] == 5.0
+
+        page.locator("#replay-seek").fill("12")  # seek forward while paused
+        page.wait_for_function("() => document.getElementById('replay-time').textContent"
+                               ".startsWith('0:12')", timeout=10_000)
+        st = api(server, "/api/replay")
+        assert 11.9 <= st["t_s"] <= 12.0 and st["epoch"] == 1
+        # the plots were cleared and refilled from the new time only
+        page.wait_for_timeout(500)
+        assert int(page.locator("#plot-error").get_attribute("data-points")) < 15
+        shot("2_sought")
+
+        page.click("#replay-play")  # play at 5x to the end
+        page.wait_for_function("() => document.getElementById('replay-note').textContent"
+                               " === 'end of recording'", timeout=15_000)
+        shot("3_end")
+
+        page.click("#replay-stop")
+        page.wait_for_selector("#replay-bar", state="hidden", timeout=10_000)
+        assert api(server, "/api/replay") == {"active": False}
+        assert page.locator("#engage").evaluate("e => getComputedStyle(e).opacity") == "1"
+        shot("4_live")
+        assert errors == []
+        browser.close()
