@@ -14,6 +14,7 @@ import sys
 import warnings
 from pathlib import Path
 
+from gcs.cli_records import _export, _replay, _report, _sessions
 from sim.config import ConfigError, FormationConfig, load_config
 
 
@@ -44,6 +45,26 @@ def _reproduce(args: argparse.Namespace) -> int:
 
     for path in reproduce(Path(args.out), seed=args.seed):
         print(f"wrote {path}")
+    return 0
+
+
+def _agent(args: argparse.Namespace) -> int:
+    import asyncio
+
+    from gcs.stock.agent import serve_agent
+    from gcs.urls import parse_link
+
+    cfg = load_config(args.config)
+    for flag, url in (("--autopilot", args.autopilot), ("--station", args.station)):
+        try:
+            parse_link(url)
+        except ValueError as exc:
+            raise ConfigError(flag, [(flag, str(exc))]) from None
+    if args.sysid not in cfg.ids:
+        raise ConfigError("--sysid", [("--sysid", f"{args.sysid} is not a drone of {cfg.name} "
+                                                  f"({cfg.ids})")])
+    asyncio.run(serve_agent(cfg, args.sysid, args.autopilot, args.station, args.mapping,
+                            args.duration, out=lambda s: print(s, flush=True)))
     return 0
 
 
@@ -145,115 +166,6 @@ def _serve(args: argparse.Namespace, demo: bool = False) -> int:
     return 0
 
 
-def _replay(args: argparse.Namespace) -> int:
-    from gcs.replay import Replay
-    from gcs.server.settings import DEFAULT_CONFIG
-    from gcs.station import Station
-
-    cfg = load_config(args.config or DEFAULT_CONFIG)
-    if not Path(args.tlog).is_file():
-        raise ConfigError(args.tlog, [("", "no such tlog file")])
-    if args.serve:
-        return _serve_replay(args)
-    if args.speed is not None and not 0 < args.speed <= 1000:
-        raise ConfigError("--speed", [("--speed", "must be in (0, 1000]")])
-    station = Station(cfg, [], relay_hz=cfg.station.relay_hz, sysid=cfg.station.sysid,
-                      lost_after_s=cfg.station.lost_after_s)  # no link: the replay brings its own
-    replay = Replay(station, args.tlog)
-    end = replay.run(args.speed, out=lambda s: print(s, flush=True) if args.speed else None)
-    vs = sorted(station.vehicles)
-    gap = station.max_gap_m()
-    print(f"replayed {end.frames} frames, {replay.now_s:.1f} s of {args.tlog}: vehicles {vs}, "
-          f"state {station.monitor.state}, max gap "
-          f"{'-' if gap is None else f'{gap:.2f} m'}", flush=True)
-    if end.stopped_at is not None:
-        print(f"stopped at byte {end.stopped_at}: {end.reason} (everything before it replayed)",
-              flush=True)
-    return 0
-
-
-def _serve_replay(args: argparse.Namespace) -> int:
-    """The dashboard on a replay: no live link at all, nothing recorded, nothing sent."""
-    import uvicorn
-
-    from gcs.server.app import create_app
-    from gcs.server.replayer import SPEEDS
-    from gcs.server.settings import DEFAULT_CONFIG, Settings
-
-    if args.speed is not None and not SPEEDS[0] <= args.speed <= SPEEDS[1]:
-        raise ConfigError("--speed", [("--speed", f"must be in {SPEEDS[0]:g}..{SPEEDS[1]:g} "
-                                       "with --serve")])
-    kw = {"token": args.token} if args.token else {}
-    settings = Settings(config_path=Path(args.config) if args.config else DEFAULT_CONFIG,
-                        links=[], forwards=[], port=args.port, record_dir=None,
-                        replay=[Path(args.tlog)], replay_speed=args.speed or 1.0, **kw)
-    print(f"dashboard: http://127.0.0.1:{args.port}/?token={settings.token}", flush=True)
-    uvicorn.run(create_app(settings), host="127.0.0.1", port=args.port, workers=1,
-                log_level="warning", ws_max_size=1 << 20)
-    return 0
-
-
-def _export(args: argparse.Namespace) -> int:
-    from gcs.records import export_status
-
-    db = Path(args.db)
-    if not db.is_file():
-        raise ConfigError("--db", [("--db", f"{db}: no such session database")])
-    out = args.out or f"session_{args.session}.{args.format}"
-    try:
-        n = export_status(db, args.session, out, args.format)
-    except KeyError as exc:
-        raise ConfigError("SESSION_ID", [("", str(exc.args[0]))]) from None
-    except RuntimeError as exc:
-        raise ConfigError("--format", [("--format", str(exc))]) from None
-    print(f"wrote {n} rows to {out}")
-    return 0
-
-
-def _sessions(args: argparse.Namespace) -> int:
-    from datetime import UTC, datetime
-
-    from gcs.records import sessions
-
-    if not Path(args.db).is_file():
-        raise ConfigError("--db", [("--db", f"{args.db}: no such session database")])
-    for s in sessions(args.db):
-        start = datetime.fromtimestamp(s["started_unix_s"], UTC).strftime("%Y-%m-%d %H:%M:%S")
-        end = "open" if s["ended_unix_s"] is None else (
-            f"{s['ended_unix_s'] - s['started_unix_s']:.0f} s, "
-            + ("clean" if s["clean"] else "ended uncleanly"))
-        print(f"{s['id']:4d}  {start} UTC  {s['config']:<16} {s['status_rows']:7d} rows  {end}")
-    return 0
-
-
-def _report(args: argparse.Namespace) -> int:
-    from gcs import report
-    from gcs.server.settings import DEFAULT_CONFIG
-
-    cfg = load_config(args.config) if args.config else None
-    src = args.source
-    try:
-        if src.isdigit():
-            if not Path(args.db).is_file():
-                raise ConfigError("--db", [("--db", f"{args.db}: no such session database")])
-            rows, events, recorded = report.rows_from_session(args.db, int(src))
-            cfg = cfg or recorded or load_config(DEFAULT_CONFIG)
-            title = f"session {src}: {cfg.name}"
-        elif Path(src).is_file():
-            cfg = cfg or load_config(DEFAULT_CONFIG)
-            rows, events = report.rows_from_tlog(src, cfg)
-            title = f"{Path(src).name}: {cfg.name}"
-        else:
-            raise ConfigError(src, [("", "neither a session id nor a tlog file")])
-        m = report.write_report(rows, events, cfg, title, args.out, args.png)
-    except (KeyError, ValueError) as exc:
-        raise ConfigError(src, [("", str(exc.args[0]))]) from None
-    conv = m["converged_below_1m_at_s"]
-    print(f"wrote {args.out}: converged at {'-' if conv is None else f'{conv:.1f} s'}, "
-          f"residual RMS {m['residual_rms_m'] or 0:.2f} m")
-    return 0
-
-
 def _schema(args: argparse.Namespace) -> int:
     text = json.dumps(FormationConfig.model_json_schema(), indent=2)
     if args.output:
@@ -300,6 +212,19 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--db", help="session database (SQLite; default RECORD_DIR/sessions.sqlite,"
                     " none: off)")
     st.set_defaults(func=_station)
+
+    ag = sub.add_parser("agent", help="the formation agent for a stock autopilot (ArduPlane, "
+                        "PX4) in GUIDED: between the autopilot and the station")
+    ag.add_argument("--config", required=True, help="formation config")
+    ag.add_argument("--autopilot", required=True, metavar="URL", help="the autopilot: "
+                    "udpin:127.0.0.1:14600 (SITL --out), tcp:127.0.0.1:5760, serial:DEV:BAUD")
+    ag.add_argument("--station", required=True, metavar="URL",
+                    help="the station, e.g. udpout:127.0.0.1:14550")
+    ag.add_argument("--sysid", type=int, required=True, help="the drone's id (= its sysid)")
+    ag.add_argument("--mapping", choices=("attitude", "heading"),
+                    help="command mapping (default: the config's stock.mapping)")
+    ag.add_argument("--duration", type=float, help="stop after this many wall seconds")
+    ag.set_defaults(func=_agent)
 
     simp = sub.add_parser("sim", help="simulated drones")
     simsub = simp.add_subparsers(dest="sim_command", required=True)

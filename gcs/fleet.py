@@ -57,6 +57,7 @@ class Vehicle:
     in_config: bool = True
     routes: dict[tuple[str, object], Route] = field(default_factory=dict)
     heartbeat_wall_s: float | None = None
+    agent_heartbeat_s: float | None = None  # a stock drone's agent (component 191)
     heartbeat: dict = field(default_factory=dict)  # type, autopilot, base_mode, custom_mode...
     telemetry: dict = field(default_factory=dict)  # lat_deg, lon_deg, alt_m, speeds, attitude
     params: dict[str, float] = field(default_factory=dict)  # PARAM_VALUEs heard

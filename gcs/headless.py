@@ -21,7 +21,10 @@ async def serve(cfg: FormationConfig, links: list[str], relay_hz: float = 5.0,
     st = cfg.station
     station = Station(cfg, links, relay_hz, sysid=st.sysid, lost_after_s=st.lost_after_s,
                       record_dir=record_dir, forwards=forwards, db_path=db_path)
-    await station.start()
+    bound = await station.start()
+    from gcs.stock.agent import hosted
+
+    agents = hosted(cfg, bound) if bound[1] else []
     for link in station.links:
         signed = " (signed)" if link.signed else ""
         out(f"station listening on {link.describe()}{signed} for {cfg.name} "
@@ -40,6 +43,9 @@ async def serve(cfg: FormationConfig, links: list[str], relay_hz: float = 5.0,
     for sig in (signal.SIGINT, signal.SIGTERM):
         loop.add_signal_handler(sig, stop.set)
     task = asyncio.create_task(station.run(stop))
+    agent_tasks = [asyncio.create_task(a.run(stop)) for a in agents]
+    for a in agents:
+        out(f"agent for drone {a.sysid}: autopilot {a.ap.describe()}, {a.mapping} mapping")
     start = time.monotonic()
     seen_events = 0
     try:
@@ -61,6 +67,8 @@ async def serve(cfg: FormationConfig, links: list[str], relay_hz: float = 5.0,
     finally:
         stop.set()
         await task
+        for t in agent_tasks:
+            await t
         station.close()
         for sig in (signal.SIGINT, signal.SIGTERM):
             loop.remove_signal_handler(sig)

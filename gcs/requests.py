@@ -118,11 +118,16 @@ class Requests:
                       compid: int = 1, timeout_s: float = 1.0, retries: int = 2) -> Result:
         p = (list(params) + [0.0] * 7)[:7]
         what = f"command {command}"
+        since = time.monotonic()
         msg = mavlink.MAVLink_command_long_message(sysid, compid, command, 0, *p)
         got, state = await self._ask(sysid, msg, ("command", sysid, command), timeout_s, retries)
         if got is None:
             return Result(sysid, what, state)
         ok = got == mavlink.MAV_RESULT_ACCEPTED
+        if ok:
+            return Result(sysid, what, "acked")
         name = mavlink.enums["MAV_RESULT"][got].name if got in mavlink.enums["MAV_RESULT"] \
             else str(got)
-        return Result(sysid, what, "acked" if ok else "refused", "" if ok else name)
+        await asyncio.sleep(0.05)  # a STATUSTEXT saying why may follow the ACK
+        why = self._reason(sysid, since, "refused")
+        return Result(sysid, what, "refused", f"{name}: {why}" if why else name)

@@ -28,13 +28,24 @@ from gcs.fleet import Fleet, Vehicle
 from gcs.links import REMOTE, Link, UdpLink, make_link
 from gcs.monitor import GroundMonitor
 from gcs.protocol import formation_dialect as mavlink
-from gcs.protocol.messages import STATION_COMPID, STATION_SYSID, AssignmentAck, FormationStatus
+from gcs.protocol.messages import (
+    AGENT_COMPID,
+    STATION_COMPID,
+    STATION_SYSID,
+    AssignmentAck,
+    FormationStatus,
+)
 from gcs.relay import Relay
 from gcs.requests import Requests
+from gcs.stock.mapping import mode_name
 from gcs.urls import LinkUrl, parse_link
 from sim.config import FormationConfig
 
 SIGNING_STATE = "signing_timestamps.json"
+
+
+AUTOPILOTS = {mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA: "ArduPilot", mavlink.MAV_AUTOPILOT_PX4: "PX4",
+              mavlink.MAV_AUTOPILOT_GENERIC: "generic"}
 
 
 class Station:
@@ -140,9 +151,15 @@ class Station:
         self.forward_ignored += 1
 
     def _on_heartbeat(self, v: Vehicle, msg, now_s: float) -> None:
+        if msg.get_srcComponent() == AGENT_COMPID:  # a stock drone's agent (gcs.stock)
+            v.agent_heartbeat_s = now_s
+            return
         v.heartbeat_wall_s = now_s
         v.heartbeat = {"type": msg.type, "autopilot": msg.autopilot, "base_mode": msg.base_mode,
-                       "custom_mode": msg.custom_mode, "system_status": msg.system_status}
+                       "custom_mode": msg.custom_mode, "system_status": msg.system_status,
+                       "mode": mode_name(msg.autopilot, msg.custom_mode),
+                       "armed": bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED),
+                       "autopilot_name": AUTOPILOTS.get(msg.autopilot, str(msg.autopilot))}
 
     def _on_status(self, v: Vehicle, msg, now_s: float) -> None:
         v.status = FormationStatus.from_message(msg)
@@ -266,43 +283,9 @@ class Station:
 
     def snapshot(self, now_s: float | None = None) -> dict:
         """The station's state as plain data (for the API, status files and tests)."""
-        now = time.monotonic() if now_s is None else now_s
-        links = [{
-            "name": link.describe(), "up": link.up, "error": link.error, "signed": link.signed,
-            "forward": link in self.forwards, "peers": len(link.peers),
-            "frames_in": link.stats.frames_in, "bytes_in": link.stats.bytes_in,
-            "frames_out": link.stats.frames_out, "bytes_out": link.stats.bytes_out,
-            "loss_pct": link.stats.loss_pct(), "bad_frames": link.stats.bad_frames,
-            "unknown_ids": link.stats.unknown_ids,
-            "refused_signature": link.stats.refused_signature,
-            "over_budget": link.stats.over_budget, "send_errors": link.stats.send_errors,
-            "rate_in_hz": link.stats.rate_in_hz, "rate_out_hz": link.stats.rate_out_hz,
-            "budget_Bps": link.budget.rate, "faults_dropped": link.faults.dropped,
-        } for link in self.links + self.forwards]
-        vehicles = []
-        for v in sorted(self.vehicles.values(), key=lambda v: v.sysid):
-            route = v.primary(now)
-            s, tr = v.status, self.monitor.tracks.get(v.sysid)
-            vehicles.append({
-                "sysid": v.sysid, "in_config": v.in_config, "lost": v.lost,
-                "rejoins": v.rejoins, "redundant": v.redundant, "conflict": v.conflict,
-                "link": route.name if route else None,
-                "routes": [r.name for r in v.routes.values()],
-                "heartbeat_age_s": None if v.heartbeat_wall_s is None
-                else now - v.heartbeat_wall_s,
-                "last_seen_age_s": now - v.last_wall_s, "messages_in": v.messages_in,
-                "bytes_in": v.bytes_in, "messages_out": v.messages_out, "rate_hz": v.rate_hz,
-                "loss_pct": route.link.stats.loss_pct(v.sysid) if route else 0.0,
-                "clock_rate": v.clock_rate, "rtt_ms": v.one_way_s * 2000,
-                "telemetry": dict(v.telemetry), "heartbeat": dict(v.heartbeat),
-                "status": None if s is None else dict(vars(s)),
-                "ground": None if tr is None else {"x_m": tr.x_m, "phi_m": tr.phi_m,
-                                                   "x_bar_m": tr.x_bar_m},
-            })
-        return {"links": links, "vehicles": vehicles, "state": self.monitor.state,
-                "max_gap_m": self.max_gap_m(), "relayed": self.relayed,
-                "edges": [{"a": a, "b": b, "error_m": self.monitor.edge_error_m.get((a, b))}
-                          for a, b in self.edges]}
+        from gcs.snapshot import snapshot
+
+        return snapshot(self, time.monotonic() if now_s is None else now_s)
 
     def max_gap_m(self) -> float | None:
         return self.gap_history[-1][1] if self.gap_history else None

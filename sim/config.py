@@ -77,11 +77,22 @@ class Pose(Strict):
     heading_rad: float = 0.0
 
 
+class Autopilot(Strict):
+    """A stock autopilot (no formation code) flown by the formation agent (``gcs.stock``)."""
+
+    kind: Literal["arduplane", "px4"] = "arduplane"
+    url: str | None = Field(None, description="where the agent reaches it: udpin:127.0.0.1:14600"
+                            " (what SITL's --out sends to), tcp:127.0.0.1:5760, serial:/dev/"
+                            "ttyACM0:115200; the simulated ArduPlane sends to a udpin's port")
+
+
 class Drone(Strict):
     id: Annotated[int, Field(ge=1, le=250, description="MAVLink sysid")]
     path: Path_
     initial: Pose | None = None
     airspeed_offset_mps: float = 0.0
+    autopilot: Autopilot | None = Field(None, description="a stock autopilot flown by the "
+                                        "agent; None: the formation agent runs on board")
 
 
 class Graph(Strict):
@@ -146,6 +157,21 @@ class InitialSpread(Strict):
     heading_rad: tuple[float, float] = (-math.pi / 2, math.pi / 2)
 
 
+class ArduPlaneSim(Strict):
+    """The simulated ArduPlane (``sim.arduplane``): what differs from the ideal unicycle."""
+
+    turn_efficiency: Annotated[float, Field(gt=0, le=1.5)] = Field(
+        0.7, description="course rate / (g tan(bank) / V): 0.7 was measured on a real plane")
+    roll_tau_s: Pos = Field(0.4, description="first-order bank response")
+    roll_limit_deg: Annotated[float, Field(gt=0, le=80)] = 45.0
+    alt_m: float = Field(100.0, description="cruise altitude above home")
+    airspeed_min_mps: Pos = 12.0
+    airspeed_max_mps: Pos = 32.0
+    boot_arming_delay_s: NonNeg = Field(15.0, description="arming refused this long after boot")
+    start_mode: Literal["FLY_BY_WIRE_A", "LOITER", "GUIDED", "AUTO"] = Field(
+        "FLY_BY_WIRE_A", description="flying when the simulation starts (FBWA: wings level)")
+
+
 class SimConfig(Strict):
     dt_s: Pos = 0.01
     duration_s: Pos = 120.0
@@ -155,6 +181,7 @@ class SimConfig(Strict):
     wind: Wind = Wind()
     airspeed_offset_std_mps: NonNeg = 0.0
     initial: InitialSpread = InitialSpread()
+    arduplane: ArduPlaneSim = ArduPlaneSim()
 
 
 class Home(Strict):
@@ -176,6 +203,34 @@ class StationConfig(Strict):
     sysid: Annotated[int, Field(ge=250, le=255)] = 255
 
 
+class StockConfig(Strict):
+    """How the agent flies stock autopilots (``gcs.stock``): command mapping and safety."""
+
+    mapping: Literal["attitude", "heading"] = Field(
+        "attitude", description="attitude: roll targets (SET_ATTITUDE_TARGET); heading: lead "
+        "course targets (MAV_CMD_GUIDED_CHANGE_HEADING)")
+    position_hz: Annotated[float, Field(ge=10, le=50)] = Field(
+        20.0, description="GLOBAL_POSITION_INT rate asked for; a command follows each fix")
+    max_bank_deg: Annotated[float, Field(gt=0, le=70)] = 45.0
+    alt_floor_m: float = Field(40.0, description="below this (above home) the agent disengages")
+    alt_ceiling_m: float = Field(400.0, description="above this (above home) it disengages")
+    fence_margin_m: Pos = Field(150.0, description="farthest a drone may be from its own path")
+    fence_radius_m: Pos = Field(5000.0, description="farthest a drone may be from home")
+    cruise_mps: Pos | None = Field(None, description="GUIDED_CHANGE_SPEED sent on engage "
+                                   "(None: the autopilot keeps its own cruise)")
+    telemetry_timeout_s: Pos = Field(1.0, description="no position for this long: stop")
+    fallback_mode: Literal["LOITER", "RTL", "CIRCLE"] | None = Field(
+        "LOITER", description="set when the agent disengages while still in GUIDED (breach, "
+        "lost telemetry, operator): clears GUIDED's targets; None leaves the mode")
+
+    @model_validator(mode="after")
+    def _alts(self) -> StockConfig:
+        if not self.alt_floor_m < self.alt_ceiling_m:
+            raise ValueError(f"alt_floor_m {self.alt_floor_m} must be below alt_ceiling_m "
+                             f"{self.alt_ceiling_m}")
+        return self
+
+
 class FormationConfig(Strict):
     name: str = "formation"
     description: str = ""
@@ -185,6 +240,7 @@ class FormationConfig(Strict):
     gains: GainsConfig
     sim: SimConfig = SimConfig()
     station: StationConfig = StationConfig()
+    stock: StockConfig = StockConfig()
 
     @model_validator(mode="after")
     def _topology(self) -> FormationConfig:

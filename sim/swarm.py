@@ -1,9 +1,10 @@
 """A swarm of simulated drones on one asyncio loop, each its own MAVLink vehicle over UDP.
 
-Every drone owns a UDP socket on 127.0.0.1 (its "radio") connected to the station, and one
-codec per component (autopilot 1, agent 191), so each sequence stream is its own. One ticker
-steps all drones in simulated time: tick k is due at wall ``start + k dt / speedup``; a late
-ticker catches up tick by tick, so the simulation stays exact whatever the wall clock does.
+Every drone owns a UDP socket on 127.0.0.1 (its "radio") connected to the station (a stock
+ArduPlane's, ``sim.arduplane``, to its agent instead), and one codec per component
+(autopilot 1, agent 191), so each sequence stream is its own. One ticker steps all drones in
+simulated time: tick k is due at wall ``start + k dt / speedup``; a late ticker catches up
+tick by tick, so the simulation stays exact whatever the wall clock does.
 """
 
 from __future__ import annotations
@@ -14,9 +15,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from gcs.protocol import formation_dialect as mavlink
 from gcs.protocol.codec import Codec
 from gcs.protocol.messages import AGENT_COMPID
 from sim.agent import FormationAgent
+from sim.arduplane import ArduPlane
 from sim.config import FormationConfig
 from sim.dynamics import Unicycles, Wind
 from sim.simulator import Simulation
@@ -67,7 +70,7 @@ def run_swarm(cfg: FormationConfig, station: tuple[str, int], duration_s: float,
 
 
 def build_drones(cfg: FormationConfig, seed: int | None = None,
-                 only: set[int] | None = None) -> list[SimulatedDrone]:
+                 only: set[int] | None = None) -> list[SimulatedDrone | ArduPlane]:
     """The config's drones (or those in ``only``) with the batch simulator's initial poses."""
     sim = Simulation(cfg, seed)  # seeded poses, offsets and gains exactly as the batch run
     ids = cfg.ids
@@ -79,6 +82,9 @@ def build_drones(cfg: FormationConfig, seed: int | None = None,
     for k, d in enumerate(cfg.drones):
         if only is not None and d.id not in only:
             continue
+        if d.autopilot is not None:
+            drones.append(_stock(cfg, d, sim, k, home, rng))
+            continue
         nbrs = tuple(sorted(ids[j] for j in lay.other[lay.owner == k]))
         agent = FormationAgent(d.id, sim.gains, d.path.spec(), nbrs, dt_hint_s=sim.dt)
         wind = Wind(1, w.east_mps, w.north_mps, w.gust_std_mps, w.gust_tau_s, rng)
@@ -87,6 +93,27 @@ def build_drones(cfg: FormationConfig, seed: int | None = None,
                           wind, cfg.sim.omega_limit_radps, cfg.sim.integrator)
         drones.append(SimulatedDrone(d.id, agent, plant, home))
     return drones
+
+
+def _stock(cfg: FormationConfig, d, sim: Simulation, k: int, home, rng) -> ArduPlane:
+    """A drone with a stock autopilot: the simulated ArduPlane, sending where its agent
+    listens (the udpin of ``autopilot.url``, as SITL's ``--out`` would)."""
+    import re
+
+    if d.autopilot.kind != "arduplane":
+        raise ValueError(f"drones[{k}].autopilot.kind: only the ArduPlane is simulated here")
+    url = re.match(r"^udpin:(127(?:\.\d{1,3}){3}|localhost):(\d+)(\?.*)?$",
+                   d.autopilot.url or "")
+    if url is None or not 0 < int(url.group(2)) < 65536:
+        raise ValueError(f"drones[{k}].autopilot.url: the simulated ArduPlane sends to its "
+                         "agent's udpin:127.x.x.x:PORT (loopback, with a port), got "
+                         f"{d.autopilot.url!r}")
+    w, p = cfg.sim.wind, sim.plant
+    wind = Wind(1, w.east_mps, w.north_mps, w.gust_std_mps, w.gust_tau_s, rng)
+    ap = cfg.sim.arduplane
+    return ArduPlane(d.id, (p.px[k], p.py[k], p.theta[k]), float(p.airspeed[k]), home, wind, ap,
+                     getattr(mavlink, f"PLANE_MODE_{ap.start_mode}"),
+                     (url.group(1), int(url.group(2))))
 
 
 class _Radio(asyncio.DatagramProtocol):
@@ -119,7 +146,7 @@ class _Radio(asyncio.DatagramProtocol):
 
 @dataclass
 class Swarm:
-    drones: list[SimulatedDrone]
+    drones: list[SimulatedDrone | ArduPlane]
     dt_s: float
     t_s: float = 0.0
     errors: int = 0
@@ -132,7 +159,8 @@ class Swarm:
         loop = asyncio.get_running_loop()
         for d in self.drones:
             _, radio = await loop.create_datagram_endpoint(
-                lambda d=d: _Radio(self, d), local_addr=("127.0.0.1", 0), remote_addr=station)
+                lambda d=d: _Radio(self, d), local_addr=("127.0.0.1", 0),
+                remote_addr=getattr(d, "remote", None) or station)
             self.radios.append(radio)
         try:
             start = time.monotonic()

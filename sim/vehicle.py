@@ -20,8 +20,9 @@ import numpy as np
 import pymap3d
 
 from gcs.protocol import formation_dialect as mavlink
-from gcs.protocol.messages import AGENT_COMPID, Assignment, NeighbourState
+from gcs.protocol.messages import AGENT_COMPID
 from sim.agent import FormationAgent
+from sim.component import AgentComponent, for_agent, statustext  # noqa: F401 (re-export)
 from sim.dynamics import Unicycles
 
 AUTOPILOT_COMPID = 1
@@ -49,16 +50,9 @@ class SimulatedDrone:
         self._next_s = dict.fromkeys(self.intervals_s, 0.0)
         self.omega = 0.0
         self.t_s = 0.0
-        self._texts = 0  # STATUSTEXT ids
-        self._handlers = {
-            "FORMATION_NEIGHBOR": self._on_neighbour,
-            "FORMATION_ASSIGNMENT": self._on_assignment,
-            "COMMAND_LONG": self._on_command,
-            "TIMESYNC": self._on_timesync,
-            "PARAM_REQUEST_LIST": self._on_param_list,
-            "PARAM_REQUEST_READ": self._on_param_read,
-            "PARAM_SET": self._on_param_set,
-        }
+        self.component = AgentComponent(agent)
+        self._handlers = dict.fromkeys(AgentComponent.HANDLES, self.component.handle)
+        self._handlers.update(COMMAND_LONG=self._on_command, TIMESYNC=self._on_timesync)
 
     # -- simulation --------------------------------------------------------------------------
     def step(self, t_s: float, dt_s: float) -> None:
@@ -123,65 +117,6 @@ class SimulatedDrone:
         fn = self._handlers.get(msg.get_type())
         return fn(msg, t_s) if fn else []
 
-    def _on_neighbour(self, msg, t_s):
-        self.agent.on_neighbour(NeighbourState.from_message(msg), t_s)
-        return []
-
-    def _on_assignment(self, msg, t_s):
-        try:
-            a = Assignment.from_message(msg)
-        except ValueError:
-            a = None
-        if a is None:
-            ack = mavlink.MAVLink_formation_assignment_ack_message(
-                msg.get_srcSystem(), msg.get_srcComponent(), msg.revision,
-                mavlink.FORMATION_ASSIGNMENT_RESULT_INVALID)
-        else:
-            ack = self.agent.on_assignment(a, msg.get_srcSystem()).to_message()
-            ack.target_component = msg.get_srcComponent()
-        return [(AGENT_COMPID, ack)]
-
-    # parameters belong to the agent's component; the simulated autopilot has none
-    @staticmethod
-    def _for_agent(msg) -> bool:
-        return msg.target_component in (0, AGENT_COMPID)
-
-    def _param_value(self, index: int) -> tuple[int, mavlink.MAVLink_message]:
-        table = self.agent.param_values()
-        name, value = table[index]
-        return (AGENT_COMPID, mavlink.MAVLink_param_value_message(
-            name.encode(), value, mavlink.MAV_PARAM_TYPE_REAL32, len(table), index))
-
-    def _on_param_list(self, msg, t_s):
-        if not self._for_agent(msg):
-            return []
-        return [self._param_value(k) for k in range(len(self.agent.param_values()))]
-
-    def _on_param_read(self, msg, t_s):
-        if not self._for_agent(msg):
-            return []
-        names = [n for n, _ in self.agent.param_values()]
-        k = msg.param_index if msg.param_index >= 0 else (
-            names.index(msg.param_id) if msg.param_id in names else None)
-        return [] if k is None or k >= len(names) else [self._param_value(k)]
-
-    def _on_param_set(self, msg, t_s):
-        """Apply, then answer PARAM_VALUE with the value now in force (unchanged when
-        refused, plus a STATUSTEXT saying why), as ArduPilot does."""
-        if not self._for_agent(msg):
-            return []
-        names = [n for n, _ in self.agent.param_values()]
-        reason = (self.agent.set_param(msg.param_id, float(msg.param_value))
-                  if msg.param_id in names else f"{msg.param_id}: no such parameter")
-        out = [] if msg.param_id not in names else [self._param_value(names.index(msg.param_id))]
-        if reason is not None:
-            out += statustext(mavlink.MAV_SEVERITY_WARNING, f"refused {reason}", self._text_id())
-        return out
-
-    def _text_id(self) -> int:
-        self._texts = self._texts % 65535 + 1
-        return self._texts
-
     def _on_timesync(self, msg, t_s):
         """Answer a TIMESYNC request (tc1 = 0) with our clock, ts1 echoed (MAVLink timesync)."""
         if msg.tc1 != 0:
@@ -189,13 +124,8 @@ class SimulatedDrone:
         return [(AUTOPILOT_COMPID, mavlink.MAVLink_timesync_message(int(t_s * 1e9), msg.ts1))]
 
     def _on_command(self, msg, t_s):
-        if msg.command == mavlink.MAV_CMD_FORMATION_ENGAGE and self._for_agent(msg):
-            ok = mavlink.MAV_RESULT_DENIED
-            if msg.param1 in (0.0, 1.0):
-                self.agent.engaged = msg.param1 == 1.0
-                ok = mavlink.MAV_RESULT_ACCEPTED
-            return [(AGENT_COMPID, mavlink.MAVLink_command_ack_message(
-                msg.command, ok, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()))]
+        if msg.command == mavlink.MAV_CMD_FORMATION_ENGAGE and for_agent(msg):
+            return self.component.handle(msg, t_s)
         ok = mavlink.MAV_RESULT_UNSUPPORTED
         if msg.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
             name = next((n for n, i in MSG_IDS.items() if i == int(msg.param1)), None)
@@ -213,14 +143,3 @@ class SimulatedDrone:
         ack = mavlink.MAVLink_command_ack_message(msg.command, ok, 0, 0, msg.get_srcSystem(),
                                                   msg.get_srcComponent())
         return [(AUTOPILOT_COMPID, ack)]
-
-
-def statustext(severity: int, text: str, text_id: int) -> list[tuple[int, mavlink.MAVLink_message]]:
-    """STATUSTEXT in 50-byte chunks (MAVLink 2 ``id`` / ``chunk_seq`` for long texts)."""
-    raw = text.encode()[:50 * 20]
-    chunks = [raw[k:k + 50] for k in range(0, len(raw), 50)] or [b""]
-    single = len(raw) < 50
-    if not single and len(raw) % 50 == 0:
-        chunks.append(b"")  # the last chunk must carry a NUL
-    return [(AGENT_COMPID, mavlink.MAVLink_statustext_message(
-        severity, c, 0 if single else text_id, 0 if single else k)) for k, c in enumerate(chunks)]

@@ -59,11 +59,15 @@ function renderFleet(s) {
   const rows = s.vehicles.map(v => {
     const st = v.status || {};
     const tel = v.telemetry || {};
+    const hb = v.heartbeat || {};
     const cls = v.lost || v.conflict ? "bad" : (st.flags & 2) ? "warn" : "ok";
     return `<tr data-sysid="${v.sysid}" class="${cls}${selected.has(v.sysid) ? " sel" : ""}">
       <td><input type="checkbox" data-select="${v.sysid}" ${selected.has(v.sysid) ? "checked" : ""}></td>
       <td>${v.sysid}</td><td>${esc(v.link || "-")}</td><td>${fmt(v.heartbeat_age_s)}</td>
-      <td>${fmt(v.loss_pct)}%</td><td>${modeOf(v)}</td><td>${fmt(st.x_bar_m)}</td>
+      <td>${fmt(v.loss_pct)}%</td><td>${esc(hb.autopilot_name || "-")}</td>
+      <td data-mode="${esc(hb.mode || "")}">${esc(hb.mode || "-")}${hb.armed === false ? " (disarmed)" : ""}</td>
+      <td data-control="${v.in_control === null ? "" : v.in_control}">${v.in_control === null ? "on board" : v.in_control ? "agent" : "autopilot"}</td>
+      <td>${modeOf(v)}</td><td>${fmt(st.x_bar_m)}</td>
       <td>${fmt(st.amplitude_m, 2)}</td><td>${fmt(st.phi_m, 2)}</td><td>${fmt(st.e_m, 2)}</td>
       <td>${fmt(tel.groundspeed_mps, 2)}</td><td>${st.revision ?? "-"}</td></tr>`;
   });
@@ -198,12 +202,20 @@ function proposedEdges(edges) {
 }
 
 // ---- commands and links -----------------------------------------------------------------
-async function engage(on) {
-  const sysids = selected.size ? [...selected].sort((a, b) => a - b) : null;
-  const r = await Api.post("/api/commands/engage", { engage: on, sysids });
+function commandResults(r) {
   $("command-results").innerHTML = r.ok ? Object.entries(r.data.results).map(([id, x]) =>
     `<span class="${x.state === "acked" ? "ok" : "bad"}">${id}: ${esc(x.state)}${x.reason ? ` (${esc(x.reason)})` : ""}</span>`).join(" ")
     : Api.problems(r).map(esc).join("; ");
+}
+
+async function setMode() {
+  const sysids = selected.size ? [...selected].sort((a, b) => a - b) : null;
+  commandResults(await Api.post("/api/commands/mode", { mode: $("ap-mode").value, sysids }));
+}
+
+async function engage(on) {
+  const sysids = selected.size ? [...selected].sort((a, b) => a - b) : null;
+  commandResults(await Api.post("/api/commands/engage", { engage: on, sysids }));
 }
 
 async function addLink(ev) {
@@ -316,6 +328,7 @@ function wire() {
   });
   $("engage").onclick = () => engage(true);
   $("disengage").onclick = () => engage(false);
+  $("set-mode").onclick = setMode;
   $("pause").onclick = () => { Plots.setPaused(!Plots.paused); $("pause").textContent = Plots.paused ? "Resume" : "Pause"; };
   $("window").onchange = ev => Plots.setWindow(Number(ev.target.value));
   $("config-file").onchange = ev => ev.target.files[0] && checkConfig(ev.target.files[0]);

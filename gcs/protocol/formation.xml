@@ -33,6 +33,12 @@
       <entry value="32" name="FORMATION_STATUS_FLAGS_ALL_STALE">
         <description>Every neighbour is stale: the amplitude is held.</description>
       </entry>
+      <entry value="64" name="FORMATION_STATUS_FLAGS_STOCK_AUTOPILOT">
+        <description>The agent flies a stock autopilot (ArduPlane, PX4) through its standard commands.</description>
+      </entry>
+      <entry value="128" name="FORMATION_STATUS_FLAGS_IN_CONTROL">
+        <description>The agent's commands fly the vehicle now: engaged, in GUIDED (or offboard), within the safety limits.</description>
+      </entry>
     </enum>
     <enum name="FORMATION_PATH_TYPE">
       <description>Path of an assignment; the meaning of param[0..5] follows the type.</description>

@@ -373,8 +373,12 @@ FORMATION_STATUS_FLAGS_ENGAGED = 16
 enums["FORMATION_STATUS_FLAGS"][16] = EnumEntry("FORMATION_STATUS_FLAGS_ENGAGED", """Formation guidance is engaged (the agent commands the vehicle).""")
 FORMATION_STATUS_FLAGS_ALL_STALE = 32
 enums["FORMATION_STATUS_FLAGS"][32] = EnumEntry("FORMATION_STATUS_FLAGS_ALL_STALE", """Every neighbour is stale: the amplitude is held.""")
-FORMATION_STATUS_FLAGS_ENUM_END = 33
-enums["FORMATION_STATUS_FLAGS"][33] = EnumEntry("FORMATION_STATUS_FLAGS_ENUM_END", """""")
+FORMATION_STATUS_FLAGS_STOCK_AUTOPILOT = 64
+enums["FORMATION_STATUS_FLAGS"][64] = EnumEntry("FORMATION_STATUS_FLAGS_STOCK_AUTOPILOT", """The agent flies a stock autopilot (ArduPlane, PX4) through its standard commands.""")
+FORMATION_STATUS_FLAGS_IN_CONTROL = 128
+enums["FORMATION_STATUS_FLAGS"][128] = EnumEntry("FORMATION_STATUS_FLAGS_IN_CONTROL", """The agent's commands fly the vehicle now: engaged, in GUIDED (or offboard), within the safety limits.""")
+FORMATION_STATUS_FLAGS_ENUM_END = 129
+enums["FORMATION_STATUS_FLAGS"][129] = EnumEntry("FORMATION_STATUS_FLAGS_ENUM_END", """""")
 
 # FORMATION_PATH_TYPE
 enums["FORMATION_PATH_TYPE"] = Enum()

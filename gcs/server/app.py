@@ -85,6 +85,11 @@ async def lifespan(app: FastAPI):
             tg.create_task(station.run(stop))
             tg.create_task(hub.run(app.state, s.live_hz, stop))
             tg.create_task(_pending_loop(app.state.manager, stop))
+            from gcs.stock.agent import hosted
+
+            app.state.agents = hosted(cfg, bound) if bound[1] else []
+            for agent in app.state.agents:  # stock autopilots of the config with a url
+                tg.create_task(agent.run(stop))
             if scene is not None:
                 tg.create_task(run_scene(scene, s.scene_hz, stop))
             try:

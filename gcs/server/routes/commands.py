@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import asyncio
 
-from fastapi import APIRouter
+from fastapi import APIRouter, HTTPException
 from pydantic import BaseModel
 
 from gcs.protocol import formation_dialect as mavlink
@@ -31,3 +31,26 @@ async def engage(body: EngageBody, station: Live, _: Writer, who: Who) -> dict:
                          + ", ".join(f"{r.sysid} {r.state}" for r in results))
     return {"command": verb, "results": {str(r.sysid): {"state": r.state, "reason": r.reason}
                                          for r in results}}
+
+
+class ModeBody(BaseModel):
+    mode: str  # an ArduPlane mode name: GUIDED, LOITER, RTL, FLY_BY_WIRE_A, ...
+    sysids: list[int] | None = None  # None: every drone of the config
+
+
+@router.post("/mode")
+async def set_mode(body: ModeBody, station: Live, _: Writer, who: Who) -> dict:
+    """MAV_CMD_DO_SET_MODE to each autopilot (component 1; a stock drone's agent routes it)."""
+    names = {e.name.removeprefix("PLANE_MODE_"): m for m, e in
+             mavlink.enums["PLANE_MODE"].items() if m < mavlink.PLANE_MODE_ENUM_END}
+    mode = names.get(body.mode.upper())
+    if mode is None:
+        raise HTTPException(422, f"mode {body.mode!r}: expected one of {', '.join(names)}")
+    targets = body.sysids if body.sysids is not None else station.cfg.ids
+    results = await asyncio.gather(*(station.requests.command(
+        i, mavlink.MAV_CMD_DO_SET_MODE, (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, mode))
+        for i in targets))
+    station.fleet.event("command", 0, f"{who}: mode {body.mode.upper()} {targets}: "
+                        + ", ".join(f"{r.sysid} {r.state}" for r in results))
+    return {"command": f"mode {body.mode.upper()}",
+            "results": {str(r.sysid): {"state": r.state, "reason": r.reason} for r in results}}

@@ -1,0 +1,380 @@
+"""The formation agent for a stock autopilot: between an ArduPlane (or PX4) and the station.
+
+It is the drone's formation component (its sysid, component 191) and a router for the rest:
+everything the autopilot sends goes on to the station byte for byte (so the station sees a
+stock vehicle's HEARTBEAT, mode and telemetry), everything the station sends to the autopilot
+goes on to it, and what the station sends to component 191 (FORMATION_NEIGHBOR, assignments,
+FORM_* parameters, MAV_CMD_FORMATION_ENGAGE) is the agent's. Commands the agent itself sends
+are answered to component 191 and not passed on.
+
+Each GLOBAL_POSITION_INT from the autopilot (asked for at ``stock.position_hz`` with
+SET_MESSAGE_INTERVAL) is one guidance tick on the autopilot's clock (time_boot_ms), so the
+agent is as fast as the telemetry and runs at any simulation speed; the guidance runs all the
+time (x_bar and FORMATION_STATUS stay current), commands are sent only *in control*:
+engaged by the operator, autopilot in GUIDED (OFFBOARD on PX4), armed, position fresh, inside
+the safety limits (``stock``: bank, altitude floor/ceiling, distance from its path and from
+home). Engaging a drone that is not ready is refused (COMMAND_ACK DENIED) with a STATUSTEXT
+saying why. Leaving GUIDED (operator, RC or failsafe) disengages at once, seen from the
+HEARTBEAT or from a mode command routed through; a limit breach, lost telemetry or an
+operator disengage while still in GUIDED disengages and sets ``stock.fallback_mode`` (LOITER:
+circle where it is, which also clears GUIDED's heading target, which never times out). The
+agent never arms, takes off or lands.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import dataclasses
+import math
+import time
+
+import numpy as np
+import pymap3d
+
+from gcs.links import REMOTE, Link, make_link
+from gcs.protocol import formation_dialect as mavlink
+from gcs.protocol.messages import AGENT_COMPID, Flags
+from gcs.stock import mapping
+from gcs.urls import parse_link
+from sim.agent import FormationAgent
+from sim.component import AgentComponent, statustext
+from sim.config import FormationConfig
+
+AP_COMPID = 1
+STREAM_REQUESTS = {"GLOBAL_POSITION_INT": None, "ATTITUDE": None, "VFR_HUD": 4.0,
+                   "SYS_STATUS": 1.0}  # Hz; None: stock.position_hz
+FORMATION_TYPES = {"FORMATION_NEIGHBOR", "FORMATION_ASSIGNMENT"}
+
+
+def formation_agent(cfg: FormationConfig, sysid: int, dt_hint_s: float) -> FormationAgent:
+    d = next(d for d in cfg.drones if d.id == sysid)
+    nbrs = tuple(sorted({b for a, b in cfg.graph.edges if a == sysid}
+                        | {a for a, b in cfg.graph.edges if b == sysid}))
+    return FormationAgent(sysid, cfg.gains.gains(), d.path.spec(), nbrs, dt_hint_s=dt_hint_s)
+
+
+class StockAgent:
+    def __init__(self, cfg: FormationConfig, sysid: int, autopilot_url: str, station_url: str,
+                 mapping_name: str | None = None) -> None:
+        if sysid not in cfg.ids:
+            raise ValueError(f"sysid {sysid} is not a drone of {cfg.name} ({cfg.ids})")
+        self.cfg, self.sysid, self.limits = cfg, sysid, cfg.stock
+        self.mapping = mapping_name or cfg.stock.mapping
+        self.formation = formation_agent(cfg, sysid, 1.0 / cfg.stock.position_hz)
+        self.formation.engaged = False  # a stock drone waits for the operator
+        self.component = AgentComponent(self.formation)  # assignments, FORM_* parameters
+        self.home = (cfg.home.lat_deg, cfg.home.lon_deg, cfg.home.alt_m)
+        self.ap: Link = make_link(parse_link(autopilot_url), self._from_autopilot, sysid,
+                                  AGENT_COMPID)
+        self.station: Link = make_link(parse_link(station_url), self._from_station, sysid,
+                                       AGENT_COMPID)
+        self.ap_key = REMOTE
+        self._opened = False
+        self.heartbeat: dict | None = None  # the autopilot's last
+        self.mode = "unknown"
+        self.in_control = False
+        self.fix: dict | None = None  # last position fix, ENU + course + speed
+        self.last_fix_wall_s: float | None = None
+        self.clock_rate = 1.0  # autopilot s per wall s
+        self._first_fix: tuple[float, float] | None = None
+        self.roll_rad = 0.0
+        self.guided_p = 5000.0
+        self.efficiency = mapping.TurnEfficiency()
+        self._last_bank = 0.0
+        self._next_status_s = 0.0
+        self._streams_asked_s: float | None = None
+        self.commands_sent = 0
+        self.reports: list[str] = []  # every STATUSTEXT the agent sent, for tests and logs
+
+    # -- plumbing ------------------------------------------------------------------------------
+    async def open(self) -> None:
+        if not self._opened:
+            self._opened = True
+            await self.ap.open()
+            await self.station.open()
+
+    def close(self) -> None:
+        self.ap.close()
+        self.station.close()
+
+    async def run(self, stop: asyncio.Event) -> None:
+        """Heartbeat to the station, stream requests and the telemetry watchdog."""
+        await self.open()
+        try:
+            while not stop.is_set():
+                self._housekeeping(time.monotonic())
+                with contextlib.suppress(TimeoutError):
+                    await asyncio.wait_for(stop.wait(), 0.1)
+        finally:
+            self.close()
+
+    def _housekeeping(self, now: float) -> None:
+        if int(now) != int(getattr(self, "_hb_s", -1.0)):
+            self._hb_s = now
+            self.station.send(mavlink.MAVLink_heartbeat_message(
+                mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
+                mavlink.MAV_STATE_ACTIVE, 3))
+        if self.heartbeat is not None and (self.last_fix_wall_s is None
+                                           or now - self.last_fix_wall_s > 2.0 / self.clock_rate):
+            if self._streams_asked_s is None or now - self._streams_asked_s > 2.0:
+                self._ask_streams(now)
+        stale = (self.last_fix_wall_s is not None and
+                 (now - self.last_fix_wall_s) * self.clock_rate > self.limits.telemetry_timeout_s)
+        if self.formation.engaged and stale:
+            self.disengage(f"no position from the autopilot for "
+                           f"{self.limits.telemetry_timeout_s:g} s", fallback=True)
+
+    def _ask_streams(self, now: float) -> None:
+        self._streams_asked_s = now
+        for name, hz in STREAM_REQUESTS.items():
+            rate = hz or self.limits.position_hz
+            self._to_autopilot(mavlink.MAVLink_command_long_message(
+                self.sysid, AP_COMPID, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+                getattr(mavlink, f"MAVLINK_MSG_ID_{name}"), 1e6 / rate, 0, 0, 0, 0, 0))
+        self._to_autopilot(mavlink.MAVLink_param_request_read_message(
+            self.sysid, AP_COMPID, b"GUIDED_P", -1))
+
+    def _to_autopilot(self, msg) -> None:
+        self.ap.send(msg, self.ap_key)
+
+    def report(self, text: str, severity: int = mavlink.MAV_SEVERITY_WARNING) -> None:
+        self.reports.append(text)
+        for _, m in statustext(severity, text, self.component.text_id()):
+            self.station.send(m)
+
+    # -- from the autopilot --------------------------------------------------------------------
+    def _from_autopilot(self, msg, link: Link, key, now_s: float) -> None:
+        self.ap_key = key
+        if msg.get_srcSystem() != self.sysid:
+            return  # another vehicle on this link is not ours to route
+        kind = msg.get_type()
+        if getattr(msg, "target_component", None) == AGENT_COMPID:
+            if kind == "PARAM_VALUE" and msg.param_id == "GUIDED_P":
+                self.guided_p = float(msg.param_value)
+            return  # answers to the agent's own requests
+        if msg.get_srcComponent() == AP_COMPID:
+            handler = {"HEARTBEAT": self._on_heartbeat, "GLOBAL_POSITION_INT": self._on_fix,
+                       "ATTITUDE": self._on_attitude}.get(kind)
+            if handler is not None:
+                handler(msg, now_s)
+        self.station.send_raw(bytes(msg.get_msgbuf()))
+
+    def _on_heartbeat(self, msg, now_s: float) -> None:
+        first = self.heartbeat is None
+        self.heartbeat = {"type": msg.type, "autopilot": msg.autopilot,
+                          "custom_mode": msg.custom_mode,
+                          "armed": bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)}
+        self.mode = mapping.mode_name(msg.autopilot, msg.custom_mode)
+        if first:
+            self._ask_streams(time.monotonic())
+        if self.formation.engaged and not mapping.in_external_control_mode(msg.autopilot,
+                                                                           msg.custom_mode):
+            self.disengage(f"mode {self.mode}: left GUIDED", fallback=False)
+
+    def _on_attitude(self, msg, now_s: float) -> None:
+        self.roll_rad = float(msg.roll)
+
+    def _on_fix(self, msg, now_s: float) -> None:
+        t = msg.time_boot_ms / 1000.0
+        wall = time.monotonic()
+        if self.fix is not None and t <= self.fix["t_s"]:
+            return  # a repeat or an older fix
+        if self._first_fix is None or t < self._first_fix[0]:
+            self._first_fix = (t, wall)
+        elif wall > self._first_fix[1] + 1.0:
+            self.clock_rate = (t - self._first_fix[0]) / (wall - self._first_fix[1])
+        e, n, _ = pymap3d.geodetic2enu(msg.lat / 1e7, msg.lon / 1e7, self.home[2], *self.home)
+        ve, vn = msg.vy / 100.0, msg.vx / 100.0
+        course = math.atan2(ve, vn)
+        prev = self.fix
+        self.fix = {"t_s": t, "e_m": float(e), "n_m": float(n), "alt_m": msg.relative_alt / 1e3,
+                    "ve": ve, "vn": vn, "course_rad": course, "speed_mps": math.hypot(ve, vn)}
+        self.last_fix_wall_s = wall
+        dt = t - prev["t_s"] if prev else 1.0 / self.limits.position_hz
+        if prev is not None:
+            rate = mapping_wrap(course - prev["course_rad"]) / dt
+            self.efficiency.update(rate, self.roll_rad, self.fix["speed_mps"], dt)
+        omega = self.formation.step(t, dt, self.fix["e_m"], self.fix["n_m"], ve, vn)
+        self._control(omega, dt)
+        if t >= self._next_status_s:
+            self._next_status_s = t + 0.1
+            self.station.send(self.status(msg.time_boot_ms).to_message())
+
+    # -- control -------------------------------------------------------------------------------
+    def ready(self) -> str | None:
+        """Why the drone cannot be (or stay) in control, or None."""
+        hb = self.heartbeat
+        if hb is None:
+            return "no HEARTBEAT from the autopilot"
+        if hb["type"] != mavlink.MAV_TYPE_FIXED_WING:
+            return f"not a fixed-wing (MAV_TYPE {hb['type']})"
+        if not mapping.in_external_control_mode(hb["autopilot"], hb["custom_mode"]):
+            return f"mode {self.mode}, not GUIDED"
+        if not hb["armed"]:
+            return "not armed"
+        if self.fix is None:
+            return "no position from the autopilot"
+        return self.breach()
+
+    def breach(self) -> str | None:
+        f, lim = self.fix, self.limits
+        if f is None:
+            return None
+        if f["alt_m"] < lim.alt_floor_m:
+            return f"altitude {f['alt_m']:.0f} m below the floor {lim.alt_floor_m:g} m"
+        if f["alt_m"] > lim.alt_ceiling_m:
+            return f"altitude {f['alt_m']:.0f} m above the ceiling {lim.alt_ceiling_m:g} m"
+        far = math.hypot(f["e_m"], f["n_m"])
+        if far > lim.fence_radius_m:
+            return f"{far:.0f} m from home, fence {lim.fence_radius_m:g} m"
+        off = abs(float(self.formation.guidance.phi[0]))
+        if off > lim.fence_margin_m:
+            return f"{off:.0f} m from its path, fence {lim.fence_margin_m:g} m"
+        return None
+
+    def _control(self, omega: float, dt: float) -> None:
+        if not self.formation.engaged:
+            self.in_control = False
+            return
+        why = self.ready()
+        if why is not None:
+            self.disengage(why, fallback=self.heartbeat is not None and mapping.
+                           in_external_control_mode(self.heartbeat["autopilot"],
+                                                    self.heartbeat["custom_mode"]))
+            return
+        self.in_control = True
+        f = self.fix
+        max_bank = math.radians(self.limits.max_bank_deg)
+        bank = mapping.bank_for_turn(omega, f["speed_mps"], self.efficiency.value, max_bank)
+        lead = bank + self.cfg.sim.arduplane.roll_tau_s * (bank - self._last_bank) / dt
+        self._last_bank = bank
+        bank = max(-max_bank, min(max_bank, lead))
+        ms = int(f["t_s"] * 1000)
+        if self.mapping == "attitude":
+            self._to_autopilot(mapping.attitude_target(ms, self.sysid, bank))
+        else:
+            target = mapping.lead_heading_deg(f["course_rad"], bank, self.guided_p)
+            self._to_autopilot(mapping.change_heading(self.sysid, target,
+                                                      mapping.G * math.tan(max_bank)))
+        self.commands_sent += 1
+
+    def engage(self) -> str | None:
+        """Operator's engage: None if accepted, else why not."""
+        why = self.ready()
+        if why is not None:
+            self.report(f"engage refused: {why}")
+            return why
+        self.formation.engaged = True
+        if self.limits.cruise_mps is not None:
+            self._to_autopilot(mavlink.MAVLink_command_long_message(
+                self.sysid, AP_COMPID, mavlink.MAV_CMD_GUIDED_CHANGE_SPEED, 0, 0,
+                self.limits.cruise_mps, 0, 0, 0, 0, 0))
+        self.report("formation engaged", mavlink.MAV_SEVERITY_INFO)
+        return None
+
+    def disengage(self, why: str, fallback: bool) -> None:
+        was = self.formation.engaged
+        self.formation.engaged = False
+        self.in_control = False
+        if not was:
+            return
+        mode = self.limits.fallback_mode
+        if fallback and mode is not None:
+            self._to_autopilot(mavlink.MAVLink_command_long_message(
+                self.sysid, AP_COMPID, mavlink.MAV_CMD_DO_SET_MODE, 0,
+                mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                getattr(mavlink, f"PLANE_MODE_{mode}"), 0, 0, 0, 0, 0))
+            why += f"; {mode} set"
+        self.report(f"formation disengaged: {why}")
+
+    def status(self, time_boot_ms: int):
+        s = self.formation.status(time_boot_ms)
+        flags = s.flags | Flags.STOCK_AUTOPILOT | (Flags.IN_CONTROL if self.in_control else 0)
+        return dataclasses.replace(s, flags=flags)
+
+    # -- from the station ----------------------------------------------------------------------
+    def _from_station(self, msg, link: Link, key, now_s: float) -> None:
+        kind = msg.get_type()
+        if getattr(msg, "target_system", self.sysid) not in (0, self.sysid):
+            return
+        comp = getattr(msg, "target_component", None)
+        t = self.fix["t_s"] if self.fix else 0.0
+        engage = kind == "COMMAND_LONG" and msg.command == mavlink.MAV_CMD_FORMATION_ENGAGE
+        if engage and comp in (0, AGENT_COMPID):
+            self._on_engage(msg)
+            return
+        if kind in FORMATION_TYPES or (comp in (0, AGENT_COMPID) and kind.startswith("PARAM_")):
+            for _, reply in self.component.handle(msg, t):
+                self.station.send(reply)
+            if kind in FORMATION_TYPES or comp == AGENT_COMPID:
+                return
+        if comp == AGENT_COMPID:
+            return  # nothing else is the agent's
+        if kind in ("COMMAND_LONG", "COMMAND_INT") and msg.command == mavlink.MAV_CMD_DO_SET_MODE \
+                and self.formation.engaged and int(msg.param2) != mapping.ARDUPLANE_GUIDED:
+            self.disengage(f"the operator set mode {int(msg.param2)}", fallback=False)
+        self.ap.send_raw(bytes(msg.get_msgbuf()), self.ap_key)
+
+    def _on_engage(self, msg) -> None:
+        result = mavlink.MAV_RESULT_DENIED
+        if msg.param1 == 1.0:
+            result = mavlink.MAV_RESULT_ACCEPTED if self.engage() is None else result
+        elif msg.param1 == 0.0:
+            in_guided = self.heartbeat is not None and mapping.in_external_control_mode(
+                self.heartbeat["autopilot"], self.heartbeat["custom_mode"])
+            self.disengage("by the operator", fallback=in_guided)
+            result = mavlink.MAV_RESULT_ACCEPTED
+        self.station.send(mavlink.MAVLink_command_ack_message(
+            msg.command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()))
+
+
+def mapping_wrap(a: float) -> float:
+    return float((a + np.pi) % (2 * np.pi) - np.pi)
+
+
+def hosted(cfg: FormationConfig, station_addr: tuple[str, int]) -> list[StockAgent]:
+    """Agents for every drone of ``cfg`` with a stock autopilot and an ``autopilot.url``, each
+    talking to the station at ``station_addr`` over loopback UDP like a separate process
+    would (``fgcs station`` / ``fgcs serve`` host them in-process)."""
+    host, port = station_addr
+    return [StockAgent(cfg, d.id, d.autopilot.url, f"udpout:{host or '127.0.0.1'}:{port}")
+            for d in cfg.drones if d.autopilot is not None and d.autopilot.url]
+
+
+async def serve_agent(cfg: FormationConfig, sysid: int, autopilot_url: str, station_url: str,
+                      mapping_name: str | None = None, duration_s: float | None = None,
+                      out=print) -> StockAgent:
+    """``fgcs agent``: one agent until SIGINT/SIGTERM (or ``duration_s``), a line a second."""
+    import signal
+
+    agent = StockAgent(cfg, sysid, autopilot_url, station_url, mapping_name)
+    stop = asyncio.Event()
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        loop.add_signal_handler(sig, stop.set)
+    task = asyncio.create_task(agent.run(stop))
+    out(f"agent for drone {sysid}: autopilot {agent.ap.describe()}, station "
+        f"{agent.station.describe()}, {agent.mapping} mapping")
+    start, said = time.monotonic(), 0
+    try:
+        while not stop.is_set():
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(stop.wait(), 1.0)
+            for text in agent.reports[said:]:
+                out(f"report: {text}")
+            said = len(agent.reports)
+            hb = agent.heartbeat
+            state = ("in control" if agent.in_control else "engaged" if agent.formation.engaged
+                     else "standing by")
+            out(f"autopilot {'-' if hb is None else agent.mode}"
+                f"{'' if hb is None or hb['armed'] else ' disarmed'}, {state}, "
+                f"{agent.commands_sent} commands")
+            if duration_s is not None and time.monotonic() - start >= duration_s:
+                stop.set()
+    finally:
+        stop.set()
+        await task
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            loop.remove_signal_handler(sig)
+    return agent
