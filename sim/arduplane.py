@@ -48,7 +48,7 @@ G = 9.80665
 COMPID = 1
 MODES = {m: e.name.removeprefix("PLANE_MODE_") for m, e in mavlink.enums["PLANE_MODE"].items()
          if m < mavlink.PLANE_MODE_ENUM_END}
-GUIDED, LOITER, RTL, AUTO, CIRCLE = 15, 12, 11, 10, 1
+GUIDED, LOITER, RTL, AUTO, CIRCLE, FBWA = 15, 12, 11, 10, 1, 5
 LOITERING = {GUIDED, LOITER, RTL, AUTO, CIRCLE}
 OVERRIDE_TIMEOUT_S = 3.0
 STREAMS = {n: getattr(mavlink, f"MAVLINK_MSG_ID_{n}") for n in
@@ -65,7 +65,7 @@ class ArduPlane:
 
     def __init__(self, sysid: int, pose: tuple[float, float, float], airspeed_mps: float,
                  home: tuple[float, float, float], wind: Wind, p: ArduPlaneSim,
-                 mode: int = LOITER, remote: tuple[str, int] | None = None) -> None:
+                 mode: int = FBWA, remote: tuple[str, int] | None = None) -> None:
         self.sysid, self.home, self.wind, self.cfg = sysid, home, wind, p
         self.px, self.py, self.psi = (float(v) for v in pose)
         self.phi = 0.0
@@ -80,6 +80,7 @@ class ArduPlane:
         self.intervals_s["HEARTBEAT"] = 1.0
         self._next_s = dict.fromkeys(self.intervals_s, 0.0)
         self.commands_seen: list[str] = []  # what it obeyed, for tests
+        self.max_forced_roll_deg = 0.0  # largest roll target received, for tests
         self._clear_overrides()
         self.loiter_centre = (self.px, self.py)
         self._handlers = {"COMMAND_LONG": self._on_command, "COMMAND_INT": self._on_command,
@@ -296,6 +297,7 @@ class ArduPlane:
         mask = (msg.type_mask ^ 0xFF) & 0b10000111
         if mask & 0b10000001 or mask == 0b10000000:
             self.forced_roll = (roll, self.t_s)
+            self.max_forced_roll_deg = max(self.max_forced_roll_deg, abs(math.degrees(roll)))
         if mask & 0b10000010 or mask == 0b10000000:
             self.forced_pitch = (pitch, self.t_s)
         return []

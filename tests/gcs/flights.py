@@ -26,63 +26,108 @@ async def fly(cfg, duration_s, speedup, seed=0, link="udpin:127.0.0.1:0", **stat
     return station, swarm
 
 
-async def fly_stock(cfg, duration_s, speedup, seed=0, mapping=None, engage_at_s=2.0,
-                    sample_every_s=0.5, on_sample=None):
-    """Fly ``cfg``'s stock drones: simulated ArduPlanes, one agent each (on loopback UDP,
-    as separate processes would be), a station. At ``engage_at_s`` of flight the station
-    sets GUIDED and engages every drone, as an operator would. Returns (station, agents,
-    samples, engaged_s): samples are (t_s, {sysid: x_bar extrapolated to t_s}, {sysid:
-    (east, north)}), taken every ``sample_every_s`` of flight."""
-    from gcs.protocol import formation_dialect as mavlink
-    from gcs.protocol.messages import AGENT_COMPID
-    from gcs.stock.agent import StockAgent
+class StockFlight:
+    """Stock drones on loopback: simulated ArduPlanes, one agent each (on UDP, as separate
+    processes would be) and a station; the test drives it in flight time::
 
-    station = Station(cfg, ["udpin:127.0.0.1:0"])
-    addr = await station.start()
-    stop = asyncio.Event()
-    tasks = [asyncio.create_task(station.run(stop))]
-    agents = {d.id: StockAgent(cfg, d.id, "udpin:127.0.0.1:0", f"udpout:127.0.0.1:{addr[1]}",
-                               mapping) for d in cfg.drones if d.autopilot is not None}
-    for a in agents.values():
-        await a.open()
-        tasks.append(asyncio.create_task(a.run(stop)))
-    data = cfg.model_dump(mode="json")
-    for d in data["drones"]:
-        if d["id"] in agents:
-            d["autopilot"]["url"] = f"udpin:127.0.0.1:{agents[d['id']].ap.bound[1]}"
-    from sim.config import parse_config
+        async with StockFlight(cfg, speedup=5) as f:
+            await f.until(2.0)
+            await f.engage()            # GUIDED, then engage, through the station
+            await f.until(60.0)
+    """
 
-    swarm = Swarm(build_drones(parse_config(data), seed), cfg.sim.dt_s)
-    fly_task = asyncio.create_task(swarm.run(addr, duration_s, speedup))
-    samples, engaged_s, next_s = [], None, 0.0
-    try:
-        while not fly_task.done():
-            await asyncio.sleep(0.02)
-            t = swarm.t_s
-            if engaged_s is None and t >= engage_at_s:
-                results = await asyncio.gather(*(
-                    station.requests.command(i, mavlink.MAV_CMD_DO_SET_MODE,
-                                             (1, mavlink.PLANE_MODE_GUIDED)) for i in agents))
-                assert all(r.state == "acked" for r in results), results
-                await asyncio.sleep(1.2 / speedup)  # the next HEARTBEAT says GUIDED
-                results = await asyncio.gather(*(
-                    station.requests.command(i, mavlink.MAV_CMD_FORMATION_ENGAGE, (1,),
-                                             compid=AGENT_COMPID) for i in agents))
-                assert all(r.state == "acked" for r in results), results
-                engaged_s = swarm.t_s
-            if t >= next_s and all(a.fix for a in agents.values()):
-                next_s = t + sample_every_s
-                xb = {i: float(a.formation.guidance.x_bar[0] + a.formation.guidance.x_bar_dot[0]
-                               * (t - a.fix["t_s"])) for i, a in agents.items()}
-                pos = {i: (d.px, d.py) for i, d in ((d.sysid, d) for d in swarm.drones)}
-                samples.append((t, xb, pos))
-                if on_sample is not None:
-                    on_sample(samples[-1], agents)
-        await fly_task
-    finally:
-        stop.set()
-        fly_task.cancel()
-        for task in tasks:
+    def __init__(self, cfg, speedup: float = 5.0, seed: int = 0, mapping=None,
+                 duration_s: float = 1e6) -> None:
+        self.cfg, self.speedup, self.seed, self.mapping = cfg, speedup, seed, mapping
+        self.duration_s = duration_s
+        self.samples: list[tuple] = []  # (t_s, {sysid: x_bar at t_s}, {sysid: (east, north)})
+
+    async def __aenter__(self):
+        from gcs.stock.agent import StockAgent
+        from sim.config import parse_config
+
+        cfg = self.cfg
+        self.station = Station(cfg, ["udpin:127.0.0.1:0"])
+        addr = await self.station.start()
+        self.stop = asyncio.Event()
+        self.tasks = [asyncio.create_task(self.station.run(self.stop))]
+        self.agents = {d.id: StockAgent(cfg, d.id, "udpin:127.0.0.1:0",
+                                        f"udpout:127.0.0.1:{addr[1]}", self.mapping)
+                       for d in cfg.drones if d.autopilot is not None}
+        for a in self.agents.values():
+            await a.open()
+            self.tasks.append(asyncio.create_task(a.run(self.stop)))
+        data = cfg.model_dump(mode="json")
+        for d in data["drones"]:
+            if d["id"] in self.agents:
+                d["autopilot"]["url"] = f"udpin:127.0.0.1:{self.agents[d['id']].ap.bound[1]}"
+        self.swarm = Swarm(build_drones(parse_config(data), self.seed), cfg.sim.dt_s)
+        self.planes = {d.sysid: d for d in self.swarm.drones}
+        self.fly = asyncio.create_task(self.swarm.run(addr, self.duration_s, self.speedup,
+                                                      self.stop))
+        return self
+
+    async def __aexit__(self, *exc) -> None:
+        self.stop.set()
+        await self.fly
+        for task in self.tasks:
             await task
-        station.close()
-    return station, agents, samples, engaged_s
+        self.station.close()
+
+    @property
+    def t_s(self) -> float:
+        return self.swarm.t_s
+
+    def sample(self) -> None:
+        if all(a.fix for a in self.agents.values()):
+            t = self.t_s
+            g = {i: a.formation.guidance for i, a in self.agents.items()}
+            xb = {i: float(g[i].x_bar[0] + g[i].x_bar_dot[0] * (t - a.fix["t_s"]))
+                  for i, a in self.agents.items()}
+            self.samples.append((t, xb, {i: (p.px, p.py) for i, p in self.planes.items()}))
+
+    async def until(self, t_s: float, every_s: float = 0.5, each=None) -> None:
+        """Fly to flight time ``t_s``, sampling every ``every_s`` (``each()`` too)."""
+        next_s = self.t_s
+        while self.t_s < t_s:
+            assert not self.fly.done(), "the swarm stopped"
+            await asyncio.sleep(0.01)
+            if self.t_s >= next_s:
+                next_s = self.t_s + every_s
+                self.sample()
+                if each is not None:
+                    each()
+
+    async def command(self, command: int, params: tuple, compid: int = 1, only=None):
+        ids = list(self.agents) if only is None else only
+        return await asyncio.gather(*(self.station.requests.command(i, command, params,
+                                                                     compid=compid)
+                                      for i in ids))
+
+    async def set_mode(self, mode: int, only=None):
+        from gcs.protocol import formation_dialect as mavlink
+
+        return await self.command(mavlink.MAV_CMD_DO_SET_MODE, (1, mode), only=only)
+
+    async def engage(self, on: bool = True, only=None, guided: bool = True):
+        """As an operator: GUIDED (optional), wait for the HEARTBEAT saying so, engage."""
+        from gcs.protocol import formation_dialect as mavlink
+        from gcs.protocol.messages import AGENT_COMPID
+
+        if guided:
+            results = await self.set_mode(mavlink.PLANE_MODE_GUIDED, only)
+            assert all(r.state == "acked" for r in results), results
+            await self.until(self.t_s + 1.2)
+        return await self.command(mavlink.MAV_CMD_FORMATION_ENGAGE, (1.0 if on else 0.0,),
+                                  compid=AGENT_COMPID, only=only)
+
+
+def converged_at(samples, edges, below_m: float) -> float | None:
+    """First sample time after which every edge gap stays below ``below_m`` to the end."""
+    at = None
+    for t, xb, _ in samples:
+        if max(abs(xb[a] - xb[b]) for a, b in edges) < below_m:
+            at = t if at is None else at
+        else:
+            at = None
+    return at
