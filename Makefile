@@ -33,6 +33,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/station_load.py
 	$(BIN)/python benchmarks/station_web.py
 	$(BIN)/python benchmarks/replay_speed.py
+	$(BIN)/python benchmarks/stock_tracking.py
 
 clean:
 	rm -rf $(VENV) figures .pytest_cache

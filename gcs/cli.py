@@ -221,7 +221,7 @@ def build_parser() -> argparse.ArgumentParser:
     ag.add_argument("--station", required=True, metavar="URL",
                     help="the station, e.g. udpout:127.0.0.1:14550")
     ag.add_argument("--sysid", type=int, required=True, help="the drone's id (= its sysid)")
-    ag.add_argument("--mapping", choices=("attitude", "heading"),
+    ag.add_argument("--mapping", choices=("attitude", "heading", "heading_field"),
                     help="command mapping (default: the config's stock.mapping)")
     ag.add_argument("--duration", type=float, help="stop after this many wall seconds")
     ag.set_defaults(func=_agent)

@@ -217,6 +217,8 @@ class UdpLink(Link):
         if t is None or t.is_closing():
             return False
         if self.url.scheme == "udpin":
+            if not isinstance(addr, tuple):  # REMOTE on a listener: no peer heard yet
+                return False
             t.sendto(data, addr)
         else:
             t.sendto(data)

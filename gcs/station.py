@@ -204,6 +204,8 @@ class Station:
         self.requests.answered(("assignment", v.sysid, ack.revision), ack)
 
     def _on_command_ack(self, v: Vehicle, msg, now_s: float) -> None:
+        if msg.target_system not in (0, self.sysid):
+            return  # another's answer (a stock drone's agent passes its own on)
         self.requests.answered(("command", v.sysid, msg.command), msg.result)
 
     def _on_statustext(self, v: Vehicle, msg, now_s: float) -> None:

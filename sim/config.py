@@ -206,9 +206,10 @@ class StationConfig(Strict):
 class StockConfig(Strict):
     """How the agent flies stock autopilots (``gcs.stock``): command mapping and safety."""
 
-    mapping: Literal["attitude", "heading"] = Field(
+    mapping: Literal["attitude", "heading", "heading_field"] = Field(
         "attitude", description="attitude: roll targets (SET_ATTITUDE_TARGET); heading: lead "
-        "course targets (MAV_CMD_GUIDED_CHANGE_HEADING)")
+        "course targets (MAV_CMD_GUIDED_CHANGE_HEADING); heading_field: the field's course as "
+        "the target (lags ~3 s: kept to measure against)")
     position_hz: Annotated[float, Field(ge=10, le=50)] = Field(
         20.0, description="GLOBAL_POSITION_INT rate asked for; a command follows each fix")
     max_bank_deg: Annotated[float, Field(gt=0, le=70)] = 45.0

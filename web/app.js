@@ -63,7 +63,7 @@ function renderFleet(s) {
     const cls = v.lost || v.conflict ? "bad" : (st.flags & 2) ? "warn" : "ok";
     return `<tr data-sysid="${v.sysid}" class="${cls}${selected.has(v.sysid) ? " sel" : ""}">
       <td><input type="checkbox" data-select="${v.sysid}" ${selected.has(v.sysid) ? "checked" : ""}></td>
-      <td>${v.sysid}</td><td>${esc(v.link || "-")}</td><td>${fmt(v.heartbeat_age_s)}</td>
+      <td>${v.sysid}</td><td title="${esc(v.link || "")}">${esc(v.link || "-")}</td><td>${fmt(v.heartbeat_age_s)}</td>
       <td>${fmt(v.loss_pct)}%</td><td>${esc(hb.autopilot_name || "-")}</td>
       <td data-mode="${esc(hb.mode || "")}">${esc(hb.mode || "-")}${hb.armed === false ? " (disarmed)" : ""}</td>
       <td data-control="${v.in_control === null ? "" : v.in_control}">${v.in_control === null ? "on board" : v.in_control ? "agent" : "autopilot"}</td>

@@ -4,8 +4,9 @@ It is the drone's formation component (its sysid, component 191) and a router fo
 everything the autopilot sends goes on to the station byte for byte (so the station sees a
 stock vehicle's HEARTBEAT, mode and telemetry), everything the station sends to the autopilot
 goes on to it, and what the station sends to component 191 (FORMATION_NEIGHBOR, assignments,
-FORM_* parameters, MAV_CMD_FORMATION_ENGAGE) is the agent's. Commands the agent itself sends
-are answered to component 191 and not passed on.
+FORM_* parameters, MAV_CMD_FORMATION_ENGAGE) is the agent's. The answers to the agent's own
+commands go on to the station too (addressed to component 191, the station ignores them), so
+the autopilot's sequence numbers arrive without gaps and link loss stays honest.
 
 Each GLOBAL_POSITION_INT from the autopilot (asked for at ``stock.position_hz`` with
 SET_MESSAGE_INTERVAL) is one guidance tick on the autopilot's clock (time_boot_ms), so the
@@ -82,6 +83,7 @@ class StockAgent:
         self.guided_p = 5000.0
         self.efficiency = mapping.TurnEfficiency()
         self._last_bank = 0.0
+        self._last_gamma = 0.0
         self._next_status_s = 0.0
         self._streams_asked_s: float | None = None
         self.commands_sent = 0
@@ -149,10 +151,8 @@ class StockAgent:
         if msg.get_srcSystem() != self.sysid:
             return  # another vehicle on this link is not ours to route
         kind = msg.get_type()
-        if getattr(msg, "target_component", None) == AGENT_COMPID:
-            if kind == "PARAM_VALUE" and msg.param_id == "GUIDED_P":
-                self.guided_p = float(msg.param_value)
-            return  # answers to the agent's own requests
+        if kind == "PARAM_VALUE" and msg.param_id == "GUIDED_P":
+            self.guided_p = float(msg.param_value)
         if msg.get_srcComponent() == AP_COMPID:
             handler = {"HEARTBEAT": self._on_heartbeat, "GLOBAL_POSITION_INT": self._on_fix,
                        "ATTITUDE": self._on_attitude}.get(kind)
@@ -254,10 +254,26 @@ class StockAgent:
         if self.mapping == "attitude":
             self._to_autopilot(mapping.attitude_target(ms, self.sysid, bank))
         else:
-            target = mapping.lead_heading_deg(f["course_rad"], bank, self.guided_p)
+            target = (mapping.lead_heading_deg(f["course_rad"], bank, self.guided_p)
+                      if self.mapping == "heading" else self._field_course_deg(dt))
             self._to_autopilot(mapping.change_heading(self.sysid, target,
                                                       mapping.G * math.tan(max_bank)))
         self.commands_sent += 1
+
+    def _field_course_deg(self, dt: float) -> float:
+        """The guiding field's own course [deg, NED] (``heading_field``: the plain mapping,
+        kept to measure against): f = alpha t + b n on the path's frame (``guidance.gvf``)."""
+        g, k = self.formation.guidance, self.formation.gains
+        ev = g.ev
+        gamma = float(g.gamma[0])
+        gamma_dot = (gamma - self._last_gamma) / dt
+        self._last_gamma = gamma
+        gx, gy = float(ev.gx[0]), float(ev.gy[0])
+        s = math.hypot(gx, gy) or 1.0
+        b = (gamma_dot - k.k_e * (float(ev.phi[0]) - gamma)) / s
+        alpha = math.sqrt(max(k.v * k.v - b * b, 0.0))
+        fe, fn = alpha * gy / s + b * gx / s, -alpha * gx / s + b * gy / s
+        return math.degrees(math.atan2(fe, fn)) % 360.0
 
     def engage(self) -> str | None:
         """Operator's engage: None if accepted, else why not."""

@@ -34,6 +34,8 @@ def test_engage_needs_guided_and_leaving_guided_stops_the_agent_at_once():
             assert all(snap[i]["in_control"] for i in (1, 2, 3))
             assert snap[1]["heartbeat"]["mode"] == "GUIDED" and snap[1]["heartbeat"]["armed"]
             assert snap[1]["heartbeat"]["autopilot_name"] == "ArduPilot"
+            # the agents pass on every autopilot frame, their own answers included: no gaps
+            assert [snap[i]["loss_pct"] for i in (1, 2, 3)] == [0.0, 0.0, 0.0]
             sent, t0 = {i: a.commands_sent for i, a in f.agents.items()}, f.t_s
             await f.until(t0 + 2.0)
             rate = (f.agents[1].commands_sent - sent[1]) / (f.t_s - t0)

@@ -1,0 +1,86 @@
+"""Stock ArduPlanes on the dashboard in a real browser: `fgcs serve` hosting their agents,
+`fgcs sim swarm` flying them; autopilot, mode, armed and control columns, an engage refused
+with its reason, Set mode GUIDED, then an engage the agents take."""
+
+import subprocess
+import time
+import urllib.request
+
+import pytest
+import yaml
+
+from tests.gcs.test_station_cli import free_udp_port
+from tests.web.test_dashboard import ARTIFACTS, CHROMIUM, FGCS, ROOT, free_tcp_port, pytestmark
+
+__all__ = ["pytestmark"]
+TOKEN = "stock-browser-token"
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory):
+    cfg = yaml.safe_load((ROOT / "configs" / "arduplane_3.yaml").read_text())
+    udp = free_udp_port()
+    for d in cfg["drones"]:
+        d["autopilot"]["url"] = f"udpin:127.0.0.1:{free_udp_port()}"
+    path = tmp_path_factory.mktemp("stock") / "planes.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    port = free_tcp_port()
+    proc = subprocess.Popen([FGCS, "serve", "--config", str(path), "--link",
+                             f"udpin:127.0.0.1:{udp}", "--port", str(port), "--token", TOKEN,
+                             "--record-dir", "none"], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    base = f"http://127.0.0.1:{port}"
+    end = time.monotonic() + 30
+    while True:
+        try:
+            urllib.request.urlopen(f"{base}/api/health", timeout=1)
+            break
+        except OSError:
+            assert proc.poll() is None, proc.stderr.read()
+            assert time.monotonic() < end, "the server did not start"
+            time.sleep(0.2)
+    swarm = subprocess.Popen([FGCS, "sim", "swarm", str(path), "--gcs", f"udp:127.0.0.1:{udp}",
+                              "--speedup", "2", "--duration", "600"], cwd=ROOT,
+                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    yield base
+    swarm.terminate()
+    swarm.wait(timeout=20)
+    proc.terminate()
+    proc.wait(timeout=20)
+
+
+def test_stock_planes_show_their_autopilot_and_engage_only_in_guided(server):
+    from playwright.sync_api import sync_playwright
+
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=[
+            "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+            "--disable-background-networking", "--disable-component-update", "--disable-sync"])
+        page = browser.new_context(viewport={"width": 1500, "height": 1000}).new_page()
+        errors = []
+        page.on("pageerror", lambda e: errors.append(str(e)))
+        page.goto(f"{server}/?token={TOKEN}")
+        page.wait_for_selector("#fleet tbody tr:nth-child(3) td[data-mode='FLY_BY_WIRE_A']",
+                               timeout=20_000)
+        row = page.locator("#fleet tbody tr[data-sysid='1']").inner_text()
+        assert "ArduPilot" in row and "autopilot" in row and "disarmed" not in row
+
+        page.click("#engage")
+        page.wait_for_selector("#command-results span.bad", timeout=10_000)
+        text = page.locator("#command-results").inner_text()
+        assert ("1: refused (MAV_RESULT_DENIED: engage refused: mode FLY_BY_WIRE_A, not "
+                "GUIDED)") in text
+        page.screenshot(path=str(ARTIFACTS / "stock_1_refused.png"), full_page=True)
+
+        page.select_option("#ap-mode", "GUIDED")
+        page.click("#set-mode")
+        page.wait_for_function("""() => [...document.querySelectorAll('#fleet td[data-mode]')]
+            .every(td => td.dataset.mode === 'GUIDED')""", timeout=10_000)
+        page.click("#engage")
+        page.wait_for_function("""() => [...document.querySelectorAll('#fleet td[data-control]')]
+            .every(td => td.dataset.control === 'true')""", timeout=10_000)
+        assert page.locator("#command-results span.ok").count() == 3
+        page.screenshot(path=str(ARTIFACTS / "stock_2_in_control.png"), full_page=True)
+        assert errors == []
+        browser.close()
