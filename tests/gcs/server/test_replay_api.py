@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 from fastapi.testclient import TestClient
 
+from gcs.replay import frame_length
 from gcs.server.app import create_app
 from gcs.server.settings import Settings
 from sim.config import load_config
@@ -115,7 +116,10 @@ def test_an_uploaded_tlog_replays_and_a_damaged_one_says_where_it_stopped(record
         up = c.post("/api/replay/upload", files={"file": ("qgc-flight.tlog", raw)}, headers=W)
         assert up.status_code == 201 and up.json() == {"upload": "qgc-flight.tlog",
                                                        "bytes": len(raw)}
-        cut = raw[: len(raw) * 2 // 3 + 5]  # a crash mid-frame
+        at = 0  # the record starting past two thirds of the file
+        while at < len(raw) * 2 // 3:
+            at += 8 + frame_length(raw, at + 8)
+        cut = raw[: at + 8 + 5]  # a crash 5 bytes into that record's frame
         c.post("/api/replay/upload", files={"file": ("cut.tlog", cut)}, headers=W)
         assert c.get("/api/replay/sources", headers=R).json()["uploads"] == \
             ["cut.tlog", "qgc-flight.tlog"]
@@ -132,7 +136,7 @@ def test_an_uploaded_tlog_replays_and_a_damaged_one_says_where_it_stopped(record
         wait_for(lambda: c.get("/api/replay", headers=R).json()["finished"])
         st = c.get("/api/replay", headers=R).json()
         assert st["stopped_at"] is not None and "truncated frame" in st["stop_reason"]
-        assert 0 < st["stopped_at"] < len(cut) and st["t_s"] > 3.0
+        assert st["stopped_at"] == at and st["t_s"] > 3.0
         r = c.post("/api/replay", json={"upload": "qgc-flight.tlog", "paused": True},
                    headers=W)  # a new replay replaces the one shown
         assert r.status_code == 201 and r.json()["source"] == "qgc-flight.tlog"
