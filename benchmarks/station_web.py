@@ -18,13 +18,15 @@ import sys
 import tempfile
 import threading
 import time
-import urllib.request
 from pathlib import Path
 
 import numpy as np
 import yaml
 from station_load import ROOT, config, cpu_s
 from websockets.sync.client import connect
+
+sys.path.insert(0, str(ROOT))
+from tests.web.browser import wait_until_up
 
 FGCS = str(Path(sys.executable).with_name("fgcs"))
 TOKEN = "bench-token"
@@ -70,14 +72,7 @@ def run(n: int, clients: int, seconds: float, warmup_s: float) -> dict:
                                    "--token", TOKEN, "--record-dir", "none"], cwd=ROOT,
                                   stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         try:
-            end = time.monotonic() + 30
-            while True:
-                try:
-                    urllib.request.urlopen(f"http://127.0.0.1:{http}/api/health", timeout=1)
-                    break
-                except OSError:
-                    assert server.poll() is None and time.monotonic() < end, server.stderr.read()
-                    time.sleep(0.2)
+            wait_until_up(server, f"http://127.0.0.1:{http}")
             drones = mp.get_context("spawn").Process(
                 target=_drones, args=(cfg, udp, warmup_s + seconds + 10))
             drones.start()

@@ -3,32 +3,26 @@
 
 Screenshots of each step go to ``test-artifacts/`` (or $FGCS_ARTIFACTS)."""
 
-import os
-import shutil
-import socket
 import subprocess
-import sys
 import time
 import urllib.request
-from pathlib import Path
 
 import pytest
 import yaml
 
-ROOT = Path(__file__).resolve().parents[2]
-CHROMIUM = "/usr/bin/chromium"
-ARTIFACTS = Path(os.environ.get("FGCS_ARTIFACTS", ROOT / "test-artifacts"))
+from tests.web.browser import (
+    ARTIFACTS,
+    FGCS,
+    ROOT,
+    free_tcp_port,
+    launch,
+    needs_chromium,
+    new_page,
+    wait_until_up,
+)
+
 TOKEN = "browser-test-token"
-FGCS = str(Path(sys.executable).with_name("fgcs"))
-
-pytestmark = pytest.mark.skipif(not Path(CHROMIUM).exists() and not shutil.which("chromium"),
-                                reason="Debian's chromium is not installed (.ci/run installs it)")
-
-
-def free_tcp_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+pytestmark = needs_chromium
 
 
 @pytest.fixture(scope="module")
@@ -38,15 +32,7 @@ def server():
                              TOKEN], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
     base = f"http://127.0.0.1:{port}"
-    end = time.monotonic() + 30
-    while True:
-        try:
-            urllib.request.urlopen(f"{base}/api/health", timeout=1)
-            break
-        except OSError:
-            assert proc.poll() is None, proc.stderr.read()
-            assert time.monotonic() < end, "the demo server did not start"
-            time.sleep(0.2)
+    wait_until_up(proc, base, "the demo server")
     yield base
     proc.terminate()
     proc.wait(timeout=20)
@@ -58,12 +44,9 @@ def page(server):
 
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
     with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, args=[
-            "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-            "--disable-background-networking", "--disable-component-update", "--disable-sync"])
-        pg = browser.new_context(viewport={"width": 1500, "height": 1000}).new_page()
+        browser = launch(p)
         errors = []
-        pg.on("pageerror", lambda e: errors.append(str(e)))
+        pg = new_page(browser, errors)
         pg.on("dialog", lambda d: d.accept())  # the operator confirms
         pg.goto(f"{server}/?token={TOKEN}")
         yield pg

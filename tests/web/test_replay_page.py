@@ -6,7 +6,6 @@ Screenshots go to ``test-artifacts/`` (or $FGCS_ARTIFACTS)."""
 import asyncio
 import json
 import subprocess
-import time
 import urllib.request
 from pathlib import Path
 
@@ -14,9 +13,18 @@ import pytest
 
 from sim.config import load_config
 from tests.gcs.flights import fly
-from tests.web.test_dashboard import ARTIFACTS, CHROMIUM, FGCS, ROOT, free_tcp_port, pytestmark
+from tests.web.browser import (
+    ARTIFACTS,
+    FGCS,
+    ROOT,
+    free_tcp_port,
+    launch,
+    needs_chromium,
+    new_page,
+    wait_until_up,
+)
 
-__all__ = ["pytestmark"]
+pytestmark = needs_chromium
 TOKEN = "replay-browser-token"
 DELTA = ROOT / "configs" / "delta_3.yaml"
 
@@ -31,15 +39,7 @@ def server(tmp_path_factory):
                              "--token", TOKEN, "--config", str(DELTA)], cwd=ROOT,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     base = f"http://127.0.0.1:{port}"
-    end = time.monotonic() + 30
-    while True:
-        try:
-            urllib.request.urlopen(f"{base}/api/health", timeout=1)
-            break
-        except OSError:
-            assert proc.poll() is None, proc.stderr.read()
-            assert time.monotonic() < end, "the replay server did not start"
-            time.sleep(0.2)
+    wait_until_up(proc, base, "the replay server")
     yield base
     proc.terminate()
     proc.wait(timeout=20)
@@ -55,12 +55,9 @@ def test_the_replay_bar_plays_pauses_seeks_and_goes_back_to_live(server):
 
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
     with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, args=[
-            "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-            "--disable-background-networking", "--disable-component-update", "--disable-sync"])
-        page = browser.new_context(viewport={"width": 1500, "height": 1000}).new_page()
+        browser = launch(p)
         errors = []
-        page.on("pageerror", lambda e: errors.append(str(e)))
+        page = new_page(browser, errors)
         page.goto(f"{server}/?token={TOKEN}")
 
         page.wait_for_selector("#replay-bar:not([hidden])", timeout=10_000)

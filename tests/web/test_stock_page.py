@@ -3,16 +3,23 @@
 with its reason, Set mode GUIDED, then an engage the agents take."""
 
 import subprocess
-import time
-import urllib.request
 
 import pytest
 import yaml
 
 from tests.gcs.test_station_cli import free_udp_port
-from tests.web.test_dashboard import ARTIFACTS, CHROMIUM, FGCS, ROOT, free_tcp_port, pytestmark
+from tests.web.browser import (
+    ARTIFACTS,
+    FGCS,
+    ROOT,
+    free_tcp_port,
+    launch,
+    needs_chromium,
+    new_page,
+    wait_until_up,
+)
 
-__all__ = ["pytestmark"]
+pytestmark = needs_chromium
 TOKEN = "stock-browser-token"
 
 
@@ -30,15 +37,7 @@ def server(tmp_path_factory):
                              "--record-dir", "none"], cwd=ROOT, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     base = f"http://127.0.0.1:{port}"
-    end = time.monotonic() + 30
-    while True:
-        try:
-            urllib.request.urlopen(f"{base}/api/health", timeout=1)
-            break
-        except OSError:
-            assert proc.poll() is None, proc.stderr.read()
-            assert time.monotonic() < end, "the server did not start"
-            time.sleep(0.2)
+    wait_until_up(proc, base)
     swarm = subprocess.Popen([FGCS, "sim", "swarm", str(path), "--gcs", f"udp:127.0.0.1:{udp}",
                               "--speedup", "2", "--duration", "600"], cwd=ROOT,
                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
@@ -54,12 +53,9 @@ def test_stock_planes_show_their_autopilot_and_engage_only_in_guided(server):
 
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
     with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, args=[
-            "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-            "--disable-background-networking", "--disable-component-update", "--disable-sync"])
-        page = browser.new_context(viewport={"width": 1500, "height": 1000}).new_page()
+        browser = launch(p)
         errors = []
-        page.on("pageerror", lambda e: errors.append(str(e)))
+        page = new_page(browser, errors)
         page.goto(f"{server}/?token={TOKEN}")
         page.wait_for_selector("#fleet tbody tr:nth-child(3) td[data-mode='FLY_BY_WIRE_A']",
                                timeout=20_000)

@@ -1,0 +1,57 @@
+"""What every browser test shares: Debian's chromium under Playwright, and an ``fgcs`` server
+process waited for until it answers ``/api/health``."""
+
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+CHROMIUM = "/usr/bin/chromium"
+ARTIFACTS = Path(os.environ.get("FGCS_ARTIFACTS", ROOT / "test-artifacts"))
+FGCS = str(Path(sys.executable).with_name("fgcs"))
+CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                 "--disable-background-networking", "--disable-component-update",
+                 "--disable-sync"]
+
+needs_chromium = pytest.mark.skipif(
+    not Path(CHROMIUM).exists() and not shutil.which("chromium"),
+    reason="Debian's chromium is not installed (.ci/run installs it)")
+
+
+def free_tcp_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def wait_until_up(proc: subprocess.Popen, base: str, what: str = "the server",
+                  timeout_s: float = 30.0) -> None:
+    """Poll ``base``/api/health until it answers; fail with the server's stderr if it died."""
+    end = time.monotonic() + timeout_s
+    while True:
+        try:
+            urllib.request.urlopen(f"{base}/api/health", timeout=1)
+            return
+        except OSError:
+            assert proc.poll() is None, proc.stderr.read()
+            assert time.monotonic() < end, f"{what} did not start"
+            time.sleep(0.2)
+
+
+def launch(playwright):
+    """Debian's chromium, headless (never ``playwright install``)."""
+    return playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+
+
+def new_page(browser, errors: list):
+    """A 1500x1000 page whose uncaught errors land in ``errors``."""
+    page = browser.new_context(viewport={"width": 1500, "height": 1000}).new_page()
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    return page
