@@ -43,6 +43,7 @@ import pymap3d
 from gcs.protocol import formation_dialect as mavlink
 from sim.config import ArduPlaneSim
 from sim.dynamics import Wind
+from sim.vehicle import due, timesync_reply
 
 G = 9.80665
 COMPID = 1
@@ -168,13 +169,7 @@ class ArduPlane:
 
     # -- telemetry -----------------------------------------------------------------------------
     def due(self, t_s: float) -> list[tuple[int, mavlink.MAVLink_message]]:
-        out = []
-        for name, interval in self.intervals_s.items():
-            if interval is None or t_s < self._next_s[name]:
-                continue
-            self._next_s[name] = max(self._next_s[name] + interval, t_s)
-            out.append((COMPID, self.message(name, t_s)))
-        return out
+        return [(COMPID, self.message(n, t_s)) for n in due(self.intervals_s, self._next_s, t_s)]
 
     def message(self, name: str, t_s: float) -> mavlink.MAVLink_message:
         ms = int(t_s * 1000) & 0xFFFFFFFF
@@ -330,6 +325,4 @@ class ArduPlane:
         return [self._param(list(self.params).index(msg.param_id))]
 
     def _on_timesync(self, msg) -> list:
-        if msg.tc1 != 0:
-            return []
-        return [(COMPID, R.MAVLink_timesync_message(int(self.t_s * 1e9), msg.ts1))]
+        return timesync_reply(msg, self.t_s)

@@ -67,14 +67,8 @@ class SimulatedDrone:
     # -- telemetry ---------------------------------------------------------------------------
     def due(self, t_s: float) -> list[tuple[int, mavlink.MAVLink_message]]:
         """(component, message) pairs whose interval elapsed at ``t_s``."""
-        out = []
-        for name, interval in self.intervals_s.items():
-            if interval is None or t_s < self._next_s[name]:
-                continue
-            self._next_s[name] = max(self._next_s[name] + interval, t_s)
-            comp = AGENT_COMPID if name == "FORMATION_STATUS" else AUTOPILOT_COMPID
-            out.append((comp, self.message(name, t_s)))
-        return out
+        return [(AGENT_COMPID if name == "FORMATION_STATUS" else AUTOPILOT_COMPID,
+                 self.message(name, t_s)) for name in due(self.intervals_s, self._next_s, t_s)]
 
     def message(self, name: str, t_s: float) -> mavlink.MAVLink_message:
         p = self.plant
@@ -118,10 +112,7 @@ class SimulatedDrone:
         return fn(msg, t_s) if fn else []
 
     def _on_timesync(self, msg, t_s):
-        """Answer a TIMESYNC request (tc1 = 0) with our clock, ts1 echoed (MAVLink timesync)."""
-        if msg.tc1 != 0:
-            return []
-        return [(AUTOPILOT_COMPID, mavlink.MAVLink_timesync_message(int(t_s * 1e9), msg.ts1))]
+        return timesync_reply(msg, t_s)
 
     def _on_command(self, msg, t_s):
         if msg.command == mavlink.MAV_CMD_FORMATION_ENGAGE and for_agent(msg):
@@ -143,3 +134,23 @@ class SimulatedDrone:
         ack = mavlink.MAVLink_command_ack_message(msg.command, ok, 0, 0, msg.get_srcSystem(),
                                                   msg.get_srcComponent())
         return [(AUTOPILOT_COMPID, ack)]
+
+
+def due(intervals_s: dict[str, float | None], next_s: dict[str, float], t_s: float) -> list[str]:
+    """Names of the streams whose interval [s] elapsed at ``t_s`` (None: off); advances
+    ``next_s``, never bursting to catch up."""
+    out = []
+    for name, interval in intervals_s.items():
+        if interval is None or t_s < next_s[name]:
+            continue
+        next_s[name] = max(next_s[name] + interval, t_s)
+        out.append(name)
+    return out
+
+
+def timesync_reply(msg, t_s: float) -> list[tuple[int, mavlink.MAVLink_message]]:
+    """Answer a TIMESYNC request (tc1 = 0) with our clock, ts1 echoed (MAVLink timesync), from
+    the autopilot's component."""
+    if msg.tc1 != 0:
+        return []
+    return [(AUTOPILOT_COMPID, mavlink.MAVLink_timesync_message(int(t_s * 1e9), msg.ts1))]
