@@ -30,7 +30,6 @@ import dataclasses
 import math
 import time
 
-import numpy as np
 import pymap3d
 
 from gcs.links import REMOTE, Link, make_link
@@ -72,6 +71,7 @@ class StockAgent:
                                        AGENT_COMPID)
         self.ap_key = REMOTE
         self._opened = False
+        self._hb_s = -1.0  # wall second of the last HEARTBEAT to the station
         self.heartbeat: dict | None = None  # the autopilot's last
         self.mode = "unknown"
         self.in_control = False
@@ -112,7 +112,7 @@ class StockAgent:
             self.close()
 
     def _housekeeping(self, now: float) -> None:
-        if int(now) != int(getattr(self, "_hb_s", -1.0)):
+        if int(now) != int(self._hb_s):  # 1 Hz
             self._hb_s = now
             self.station.send(mavlink.MAVLink_heartbeat_message(
                 mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
@@ -168,8 +168,7 @@ class StockAgent:
         self.mode = mapping.mode_name(msg.autopilot, msg.custom_mode)
         if first:
             self._ask_streams(time.monotonic())
-        if self.formation.engaged and not mapping.in_external_control_mode(msg.autopilot,
-                                                                           msg.custom_mode):
+        if self.formation.engaged and not self.in_guided:
             self.disengage(f"mode {self.mode}: left GUIDED", fallback=False)
 
     def _on_attitude(self, msg, now_s: float) -> None:
@@ -193,7 +192,7 @@ class StockAgent:
         self.last_fix_wall_s = wall
         dt = t - prev["t_s"] if prev else 1.0 / self.limits.position_hz
         if prev is not None:
-            rate = mapping_wrap(course - prev["course_rad"]) / dt
+            rate = mapping.wrap_pi(course - prev["course_rad"]) / dt
             self.efficiency.update(rate, self.roll_rad, self.fix["speed_mps"], dt)
         omega = self.formation.step(t, dt, self.fix["e_m"], self.fix["n_m"], ve, vn)
         self._control(omega, dt)
@@ -202,6 +201,13 @@ class StockAgent:
             self.station.send(self.status(msg.time_boot_ms).to_message())
 
     # -- control -------------------------------------------------------------------------------
+    @property
+    def in_guided(self) -> bool:
+        """The autopilot's last HEARTBEAT says GUIDED (OFFBOARD on PX4)."""
+        hb = self.heartbeat
+        return hb is not None and mapping.in_external_control_mode(hb["autopilot"],
+                                                                   hb["custom_mode"])
+
     def ready(self) -> str | None:
         """Why the drone cannot be (or stay) in control, or None."""
         hb = self.heartbeat
@@ -209,7 +215,7 @@ class StockAgent:
             return "no HEARTBEAT from the autopilot"
         if hb["type"] != mavlink.MAV_TYPE_FIXED_WING:
             return f"not a fixed-wing (MAV_TYPE {hb['type']})"
-        if not mapping.in_external_control_mode(hb["autopilot"], hb["custom_mode"]):
+        if not self.in_guided:
             return f"mode {self.mode}, not GUIDED"
         if not hb["armed"]:
             return "not armed"
@@ -239,9 +245,7 @@ class StockAgent:
             return
         why = self.ready()
         if why is not None:
-            self.disengage(why, fallback=self.heartbeat is not None and mapping.
-                           in_external_control_mode(self.heartbeat["autopilot"],
-                                                    self.heartbeat["custom_mode"]))
+            self.disengage(why, fallback=self.in_guided)
             return
         self.in_control = True
         f = self.fix
@@ -337,16 +341,10 @@ class StockAgent:
         if msg.param1 == 1.0:
             result = mavlink.MAV_RESULT_ACCEPTED if self.engage() is None else result
         elif msg.param1 == 0.0:
-            in_guided = self.heartbeat is not None and mapping.in_external_control_mode(
-                self.heartbeat["autopilot"], self.heartbeat["custom_mode"])
-            self.disengage("by the operator", fallback=in_guided)
+            self.disengage("by the operator", fallback=self.in_guided)
             result = mavlink.MAV_RESULT_ACCEPTED
         self.station.send(mavlink.MAVLink_command_ack_message(
             msg.command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()))
-
-
-def mapping_wrap(a: float) -> float:
-    return float((a + np.pi) % (2 * np.pi) - np.pi)
 
 
 def hosted(cfg: FormationConfig, station_addr: tuple[str, int]) -> list[StockAgent]:

@@ -32,6 +32,9 @@ G = 9.80665
 ROLL_ONLY_MASK = 0b11000110
 ARDUPLANE_GUIDED = mavlink.PLANE_MODE_GUIDED
 ARDUPLANE_LOITER = mavlink.PLANE_MODE_LOITER
+ARDUPLANE_MODES = {e.name.removeprefix("PLANE_MODE_"): m  # GUIDED: 15, LOITER: 12, ...
+                   for m, e in mavlink.enums["PLANE_MODE"].items()
+                   if m < mavlink.PLANE_MODE_ENUM_END}
 PX4_MAIN_OFFBOARD = 6
 PX4_MAIN_MODES = {1: "MANUAL", 2: "ALTCTL", 3: "POSCTL", 4: "AUTO", 5: "ACRO", 6: "OFFBOARD",
                   7: "STABILIZED", 8: "RATTITUDE"}
@@ -40,8 +43,8 @@ PX4_MAIN_MODES = {1: "MANUAL", 2: "ALTCTL", 3: "POSCTL", 4: "AUTO", 5: "ACRO", 6
 def mode_name(autopilot: int, custom_mode: int) -> str:
     """A HEARTBEAT's custom_mode as its autopilot names it."""
     if autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA:
-        e = mavlink.enums["PLANE_MODE"].get(custom_mode)
-        return e.name.removeprefix("PLANE_MODE_") if e else f"mode {custom_mode}"
+        return next((n for n, m in ARDUPLANE_MODES.items() if m == custom_mode),
+                    f"mode {custom_mode}")
     if autopilot == mavlink.MAV_AUTOPILOT_PX4:
         main = (custom_mode >> 16) & 0xFF
         return PX4_MAIN_MODES.get(main, f"main mode {main}")
@@ -55,6 +58,11 @@ def in_external_control_mode(autopilot: int, custom_mode: int) -> bool:
     if autopilot == mavlink.MAV_AUTOPILOT_PX4:
         return (custom_mode >> 16) & 0xFF == PX4_MAIN_OFFBOARD
     return False
+
+
+def wrap_pi(a: float) -> float:
+    """An angle [rad] into [-pi, pi)."""
+    return (a + math.pi) % (2 * math.pi) - math.pi
 
 
 def bank_for_turn(omega_radps: float, groundspeed_mps: float, efficiency: float,

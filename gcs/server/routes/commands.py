@@ -11,6 +11,7 @@ from gcs.protocol import formation_dialect as mavlink
 from gcs.protocol.messages import AGENT_COMPID
 from gcs.server.auth import Writer
 from gcs.server.deps import Live, Who
+from gcs.stock.mapping import ARDUPLANE_MODES
 
 router = APIRouter(prefix="/api/commands", tags=["commands"])
 
@@ -41,11 +42,10 @@ class ModeBody(BaseModel):
 @router.post("/mode")
 async def set_mode(body: ModeBody, station: Live, _: Writer, who: Who) -> dict:
     """MAV_CMD_DO_SET_MODE to each autopilot (component 1; a stock drone's agent routes it)."""
-    names = {e.name.removeprefix("PLANE_MODE_"): m for m, e in
-             mavlink.enums["PLANE_MODE"].items() if m < mavlink.PLANE_MODE_ENUM_END}
-    mode = names.get(body.mode.upper())
+    mode = ARDUPLANE_MODES.get(body.mode.upper())
     if mode is None:
-        raise HTTPException(422, f"mode {body.mode!r}: expected one of {', '.join(names)}")
+        raise HTTPException(422, f"mode {body.mode!r}: expected one of "
+                            f"{', '.join(ARDUPLANE_MODES)}")
     targets = body.sysids if body.sysids is not None else station.cfg.ids
     results = await asyncio.gather(*(station.requests.command(
         i, mavlink.MAV_CMD_DO_SET_MODE, (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, mode))
