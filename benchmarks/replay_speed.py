@@ -19,8 +19,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from gcs.replay import Replay, tlog_span_s  # noqa: E402
-from gcs.station import Station  # noqa: E402
+from gcs.replay import Replay, replay_station, tlog_span_s  # noqa: E402
 from sim.config import load_config  # noqa: E402
 from tests.gcs.flights import fly  # noqa: E402
 
@@ -37,8 +36,7 @@ def main() -> None:
         first, last = tlog_span_s([tlog])
         rows = []
         for _ in range(3):
-            st = Station(cfg, [], relay_hz=cfg.station.relay_hz, sysid=cfg.station.sysid,
-                         lost_after_s=cfg.station.lost_after_s)
+            st = replay_station(cfg)
             rp = Replay(st, tlog)
             t0 = time.perf_counter()
             rp.run(None)

@@ -9,9 +9,8 @@ from sim.config import ConfigError, load_config
 
 
 def _replay(args: argparse.Namespace) -> int:
-    from gcs.replay import Replay
+    from gcs.replay import Replay, replay_station
     from gcs.server.settings import DEFAULT_CONFIG
-    from gcs.station import Station
 
     cfg = load_config(args.config or DEFAULT_CONFIG)
     if not Path(args.tlog).is_file():
@@ -20,8 +19,7 @@ def _replay(args: argparse.Namespace) -> int:
         return _serve_replay(args)
     if args.speed is not None and not 0 < args.speed <= 1000:
         raise ConfigError("--speed", [("--speed", "must be in (0, 1000]")])
-    station = Station(cfg, [], relay_hz=cfg.station.relay_hz, sysid=cfg.station.sysid,
-                      lost_after_s=cfg.station.lost_after_s)  # no link: the replay brings its own
+    station = replay_station(cfg)
     replay = Replay(station, args.tlog)
     end = replay.run(args.speed, out=lambda s: print(s, flush=True) if args.speed else None)
     vs = sorted(station.vehicles)

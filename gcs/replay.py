@@ -91,6 +91,15 @@ class ReplayLink(Link):
         return f"replay:{self.url.host}"
 
 
+def replay_station(cfg):
+    """A station for a replay: the config's relay rate, sysid and lost timeout, no link of its
+    own (``Replay`` brings its replay links), no recorder."""
+    from gcs.station import Station
+
+    st = cfg.station
+    return Station(cfg, [], relay_hz=st.relay_hz, sysid=st.sysid, lost_after_s=st.lost_after_s)
+
+
 class Replay:
     """Drive a station from one tlog or several (one per link, merged on their timestamps):
     ``step()`` one frame at a time, ``advance(t_s)`` up to a replay time, or ``run(speed)``.

@@ -229,11 +229,9 @@ def rows_from_session(db_path, session_id: int):
 def rows_from_tlog(path, cfg, every_s: float = 0.5):
     """Replay a tlog (or several, merged) and sample every drone's reported status every
     ``every_s`` [s]; events are the station's own as the replay raises them."""
-    from gcs.replay import Replay
-    from gcs.station import Station
+    from gcs.replay import Replay, replay_station
 
-    station = Station(cfg, [], relay_hz=cfg.station.relay_hz, sysid=cfg.station.sysid,
-                      lost_after_s=cfg.station.lost_after_s)
+    station = replay_station(cfg)
     replay = Replay(station, path)
     events: list[dict] = []
     station.fleet.listeners.append(lambda kind, sysid, text: events.append(

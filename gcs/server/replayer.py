@@ -16,8 +16,7 @@ import asyncio
 import contextlib
 from pathlib import Path
 
-from gcs.replay import Replay, tlog_span_s
-from gcs.station import Station
+from gcs.replay import Replay, replay_station, tlog_span_s
 from sim.config import FormationConfig
 
 SPEEDS = (1.0, 50.0)  # allowed range, x real time
@@ -39,9 +38,7 @@ class Player:
         self._build()
 
     def _build(self) -> None:
-        st = self.cfg.station
-        self.station = Station(self.cfg, [], relay_hz=st.relay_hz, sysid=st.sysid,
-                               lost_after_s=st.lost_after_s)
+        self.station = replay_station(self.cfg)
         self.replay = Replay(self.station, self.paths)
         self.finished = False
 
