@@ -118,10 +118,14 @@ class Recorder:
         return open_ids
 
     # -- what the station records -----------------------------------------------------------
+    def status_due(self, sysid: int, now_unix_s: float) -> bool:
+        """Whether a status of ``sysid`` would be kept now (at most ``STATUS_HZ``)."""
+        return now_unix_s - self._last_status.get(sysid, -1e9) >= 1.0 / STATUS_HZ
+
     def record_status(self, v, now_unix_s: float, loss_pct: float | None = None) -> None:
         """A drone's status, at most ``STATUS_HZ`` per drone; ``loss_pct`` [%] its link's."""
         s = v.status
-        if s is None or now_unix_s - self._last_status.get(v.sysid, -1e9) < 1.0 / STATUS_HZ:
+        if s is None or not self.status_due(v.sysid, now_unix_s):
             return
         self._last_status[v.sysid] = now_unix_s
         tel = v.telemetry

@@ -226,8 +226,10 @@ class Station:
         self.monitor.flush()
         if self.recorder is not None:
             unix_s = time.time()
-            for v in self.vehicles.values():
-                route = None if v.lost else v.primary(now_s)
+            for v in self.vehicles.values():  # the loss is summed only for a row kept
+                if v.lost or v.status is None or not self.recorder.status_due(v.sysid, unix_s):
+                    continue
+                route = v.primary(now_s)
                 if route is not None:
                     self.recorder.record_status(v, unix_s, route.link.stats.loss_pct(v.sysid))
         sent = self.relay.once(now_s)
