@@ -193,13 +193,13 @@ class Replay:
         st, now = self.station, self.now_s
         while now >= self._next_relay_s:  # what run() does live, minus anything it sends
             st.fleet.check_lost(self._next_relay_s)
+            st.watch_alerts()
             st.monitor.flush()
             st._record_gap(self._next_relay_s)
             self._next_relay_s += 1.0 / st.relay_hz
         if now >= self._next_second_s:
             st.fleet.evaluate(now)
             st.monitor.update(now, {i for i, v in st.vehicles.items() if not v.lost})
-            st.watch_alerts()
             self._next_second_s = now + 1.0
 
     def run(self, speed: float | None = None, out=None) -> TlogEnd:

@@ -223,6 +223,7 @@ class Station:
     def relay_once(self, now_s: float) -> int:
         """One relay round (redundancy and conflicts are judged once a second, in ``run``)."""
         self.fleet.check_lost(now_s)
+        self.watch_alerts()
         self.monitor.flush()
         if self.recorder is not None:
             unix_s = time.time()
@@ -260,8 +261,9 @@ class Station:
             route.link.send(mavlink.MAVLink_timesync_message(0, ts1), route.key)
 
     def watch_alerts(self) -> None:
-        """Record each alert as an event when it is raised and when it clears (once a
-        second), so sessions and reports keep what the dashboard showed."""
+        """Record each alert as an event when it is raised and when it clears (each relay
+        round, right after the lost check), so sessions and reports keep what the dashboard
+        showed, to a relay period."""
         now = {(a["kind"], a["sysid"]): a["text"] for a in alerts(self)}
         for key, text in now.items():
             if key not in self._alerts_up:
@@ -370,7 +372,6 @@ class Station:
             if now >= next_s:
                 self._each_second(now)
                 self.monitor.update(now, {i for i, v in self.vehicles.items() if not v.lost})
-                self.watch_alerts()
                 next_s = now + 1.0
             self.relay_once(now)
             try:
