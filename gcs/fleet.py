@@ -13,8 +13,10 @@ A restarted drone appears as a new route (new source port) while the old one is 
 simply followed. Sending uses the vehicle's *primary* route: among the routes heard in the last
 ``ROUTE_ACTIVE_S``, the one with the least sequence loss, then the most recent.
 
-Clocks: ``clock_rate`` (drone s per wall s) from time_boot_ms of FORMATION_STATUS against
-arrival; ``one_way_s`` is half the median TIMESYNC round trip of the last few [wall s].
+Clocks: each vehicle's clock (``gcs.protocol.clock.PeerClock``) is bounded by the time_boot_ms
+of its FORMATION_STATUS and by its TIMESYNC answers, against their arrival; ``clock_rate`` is
+drone s per wall s; ``one_way_s`` is half the median TIMESYNC round trip of the last few
+[wall s].
 """
 
 from __future__ import annotations
@@ -24,12 +26,12 @@ from collections import deque
 from dataclasses import dataclass, field
 
 from gcs.links import Link
+from gcs.protocol.clock import PeerClock
 from gcs.protocol.messages import FormationStatus
 
 DEDUP_WINDOW_S = 2.0
 ROUTE_ACTIVE_S = 2.0
 BUSY_FRAMES = 5  # frames a route must carry in a second to judge redundancy / conflict
-CLOCK_SAMPLES = 30  # recent status arrivals that bound a drone's clock (3 s at 10 Hz)
 
 
 @dataclass
@@ -63,8 +65,7 @@ class Vehicle:
     params: dict[str, float] = field(default_factory=dict)  # PARAM_VALUEs heard
     position_wall_s: float | None = None
     status: FormationStatus | None = None
-    first_clock: tuple[int, float] | None = None  # (time_boot_ms, wall s) of the first status
-    clock_rate: float = 1.0  # drone seconds per wall second
+    clock: PeerClock = field(default_factory=PeerClock)  # the drone's clock, seen from here
     rtt_s: deque = field(default_factory=lambda: deque(maxlen=8))
     messages_in: int = 0
     bytes_in: int = 0
@@ -78,8 +79,6 @@ class Vehicle:
     conflict: str | None = None
     _conflict_streak: int = 0
     _recent: dict = field(default_factory=dict)  # frame key -> (route key, wall s)
-    _clock: deque = field(default_factory=lambda: deque(maxlen=CLOCK_SAMPLES))  # (wall, drone s)
-    _now_cache: tuple[float, float] = (float("nan"), 0.0)  # (wall s asked, drone s)
 
     @property
     def addr(self):
@@ -96,20 +95,19 @@ class Vehicle:
                          * 1000), 0)
 
     def drone_now_s(self, now_wall_s: float) -> float:
-        """This drone's clock now [s], from its recent FORMATION_STATUS stamps.
-
-        Every arrival bounds the drone's clock from below: it was at least time_boot_ms when
-        the frame arrived, later by a delay that is never negative (transit, and any time the
-        datagram waited in the socket while the station's loop was busy). The estimate is the
-        tightest bound over the last ``CLOCK_SAMPLES`` arrivals, each advanced at the clock
-        rate; so a burst of queued statuses processed late does not make them look young
-        (which, taken from the arrival time, biased gaps by v x queueing: 1-2 m under load)."""
-        if not self._clock:
+        """This drone's clock now [s], from its recent FORMATION_STATUS stamps and TIMESYNC
+        answers (``PeerClock``): the tightest of the bounds each arrival sets, advanced at the
+        clock rate, so a burst of queued statuses processed late does not make them look
+        young (which, taken from the arrival time, biased gaps by v x queueing: 1-2 m under
+        load)."""
+        if not self.clock.known:
             return self.status.time_boot_ms / 1000 if self.status else 0.0
-        if self._now_cache[0] != now_wall_s:  # asked once per neighbour each relay round
-            r = self.clock_rate
-            self._now_cache = (now_wall_s, max(tb + r * (now_wall_s - w) for w, tb in self._clock))
-        return self._now_cache[1]
+        return self.clock.now(now_wall_s)
+
+    @property
+    def clock_rate(self) -> float:
+        """Drone seconds per wall second."""
+        return self.clock.rate
 
     @property
     def one_way_s(self) -> float:
@@ -128,15 +126,7 @@ class Vehicle:
         return min(active, key=lambda r: (round(r.link.stats.loss_pct(self.sysid)), -r.last_s))
 
     def observe_clock(self, time_boot_ms: int, now_s: float) -> None:
-        if self.first_clock is None or time_boot_ms < self.first_clock[0]:
-            self.first_clock = (time_boot_ms, now_s)  # first, or the drone rebooted
-            self._clock.clear()
-        else:
-            tb0, w0 = self.first_clock
-            if now_s - w0 > 0.5:
-                self.clock_rate = (time_boot_ms - tb0) / 1000.0 / (now_s - w0)
-        self._clock.append((now_s, time_boot_ms / 1000.0))
-        self._now_cache = (float("nan"), 0.0)
+        self.clock.stamped(time_boot_ms / 1000.0, now_s)
 
 
 class Fleet:

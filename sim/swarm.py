@@ -131,6 +131,13 @@ class _Radio(asyncio.DatagramProtocol):
         self.transport = transport
 
     def datagram_received(self, data: bytes, addr) -> None:
+        latency = self.swarm.latency_for(self.drone)
+        if latency:
+            asyncio.get_running_loop().call_later(latency, self._handle, data)
+        else:
+            self._handle(data)
+
+    def _handle(self, data: bytes) -> None:
         for msg in self.rx.decode(data):
             self.send(self.drone.handle(msg, self.swarm.t_s))
 
@@ -140,8 +147,17 @@ class _Radio(asyncio.DatagramProtocol):
     def send(self, items) -> None:
         if self.transport is None or self.transport.is_closing():
             return
+        latency = self.swarm.latency_for(self.drone)
         for comp, msg in items:
-            self.transport.sendto(self.tx[comp].encode(msg))
+            frame = self.tx[comp].encode(msg)
+            if latency:
+                asyncio.get_running_loop().call_later(latency, self._sendto, frame)
+            else:
+                self.transport.sendto(frame)
+
+    def _sendto(self, frame: bytes) -> None:
+        if self.transport is not None and not self.transport.is_closing():
+            self.transport.sendto(frame)
 
 
 @dataclass
@@ -152,6 +168,13 @@ class Swarm:
     errors: int = 0
     radios: list[_Radio] = field(default_factory=list)
     signing_key: bytes | None = None  # MAVLink 2 signing of every drone's link
+    autopilot_latency_wall_s: float = 0.0  # each way, stock autopilots only (see latency_for)
+
+    def latency_for(self, drone) -> float:
+        """Wall seconds a stock autopilot's frames spend each way between it and its agent:
+        SITL's TCP link and scheduler, which do not scale with the speedup (in drone time the
+        latency grows with it, as it does under ``sim_vehicle.py --speedup``)."""
+        return self.autopilot_latency_wall_s if isinstance(drone, ArduPlane) else 0.0
 
     async def run(self, station: tuple[str, int], duration_s: float, speedup: float = 1.0,
                   stop: asyncio.Event | None = None) -> None:

@@ -10,7 +10,18 @@ the autopilot's sequence numbers arrive without gaps and link loss stays honest.
 
 Each GLOBAL_POSITION_INT from the autopilot (asked for at ``stock.position_hz`` with
 SET_MESSAGE_INTERVAL) is one guidance tick on the autopilot's clock (time_boot_ms), so the
-agent is as fast as the telemetry and runs at any simulation speed; the guidance runs all the
+agent is as fast as the telemetry and runs at any simulation speed.
+
+Clocks: the agent keeps an estimate of the autopilot's clock (``PeerClock``: bounded by every
+fix's time_boot_ms, refined by a TIMESYNC round trip to the autopilot each second), stamps each
+FORMATION_NEIGHBOR's arrival in it, and extrapolates the neighbour to the time of its own fix.
+It answers the station's TIMESYNC itself (in the autopilot's clock), so the station's transit
+estimate is to the agent that consumes the relay. Stamping arrivals with the last fix's time
+and letting the autopilot answer the station's TIMESYNC had made every neighbour look ahead by
+v (2 L + a fix period) for an autopilot link latency L in wall time: a dead band in the
+consensus that grew with SITL's speedup (1.1 / 4.1 m steady at 4x on the real ArduPlane).
+
+The guidance runs all the
 time (x_bar and FORMATION_STATUS stay current), commands are sent only *in control*:
 engaged by the operator, autopilot in GUIDED (OFFBOARD on PX4), armed, position fresh, inside
 the safety limits (``stock``: bank, altitude floor/ceiling, distance from its path and from
@@ -34,6 +45,7 @@ import pymap3d
 
 from gcs.links import REMOTE, Link, make_link
 from gcs.protocol import formation_dialect as mavlink
+from gcs.protocol.clock import PeerClock
 from gcs.protocol.messages import AGENT_COMPID, Flags
 from gcs.stock import mapping
 from gcs.urls import parse_link
@@ -77,8 +89,8 @@ class StockAgent:
         self.in_control = False
         self.fix: dict | None = None  # last position fix, ENU + course + speed
         self.last_fix_wall_s: float | None = None
-        self.clock_rate = 1.0  # autopilot s per wall s
-        self._first_fix: tuple[float, float] | None = None
+        self.clock = PeerClock()  # the autopilot's clock, seen from here
+        self._timesync: dict[int, float] = {}  # ts1 ns -> sent wall s (to the autopilot)
         self.roll_rad = 0.0
         self.guided_p = 5000.0
         self.efficiency = mapping.TurnEfficiency()
@@ -111,12 +123,22 @@ class StockAgent:
         finally:
             self.close()
 
+    @property
+    def clock_rate(self) -> float:
+        """Autopilot seconds per wall second."""
+        return self.clock.rate
+
     def _housekeeping(self, now: float) -> None:
         if int(now) != int(self._hb_s):  # 1 Hz
             self._hb_s = now
             self.station.send(mavlink.MAVLink_heartbeat_message(
                 mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
                 mavlink.MAV_STATE_ACTIVE, 3))
+            if self.heartbeat is not None:  # the autopilot's clock, by a round trip
+                self._timesync = {k: s for k, s in self._timesync.items() if now - s < 5.0}
+                ts1 = time.monotonic_ns()
+                self._timesync[ts1] = now
+                self._to_autopilot(mavlink.MAVLink_timesync_message(0, ts1))
         if self.heartbeat is not None and (self.last_fix_wall_s is None
                                            or now - self.last_fix_wall_s > 2.0 / self.clock_rate):
             if self._streams_asked_s is None or now - self._streams_asked_s > 2.0:
@@ -155,7 +177,7 @@ class StockAgent:
             self.guided_p = float(msg.param_value)
         if msg.get_srcComponent() == AP_COMPID:
             handler = {"HEARTBEAT": self._on_heartbeat, "GLOBAL_POSITION_INT": self._on_fix,
-                       "ATTITUDE": self._on_attitude}.get(kind)
+                       "ATTITUDE": self._on_attitude, "TIMESYNC": self._on_timesync}.get(kind)
             if handler is not None:
                 handler(msg, now_s)
         self.station.send_raw(bytes(msg.get_msgbuf()))
@@ -174,15 +196,17 @@ class StockAgent:
     def _on_attitude(self, msg, now_s: float) -> None:
         self.roll_rad = float(msg.roll)
 
+    def _on_timesync(self, msg, now_s: float) -> None:
+        sent = self._timesync.pop(msg.ts1, None) if msg.tc1 != 0 else None
+        if sent is not None:  # the autopilot's answer to ours (passed on; the station ignores it)
+            self.clock.exchange(msg.tc1 / 1e9, sent, now_s)
+
     def _on_fix(self, msg, now_s: float) -> None:
         t = msg.time_boot_ms / 1000.0
-        wall = time.monotonic()
+        wall = now_s
         if self.fix is not None and t <= self.fix["t_s"]:
             return  # a repeat or an older fix
-        if self._first_fix is None or t < self._first_fix[0]:
-            self._first_fix = (t, wall)
-        elif wall > self._first_fix[1] + 1.0:
-            self.clock_rate = (t - self._first_fix[0]) / (wall - self._first_fix[1])
+        self.clock.stamped(t, wall)
         e, n, _ = pymap3d.geodetic2enu(msg.lat / 1e7, msg.lon / 1e7, self.home[2], *self.home)
         ve, vn = msg.vy / 100.0, msg.vx / 100.0
         course = math.atan2(ve, vn)
@@ -319,7 +343,11 @@ class StockAgent:
         if getattr(msg, "target_system", self.sysid) not in (0, self.sysid):
             return
         comp = getattr(msg, "target_component", None)
-        t = self.fix["t_s"] if self.fix else 0.0
+        t = self.clock.now(now_s)  # arrival, in the autopilot's clock
+        if kind == "TIMESYNC":  # answered here: the station's transit is to this agent
+            if msg.tc1 == 0 and self.clock.known:
+                self.station.send(mavlink.MAVLink_timesync_message(int(t * 1e9), msg.ts1))
+            return
         engage = kind == "COMMAND_LONG" and msg.command == mavlink.MAV_CMD_FORMATION_ENGAGE
         if engage and comp in (0, AGENT_COMPID):
             self._on_engage(msg)

@@ -37,9 +37,10 @@ class StockFlight:
     """
 
     def __init__(self, cfg, speedup: float = 5.0, seed: int = 0, mapping=None,
-                 duration_s: float = 1e6) -> None:
+                 duration_s: float = 1e6, autopilot_latency_wall_s: float = 0.0) -> None:
         self.cfg, self.speedup, self.seed, self.mapping = cfg, speedup, seed, mapping
         self.duration_s = duration_s
+        self.latency_s = autopilot_latency_wall_s
         self.samples: list[tuple] = []  # (t_s, {sysid: x_bar at t_s}, {sysid: (east, north)})
 
     async def __aenter__(self):
@@ -61,7 +62,8 @@ class StockFlight:
         for d in data["drones"]:
             if d["id"] in self.agents:
                 d["autopilot"]["url"] = f"udpin:127.0.0.1:{self.agents[d['id']].ap.bound[1]}"
-        self.swarm = Swarm(build_drones(parse_config(data), self.seed), cfg.sim.dt_s)
+        self.swarm = Swarm(build_drones(parse_config(data), self.seed), cfg.sim.dt_s,
+                           autopilot_latency_wall_s=self.latency_s)
         self.planes = {d.sysid: d for d in self.swarm.drones}
         self.fly = asyncio.create_task(self.swarm.run(addr, self.duration_s, self.speedup,
                                                       self.stop))

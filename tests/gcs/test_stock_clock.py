@@ -1,0 +1,71 @@
+"""Clock-true stock path: a flight's result does not depend on the simulation speedup.
+
+The link between a SITL autopilot and its agent has a latency in *wall* time (TCP, SITL's
+scheduler); in the drone's clock it grows with the speedup. The agent used to stamp each
+neighbour's arrival with its last fix's time and the station measured transit to the autopilot
+rather than to the agent, so every neighbour looked ahead by v (2 L + a fix period): on the
+real ArduPlane at 4x the three planes held 1.1 / 4.1 m apart for good; here, with 5 ms each
+way at 8x, 2.4 / 7.2 m. Judged from the simulated autopilots' own positions.
+"""
+
+import asyncio
+from pathlib import Path
+
+import numpy as np
+
+from gcs.protocol.clock import PeerClock
+from sim.config import load_config
+from tests.gcs.flights import StockFlight, converged_at
+
+CFG = Path(__file__).resolve().parents[2] / "configs" / "arduplane_3.yaml"
+LATENCY_WALL_S = 0.005  # each way, autopilot <-> agent
+FLIGHT_S = 135.0  # after engaging: ~100 s to converge, then the steady part
+STEADY_S = 30.0
+
+
+def _fly(speedup: float):
+    cfg = load_config(CFG)
+    edges = [tuple(e) for e in cfg.graph.edges]
+
+    async def main():
+        async with StockFlight(cfg, speedup=speedup,
+                               autopilot_latency_wall_s=LATENCY_WALL_S) as f:
+            await f.until(2.0)
+            assert all(r.state == "acked" for r in await f.engage())
+            t0 = f.t_s
+            await f.until(t0 + FLIGHT_S)
+            assert all(a.in_control for a in f.agents.values())
+            return f.samples, t0
+
+    samples, t0 = asyncio.run(main())
+    at = converged_at(samples, edges, 2.0)
+    tail = np.array([[xb[a] - xb[b] for a, b in edges] for t, xb, _ in samples
+                     if t > t0 + FLIGHT_S - STEADY_S])
+    return (None if at is None else at - t0), tail.mean(axis=0)
+
+
+def test_the_stock_path_converges_alike_at_two_speedups():
+    slow_at, slow_gaps = _fly(2.0)
+    fast_at, fast_gaps = _fly(4.0)
+    assert slow_at is not None and fast_at is not None, (slow_at, fast_at)
+    assert abs(fast_at - slow_at) <= 0.1 * slow_at, (slow_at, fast_at)
+    assert np.all(np.abs(fast_gaps - slow_gaps) <= 0.2), (slow_gaps, fast_gaps)
+
+
+def test_peer_clock_bounds_from_stamps_and_a_round_trip_removes_the_latency():
+    c = PeerClock()
+    # a peer running at 4x, its frames arriving 10 ms (local) after their stamps
+    for k in range(20):
+        local = 0.05 * k
+        c.stamped(4.0 * local, local + 0.010)
+    assert abs(c.rate - 4.0) < 1e-9
+    # the stamps alone miss the latency: 4 x 10 ms of the peer's clock
+    assert abs(c.now(2.0) - (8.0 - 0.040)) < 1e-9
+    # a symmetric round trip (2 ms each way) reads the peer's clock at its midpoint
+    c.exchange(4.0 * 1.001, 1.000, 1.002)
+    assert abs(c.now(2.0) - 8.0) < 1e-9
+    # an answer in another clock (Unix ns, say) is ignored; a reboot starts again
+    c.exchange(1.7e9, 1.0, 1.002)
+    assert abs(c.now(2.0) - 8.0) < 1e-9
+    c.stamped(0.5, 3.0)
+    assert c.now(3.0) == 0.5
