@@ -26,7 +26,9 @@ the graph's eigenvalues::
                            (m_j, mdot_j, age_j), age_j < max_age, each advanced to now at
                            max(mdot_j, v)                     (``advance_estimate``)
     g_i = x_bar_i - m_i >= 0                                 (own gap to the rearmost)
-    x_bar_dot_d = clip(v - slope g_i - k_i int g_i dt, floor, v)
+    s_i = x_bar_i - min(fresh neighbours' m_j and x_bar_j)   (signed: < 0 for the rearmost)
+    I_i = clip(int k_i s_i dt, 0, v - floor)                 (not wound further at the floor)
+    x_bar_dot_d = clip(v - slope g_i - I_i, floor, v)
 
 Split horizon (as in distance-vector routing): each estimate carries the neighbour it was
 taken from, and a drone ignores a neighbour's estimate that was taken from itself. Without it,
@@ -43,9 +45,17 @@ never undercut its source and no stale minimum can form below the truth.
 
 ``floor`` is the average velocity at which the amplitude law reaches its cap A_max (>= epsilon).
 The age carried with each estimate bounds how long a value may circulate without being
-refreshed by its source (a min-propagation otherwise keeps stale minima forever). The integral
-term (conditional integration: frozen while saturated) removes the steady gap left by speed
-mismatch; it is off by default.
+refreshed by its source (a min-propagation otherwise keeps stale minima forever).
+
+Integral action removes the steady gap Delta v / slope that speed mismatch leaves (a drone
+faster than the model, or slowed less by its oscillation in wind, needs more amplitude than
+the model gives at a gap of zero). It integrates the *signed* error s_i, not g_i: g_i >= 0, so
+its integral could only grow, and a drone that overshot to the rear kept its amplitude, fell
+back, and every drone ended at the cap (38-54 m gaps with k_i = 0.02 on default_8). s_i is
+g_i for a drone ahead and minus its lead on the nearest neighbour for the rearmost, so the
+rearmost unwinds its integral and returns to flying straight at v. The integral is kept in
+[0, v - floor] (it only ever has to slow a drone, and by no more than the amplitude cap can)
+and is not wound further while x_bar_dot_d sits at the floor (conditional integration).
 """
 
 from __future__ import annotations
@@ -139,12 +149,21 @@ class RearmostConsensus:
         self.rear = np.where(own, x_bar, best)
         gap = x_bar - self.rear
         self.e = gap
-        raw = self.v - self.slope * gap - self.k_i * self.integral
+        raw = self.v - self.slope * gap - self.integral
         out = np.minimum(np.maximum(raw, self.floor), self.v)
         if self.k_i:
-            free = (raw > self.floor) & (raw < self.v)
-            self.integral = np.where(free, self.integral + gap * dt_s, self.integral)
+            self._integrate(x_bar, nb, best, raw, dt_s)
         return out
+
+    def _integrate(self, x_bar, nb: NeighbourValues, best, raw, dt_s: float) -> None:
+        """I += k_i s dt, s signed (module docstring); held at the floor, kept in range."""
+        lay = self.layout
+        direct = nb.x_bar if nb.fresh is None else np.where(nb.fresh, nb.x_bar, np.inf)
+        nearest = np.minimum(best, lay.neighbour_min(direct))
+        signed = np.where(np.isfinite(nearest), x_bar - nearest, 0.0)
+        wind_up = (raw <= self.floor) & (signed > 0)
+        step = np.where(wind_up, 0.0, self.k_i * signed * dt_s)
+        self.integral = np.clip(self.integral + step, 0.0, self.v - self.floor)
 
 
 def advance_estimate(rear, rate, age, dt_s, v: float):

@@ -158,3 +158,30 @@ def test_graph_checks():
 def test_unknown_law_is_refused():
     with pytest.raises(ValueError, match="unknown consensus law 'pid'"):
         make_consensus("pid", EdgeLayout(1, []), 8.0, 5.0, 5.0, 0.1)
+
+
+def test_rearmost_integral_is_signed_bounded_and_unwinds_at_the_rear():
+    from guidance.consensus import NeighbourValues, RearmostConsensus
+    from guidance.graph import EdgeLayout
+
+    lay = EdgeLayout(2, [(0, 1)])  # drone 0 ahead of drone 1 by 10 m
+    law = RearmostConsensus(lay, v=8.0, floor=5.0, slope=0.1, k_i=0.05)
+    x_bar = np.array([110.0, 100.0])
+    rate = np.array([8.0, 8.0])
+
+    def nb():  # two drones: after split horizon, each offers the other only its own x_bar
+        other = lay.other
+        return NeighbourValues(x_bar[other], None, x_bar[other], rate[other],
+                               np.zeros(other.size), np.zeros(other.size, bool))
+
+    for _ in range(2000):  # 20 s at 0.01 s: the lead's integral grows, within its bound
+        law.desired(x_bar, rate, nb(), 0.01)
+    assert 0.0 < law.integral[0] <= 8.0 - 5.0
+    assert law.integral[1] == 0.0  # the rearmost never winds up
+    # the lead falls 10 m behind: now the rearmost, its signed error is negative and its
+    # integral unwinds to zero (an integral of g >= 0 could never fall)
+    x_bar[:] = [90.0, 100.0]
+    before = law.integral[0]
+    for _ in range(2000):
+        law.desired(x_bar, rate, nb(), 0.01)
+    assert law.integral[0] < before and law.integral[0] == 0.0
