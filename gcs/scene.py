@@ -78,11 +78,11 @@ def error_colour(err: float | None) -> tuple[int, int, int]:
 
 class Scene:
     def __init__(self, app_state, loop: asyncio.AbstractEventLoop) -> None:
-        import viser
+        from gcs.server.viser_proxy import guarded_viser
 
         self.app_state, self.loop = app_state, loop
-        self.server = viser.ViserServer(host="127.0.0.1", port=0, label="formation-gcs",
-                                        verbose=False)
+        self.server, self.secret = guarded_viser(host="127.0.0.1", port=0,
+                                                 label="formation-gcs", verbose=False)
         self.server.gui.configure_theme(show_share_button=False)
         self._frame_camera(view(app_state).cfg)
         self.drones_node = None
@@ -121,7 +121,7 @@ class Scene:
         self.slope = gui.add_number("Consensus slope [1/s]", g.consensus.slope_mps_per_m,
                                     min=0.001, max=10.0, step=0.001)
         self.k_e = gui.add_number("k_e [1/s]", g.k_e_per_s, min=0.001, max=10.0, step=0.01)
-        apply_gains = gui.add_button("Apply gains")
+        self.apply_gains_btn = apply_gains = gui.add_button("Apply gains")
         self.proposal_md = gui.add_markdown("No proposal. Drag a path's gizmo to propose one.")
         self.apply_btn = gui.add_button("Apply proposal", disabled=True)
         self.discard_btn = gui.add_button("Discard proposal", disabled=True)

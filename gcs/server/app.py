@@ -67,7 +67,7 @@ async def lifespan(app: FastAPI):
     app.state.bound = bound
     stop = asyncio.Event()
     swarm = _swarm_process(s, bound[1]) if s.demo_swarm else None
-    app.state.viser_proxy_stats = {"clients": 0, "refused_share": 0}
+    app.state.viser_proxy_stats = {"clients": 0, "refused_share": 0, "refused_read_only": 0}
     app.state.scene = scene = None
     app.state.player = app.state.player_task = None
     if s.replay:  # fgcs replay --serve: the app opens on the replay

@@ -6,6 +6,13 @@ the page's own URL, without the query): ``/viser/?token=T`` redirects once to ad
 ``websocket=<ws URL of /viser/ws?token=T>``. Client-to-viser messages are decoded just enough
 to read their type (msgpack, with msgspec as viser does) and share-tunnel requests are dropped
 and counted: viser would otherwise open a public tunnel for any client that asks.
+
+Nothing but this proxy may reach viser. Its port is on 127.0.0.1 only, and every request to it
+(its HTTP pages and its WebSocket) must carry a per-run secret that only the proxy adds
+(``guarded_viser``); without it viser answers 403, so another local user or a browser tab on
+the same machine cannot stream the scene or press its buttons. A read-only viewer's messages
+to viser are limited to ``READ_ONLY_TYPES`` (the camera): its GUI clicks, edits and gizmo drags
+never reach viser's callbacks (counted as ``refused_read_only``).
 """
 
 from __future__ import annotations
@@ -22,6 +29,47 @@ from gcs.server.auth import Reader, role_of, websocket_role
 
 router = APIRouter(tags=["viser"])
 REFUSED_TYPES = {"ShareUrlRequest", "ShareUrlDisconnect"}
+READ_ONLY_TYPES = {"ViewerCameraMessage"}  # all a read token may send to viser
+SECRET_HEADER = "X-Fgcs-Proxy-Secret"
+
+
+def guarded_viser(**kw):
+    """A ``viser.ViserServer`` that refuses every request without this run's secret: returns
+    (server, secret). viser has no auth hook, so its websockets ``serve`` call is given a
+    ``process_request`` that checks the secret before viser's own. Raises ``RuntimeError``
+    (and stops the server) if the check could not be installed, rather than serve unguarded."""
+    import http
+    import io
+    import secrets
+
+    import viser
+    import websockets.asyncio.server as ws_server
+    from websockets.datastructures import Headers
+    from websockets.http11 import Response
+
+    secret = secrets.token_urlsafe(32)
+    original, installed = ws_server.serve, []
+
+    def serve(*args, process_request=None, **kwargs):
+        def guard(connection, request):
+            if not secrets.compare_digest(request.headers.get(SECRET_HEADER, ""), secret):
+                return Response(http.HTTPStatus.FORBIDDEN, "Forbidden", Headers(),
+                                b"only the formation-gcs station may connect here\n")
+            return process_request(connection, request) if process_request else None
+        installed.append(True)
+        return original(*args, process_request=guard, **kwargs)
+
+    ws_server.serve = serve
+    try:  # viser prints its address whatever ``verbose`` says: never show it
+        with contextlib.redirect_stdout(io.StringIO()):
+            server = viser.ViserServer(**kw)
+    finally:
+        ws_server.serve = original
+    if not installed:
+        server.stop()
+        raise RuntimeError("viser's server could not be guarded (its websockets serve call "
+                           "changed): refusing to run it unguarded")
+    return server, secret
 
 
 def client_build() -> Path:
@@ -58,7 +106,8 @@ async def viser_socket(ws: WebSocket) -> None:
     import websockets
 
     state = ws.app.state
-    if websocket_role(ws) is None:
+    role = websocket_role(ws)
+    if role is None:
         await ws.close(code=4401, reason="a valid token is required")
         return
     scene = getattr(state, "scene", None)
@@ -68,7 +117,8 @@ async def viser_socket(ws: WebSocket) -> None:
         return
     stats = state.viser_proxy_stats
     upstream = await websockets.connect(f"ws://127.0.0.1:{scene.port}", subprotocols=asked,
-                                        max_size=50 * 1024 * 1024, compression=None)
+                                        max_size=50 * 1024 * 1024, compression=None,
+                                        additional_headers={SECRET_HEADER: scene.secret})
     await ws.accept(subprotocol=upstream.subprotocol)
     stats["clients"] += 1
 
@@ -86,6 +136,9 @@ async def viser_socket(ws: WebSocket) -> None:
                 kind = None
             if kind in REFUSED_TYPES:
                 stats["refused_share"] += 1
+                continue
+            if role != "write" and kind not in READ_ONLY_TYPES:
+                stats["refused_read_only"] += 1
                 continue
             await upstream.send(data)
 

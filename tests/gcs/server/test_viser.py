@@ -88,3 +88,47 @@ def test_releasing_a_path_gizmo_proposes_a_revision_the_operator_applies(client)
         assert agent.path.heading_rad == pytest.approx(yaw, abs=1e-6)
     finally:
         fly.close()
+
+
+def _click(ws, handle) -> None:
+    """What a viser client sends when its user presses a button."""
+    ws.send_bytes(msgspec.msgpack.encode({"type": "GuiUpdateMessage",
+                                          "uuid": handle._impl.uuid,
+                                          "updates": {"value": True}}))
+
+
+def test_a_read_token_s_clicks_in_the_scene_never_reach_viser(client):
+    fly = Flying(client)
+    scene = client.app.state.scene
+    try:
+        wait_for(lambda: len(client.get("/api/vehicles", headers=R).json()) == 3)
+        scene.slope.value = 0.1  # as if the viewer had edited the number first
+        with client.websocket_connect(f"/viser/ws?token={READ}",
+                                      subprotocols=[PROTOCOL]) as ws:
+            ws.receive_bytes()
+            _click(ws, scene.apply_gains_btn)
+            wait_for(lambda: client.get("/api/scene", headers=R).json()["proxied"][
+                "refused_read_only"] >= 1)
+        time.sleep(1.0)
+        assert client.get("/api/formation", headers=R).json()["revision"] == 0
+        assert "applied" not in scene.result_md.content
+    finally:
+        fly.close()
+
+
+def test_viser_s_own_port_answers_only_the_proxy_and_is_never_printed(capsys, client):
+    import httpx
+    import websockets.sync.client
+    from websockets.exceptions import InvalidStatus
+
+    port = client.app.state.scene.port
+    assert f":{port}" not in capsys.readouterr().out
+    r = httpx.get(f"http://127.0.0.1:{port}/")
+    assert r.status_code == 403 and "viser" not in r.text.lower()
+    with pytest.raises(InvalidStatus) as err:
+        websockets.sync.client.connect(f"ws://127.0.0.1:{port}", subprotocols=[PROTOCOL])
+    assert err.value.response.status_code == 403
+    wrong = {"X-Fgcs-Proxy-Secret": "not-the-secret"}
+    with pytest.raises(InvalidStatus):
+        websockets.sync.client.connect(f"ws://127.0.0.1:{port}", subprotocols=[PROTOCOL],
+                                       additional_headers=wrong)
