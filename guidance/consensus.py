@@ -37,6 +37,14 @@ little older, hence lower; the drone adopts its own echo and the pair freeze on 
 age never grows (seen with in-memory agents). On a tree this removes every such loop; on graphs
 with cycles longer loops are bounded by ``max_age_s``.
 
+Speed adaptation (``speed_adapt_s`` > 0; ``guidance.adaptation``): each drone knows its speed
+factor rho_i (achieved over model average speed at the amplitude it flies). The rearmost
+relays its top speed rho_r v (or its measured rate, if higher) as its estimate's rate, copies
+advance at that rate, and a drone ahead asks the amplitude law for the *achieved* speed
+rate - slope g_i, that is x_bar_dot_d = (rate - slope g_i) / rho_i. In steady state every
+drone then averages the rearmost's real speed with g = 0, whatever its airspeed offset or the
+wind; without it the gap is Delta v / slope.
+
 The rearmost drone (g = 0) flies straight at v, as in the paper; feeding forward the rear's
 *measured* rate instead lets a slow transient of the rearmost become a fixed point in which every
 drone, the rearmost included, oscillates at the floor speed (seen in simulation). Copies are
@@ -67,6 +75,8 @@ import numpy as np
 from guidance.graph import EdgeLayout
 
 CONSENSUS_LAWS = ("paper", "rearmost")
+REAR_HYSTERESIS_M = 2.0  # speed adaptation: how far a faster drone may overshoot the rear
+SAME_SPEED_MPS = 0.05  # speed adaptation: top speeds closer than this count as equal
 
 
 def semi_line(s, tau_l: float, tau_h: float, r: float) -> np.ndarray:
@@ -98,7 +108,9 @@ class PaperConsensus:
         self.r = k_u * self.tau_h / slope
         self.e = np.zeros(layout.n)
 
-    def desired(self, x_bar, x_bar_dot, nb: NeighbourValues, dt_s: float) -> np.ndarray:
+    def desired(self, x_bar, x_bar_dot, nb: NeighbourValues, dt_s: float,
+                rho: np.ndarray | None = None) -> np.ndarray:
+        """``rho`` (speed factor) is ignored: the published law stays the reference."""
         diff = x_bar[self.layout.owner] - nb.x_bar
         if nb.fresh is not None:
             diff = np.where(nb.fresh, diff, 0.0)
@@ -112,8 +124,10 @@ class RearmostConsensus:
     name = "rearmost"
 
     def __init__(self, layout: EdgeLayout, v: float, floor: float, slope: float,
-                 k_i: float = 0.0, max_age_s: float = 5.0) -> None:
+                 k_i: float = 0.0, max_age_s: float = 5.0, damping_s: float = 0.0) -> None:
         self.layout, self.v, self.floor = layout, v, floor
+        self.damping_s = damping_s
+        self.ff = np.full(layout.n, v)  # achieved speed asked of each drone at g = 0 [m/s]
         self.slope, self.k_i, self.max_age_s = slope, k_i, max_age_s
         n = layout.n
         self.rear = np.full(n, np.inf)
@@ -123,8 +137,13 @@ class RearmostConsensus:
         self.integral = np.zeros(n)
         self.e = np.zeros(n)  # own gap g_i [m]
 
-    def desired(self, x_bar, x_bar_dot, nb: NeighbourValues, dt_s: float) -> np.ndarray:
+    def desired(self, x_bar, x_bar_dot, nb: NeighbourValues, dt_s: float,
+                rho: np.ndarray | None = None) -> np.ndarray:
+        """x_bar_dot_d [m/s] per drone; with ``rho`` (``guidance.adaptation``) the speed
+        adaptation of the module docstring."""
         lay = self.layout
+        top = None if rho is None else rho * self.v  # each drone's own top speed [m/s]
+        own_rate = x_bar_dot if top is None else np.maximum(x_bar_dot, top)
         cand = nb.rear
         ok = nb.rear_age < self.max_age_s
         if nb.fresh is not None:
@@ -133,23 +152,32 @@ class RearmostConsensus:
             ok &= ~nb.rear_echo  # split horizon
         cand = np.where(ok, cand, np.inf)
         best = lay.neighbour_min(cand)
-        own = x_bar <= best
+        pick = np.zeros(lay.n, np.int64)  # entry holding each drone's minimum (ties: the last)
         if lay.owner.size:
-            # entry holding each drone's minimum (ties: the last such entry wins; same value)
-            pick = np.zeros(lay.n, np.int64)
             hit = np.flatnonzero(cand == best[lay.owner])
             pick[lay.owner[hit]] = hit
+        own = x_bar <= best
+        if top is not None and lay.owner.size:
+            # a drone faster than the reference it would replace catches up by itself: it
+            # takes the rear's place only beyond REAR_HYSTERESIS_M (no swap, no new reference)
+            faster = top > nb.rear_rate[pick] + SAME_SPEED_MPS
+            own = np.where(faster, x_bar < best - REAR_HYSTERESIS_M, own)
+        if lay.owner.size:
             self.via = np.where(own, -1, pick)
-            src = np.maximum(self.via, 0)  # any entry where own: overwritten below
-            self.rear_rate = np.where(own, x_bar_dot, nb.rear_rate[src])
-            self.rear_age = np.where(own, 0.0, nb.rear_age[src])
+            self.rear_rate = np.where(own, own_rate, nb.rear_rate[pick])
+            self.rear_age = np.where(own, 0.0, nb.rear_age[pick])
         else:
-            self.rear_rate, self.rear_age = x_bar_dot.copy(), np.zeros(lay.n)
+            self.rear_rate, self.rear_age = own_rate.copy(), np.zeros(lay.n)
             self.via = np.full(lay.n, -1)
         self.rear = np.where(own, x_bar, best)
-        gap = x_bar - self.rear
+        gap = x_bar - self.rear  # < 0 only for a faster drone just behind the reference
         self.e = gap
-        raw = self.v - self.slope * gap - self.integral
+        if top is None:
+            raw = self.v - self.slope * gap - self.integral
+        else:  # achieved speed asked: the reference less the P term, through rho
+            self.ff = np.minimum(self.rear_rate, top)  # the slowest waits, it cannot keep up
+            lead = gap + self.damping_s * (x_bar_dot - self.ff)  # the gap, damped by its rate
+            raw = np.where(own, np.inf, (self.ff - self.slope * lead) / rho) - self.integral
         out = np.minimum(np.maximum(raw, self.floor), self.v)
         if self.k_i:
             self._integrate(x_bar, nb, best, raw, dt_s)
@@ -167,15 +195,18 @@ class RearmostConsensus:
 
 
 def advance_estimate(rear, rate, age, dt_s, v: float):
-    """A relayed rearmost estimate advanced by ``dt_s``: value at max(rate, v), age + dt."""
+    """A relayed rearmost estimate advanced by ``dt_s``: value at max(rate, v), age + dt.
+    With speed adaptation ``v`` is 0 (``Gains.advance_floor``): the rate is already the
+    rear's top speed or more."""
     return rear + np.maximum(rate, v) * dt_s, age + dt_s
 
 
 def make_consensus(law: str, layout: EdgeLayout, v: float, epsilon: float, floor: float,
-                   slope: float, k_i: float = 0.0, max_age_s: float = 5.0):
+                   slope: float, k_i: float = 0.0, max_age_s: float = 5.0,
+                   damping_s: float = 0.0):
     """Construct a consensus law by name (``CONSENSUS_LAWS``)."""
     if law == "paper":
         return PaperConsensus(layout, v, epsilon, slope)
     if law == "rearmost":
-        return RearmostConsensus(layout, v, floor, slope, k_i, max_age_s)
+        return RearmostConsensus(layout, v, floor, slope, k_i, max_age_s, damping_s)
     raise ValueError(f"unknown consensus law {law!r}; expected one of {CONSENSUS_LAWS}")

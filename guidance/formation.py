@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from guidance import amplitude as amp
+from guidance.adaptation import SpeedFactor
 from guidance.averaging import MovingAverage
 from guidance.consensus import NeighbourValues, make_consensus
 from guidance.graph import EdgeLayout
@@ -49,6 +50,8 @@ class Gains:
     max_age_s: float = 5.0  # rearmost estimate age limit [s]
     window_periods: float = 1.0
     omega_max: float | None = None  # controller clip [rad/s]
+    speed_adapt_s: float = 0.0  # speed-factor time constant [s] (rearmost law); 0: off
+    damping_s: float = 0.0  # gap-rate term [s] (rearmost law with speed adaptation)
 
     @property
     def period_s(self) -> float:
@@ -64,6 +67,15 @@ class Gains:
         if self.amplitude_law == "k_a":
             return float(amp.epsilon_k_a(self.v, self.k_a))
         return float(amp.epsilon_exact(self.v))
+
+    @property
+    def adaptive(self) -> bool:
+        return self.speed_adapt_s > 0 and self.consensus_law == "rearmost"
+
+    @property
+    def advance_floor(self) -> float:
+        """Least rate a relayed rearmost estimate advances at [m/s] (``advance_estimate``)."""
+        return 0.0 if self.adaptive else self.v
 
     @property
     def floor(self) -> float:
@@ -83,8 +95,11 @@ class FormationGuidance:
         self.average = (MovingAverage.for_rate(n, window, dt_hint_s) if dt_hint_s
                         else MovingAverage(n, window))
         self.law = make_consensus(gains.consensus_law, layout, gains.v, gains.epsilon,
-                                  gains.floor, gains.slope, gains.k_i, gains.max_age_s)
+                                  gains.floor, gains.slope, gains.k_i, gains.max_age_s,
+                                  gains.damping_s)
         self.filter = AmplitudeFilter(n, gains.w_f)
+        self.speed = (SpeedFactor(n, gains.v, gains.w, gains.speed_adapt_s, dt_hint_s)
+                      if gains.adaptive else None)
         self.x: np.ndarray | None = None
         self.x_bar = np.zeros(n)
         self.x_bar_dot = np.zeros(n)
@@ -109,6 +124,10 @@ class FormationGuidance:
             self.filter.a_ddot.copy()
         if new.average.window_s == self.average.window_s:
             new.average = copy.deepcopy(self.average)
+        if (new.speed is not None and self.speed is not None and new.speed.w == self.speed.w
+                and new.speed.v == self.speed.v):
+            new.speed = copy.deepcopy(self.speed)
+            new.speed.tau_s = gains.speed_adapt_s
         if new.law.name == self.law.name:
             for name, value in vars(self.law).items():
                 if isinstance(value, np.ndarray) and name != "layout":
@@ -136,6 +155,8 @@ class FormationGuidance:
         self.x = self.paths.parameter(px, py, self.x)
         self.ev = self.paths.evaluate(px, py)
         self.x_bar, self.x_bar_dot = self.average.update(t_s, self.x)
+        if self.speed is not None:
+            self.speed.update(t_s, self.x, self.filter.a)
         return self.x, self.x_bar, self.x_bar_dot
 
     def control(self, t_s: float, dt_s: float, vx: np.ndarray, vy: np.ndarray,
@@ -146,7 +167,8 @@ class FormationGuidance:
         held rather than driven by a consensus that has no input."""
         g = self.gains
         if not hold:
-            self.x_bar_dot_d = self.law.desired(self.x_bar, self.x_bar_dot, nb, dt_s)
+            rho = None if self.speed is None else self.speed.rho
+            self.x_bar_dot_d = self.law.desired(self.x_bar, self.x_bar_dot, nb, dt_s, rho)
         a_d, self.capped = amp.amplitude(self.x_bar_dot_d, g.v, g.w, g.amplitude_law, g.k_a,
                                          g.amplitude_cap)
         a, a_dot, a_ddot = self.filter.step(a_d, dt_s)

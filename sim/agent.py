@@ -122,7 +122,7 @@ class FormationAgent:
             rear[j], rate[j], age[j] = s.rear_m, s.rear_rate_mps, s.rear_age_s
             echo[j] = s.rear_via == self.sysid
         rear[~np.isfinite(rear)] = np.inf  # a neighbour without an estimate offers none
-        rear, age = advance_estimate(rear, rate, age, dt, self.gains.v)
+        rear, age = advance_estimate(rear, rate, age, dt, self.gains.advance_floor)
         x_bar = x_bar + x_rate * dt
         self.stale = tuple(n for n, f in zip(self.neighbours, fresh, strict=True) if not f)
         return NeighbourValues(x_bar, fresh, rear, rate, age, echo), bool(fresh.any())
@@ -155,7 +155,9 @@ class FormationAgent:
         if not bool(g.inside[0]):
             flags |= Flags.OUTSIDE_OMEGA_B
         law = g.law
-        rear = float(getattr(law, "rear", [np.nan])[0])
+        # a disengaged drone is out of the consensus: it offers no rearmost estimate (a frozen
+        # one would hold its neighbours back), and the station stops relaying it
+        rear = float(getattr(law, "rear", [np.nan])[0]) if self.engaged else float("nan")
         return FormationStatus(
             time_boot_ms, self.revision, float(g.x[0]), float(g.x_bar[0]),
             float(g.x_bar_dot[0]), float(g.phi[0]), float(g.gamma[0]), float(g.amplitude[0]),

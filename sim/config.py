@@ -112,6 +112,12 @@ class ConsensusGains(Strict):
     k_i_mps_per_m_s: NonNeg = Field(0.0, description="integral gain (rearmost law)")
     max_age_s: Pos = Field(5.0, description="oldest rearmost estimate accepted (rearmost law)")
     window_periods: Annotated[float, Field(gt=0, le=2)] = 1.0
+    speed_adapt_s: Annotated[float, Field(ge=0, le=600)] = Field(
+        0.0, description="rearmost law: time constant of each drone's speed factor (achieved "
+        "over model average speed), which removes the gap airspeed offsets and wind leave; 0 off")
+    damping_s: Annotated[float, Field(ge=0, le=30)] = Field(
+        0.0, description="with speed adaptation: the gap's rate (own x_bar_dot minus the "
+        "reference) times this is added to the gap, which damps the approach")
 
 
 class GainsConfig(Strict):
@@ -138,7 +144,8 @@ class GainsConfig(Strict):
                      amplitude_law=a.law, k_a=a.k_a, a_max=a.a_max_m, w_f=a.filter_radps,
                      consensus_law=c.law, slope=c.slope_mps_per_m, k_i=c.k_i_mps_per_m_s,
                      max_age_s=c.max_age_s, window_periods=c.window_periods,
-                     omega_max=self.omega_max_radps)
+                     omega_max=self.omega_max_radps, speed_adapt_s=c.speed_adapt_s,
+                     damping_s=c.damping_s)
 
 
 class Wind(Strict):

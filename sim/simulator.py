@@ -120,7 +120,7 @@ class Simulation:
             return NeighbourValues(g.x_bar[other])
         rate = law.rear_rate[other]
         rear, age = advance_estimate(law.rear[other], rate, law.rear_age[other], self.dt,
-                                     self.gains.v)
+                                     self.gains.advance_floor)
         via = law.via[other]  # entry the neighbour took its estimate from
         echo = (via >= 0) & (lay.other[np.maximum(via, 0)] == lay.owner)
         return NeighbourValues(g.x_bar[other], None, rear, rate, age, echo)

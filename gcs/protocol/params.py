@@ -36,6 +36,9 @@ TABLE: dict[str, tuple[str, str, str, str]] = {
     "FORM_KI": ("k_i", "consensus.k_i_mps_per_m_s", "1/s^2", "integral gain"),
     "FORM_MAXAGE": ("max_age_s", "consensus.max_age_s", "s", "oldest rearmost estimate"),
     "FORM_WINDOW": ("window_periods", "consensus.window_periods", "", "x_bar window [T]"),
+    "FORM_ADAPT": ("speed_adapt_s", "consensus.speed_adapt_s", "s",
+                   "speed adaptation time constant (0: off)"),
+    "FORM_DAMP": ("damping_s", "consensus.damping_s", "s", "gap-rate damping (adaptation)"),
 }
 STALE = "FORM_STALE"
 NAMES = (*TABLE, STALE)
@@ -51,7 +54,8 @@ def to_config(g: Gains) -> GainsConfig:
                       "filter_radps": g.w_f},
         "consensus": {"law": g.consensus_law, "slope_mps_per_m": g.slope,
                       "k_i_mps_per_m_s": g.k_i, "max_age_s": g.max_age_s,
-                      "window_periods": g.window_periods}})
+                      "window_periods": g.window_periods,
+                      "speed_adapt_s": g.speed_adapt_s, "damping_s": g.damping_s}})
 
 
 def values(g: Gains, stale_after_s: float) -> list[tuple[str, float]]:
