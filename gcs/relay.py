@@ -10,7 +10,9 @@ one radio type), and off by half the difference in asymmetry otherwise.
 
 It goes out on i's primary route, within that link's byte budget; edges are served starting at
 a rotating offset, so a budget-limited radio thins every edge alike instead of starving the
-last ones. Lost, conflicting and unknown drones are neither relayed nor relayed to.
+last ones. Lost, conflicting and unknown drones are neither relayed nor relayed to; a
+disengaged drone is not relayed (``in_formation``), so in a tree the graph splits and each part
+converges on its own.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from __future__ import annotations
 import time
 
 from gcs.fleet import Fleet, Vehicle
-from gcs.protocol.messages import NeighbourState
+from gcs.protocol.messages import Flags, NeighbourState
 
 
 class Relay:
@@ -29,6 +31,13 @@ class Relay:
         self.sent = sent
         self.skipped = skipped  # over a link's budget
         self._offset = 0
+
+    @staticmethod
+    def in_formation(v: Vehicle) -> bool:
+        """Its agent says it is engaged: a disengaged drone (operator, another mode, a stock
+        autopilot not in GUIDED) leaves the consensus, so its neighbours neither wait for it
+        nor chase it; it still hears them, so its return is bumpless."""
+        return v.status is not None and bool(v.status.flags & Flags.ENGAGED)
 
     @staticmethod
     def usable(v: Vehicle | None) -> bool:
@@ -43,7 +52,7 @@ class Relay:
         for k in range(n):
             i, j = self.pairs[(self._offset + k) % n]
             vi, vj = vs.get(i), vs.get(j)
-            if not (self.usable(vi) and self.usable(vj)) or vj.status is None:
+            if not (self.usable(vi) and self.usable(vj)) or not self.in_formation(vj):
                 continue
             route = vi.primary(now_s)
             transit_ms = round(vj.one_way_drone_ms + vi.one_way_drone_ms)

@@ -21,6 +21,7 @@ import json
 import math
 import statistics
 import time
+from collections import deque
 from pathlib import Path
 
 from gcs.alerts import alerts
@@ -33,6 +34,7 @@ from gcs.protocol.messages import (
     STATION_COMPID,
     STATION_SYSID,
     AssignmentAck,
+    Flags,
     FormationStatus,
 )
 from gcs.relay import Relay
@@ -69,6 +71,7 @@ class Station:
         self.relay = Relay(self.fleet, self.edges)
         self.monitor = GroundMonitor(cfg)
         self.gap_history: list[tuple[float, float]] = []  # (drone time s, max edge gap m)
+        self.edge_gaps: deque = deque(maxlen=200)  # (drone time s, {edge: gap m}), in formation
         urls = [parse_link(u) if isinstance(u, str) else u
                 for u in (["udpin:127.0.0.1:14550"] if links is None else links)]
         fwd = [parse_link(u) if isinstance(u, str) else u for u in forwards]
@@ -278,15 +281,21 @@ class Station:
         """Largest edge gap from the drones' own x_bar reports, each extrapolated over its age
         in that drone's clock (``Vehicle.held_ms``) plus its uplink transit."""
         vs = {i: v for i, v in self.vehicles.items() if v.status is not None and not v.lost}
-        if not self.edges or any(i not in vs or j not in vs for i, j in self.edges):
+        if not self.edges:
             return
         x, t = {}, []
         for i, v in vs.items():
             age_s = v.held_ms(now_s) / 1000 + v.one_way_drone_ms / 1000
             x[i] = v.status.x_bar_m + v.status.x_bar_dot_mps * age_s
             t.append(v.status.time_boot_ms / 1000.0 + age_s)
-        self.gap_history.append((statistics.median(t),
-                                 max(abs(x[i] - x[j]) for i, j in self.edges)))
+        if not t:
+            return
+        engaged = {i for i, v in vs.items() if v.status.flags & Flags.ENGAGED}
+        self.edge_gaps.append((statistics.median(t), {
+            (i, j): abs(x[i] - x[j]) for i, j in self.edges if i in engaged and j in engaged}))
+        if all(i in vs and j in vs for i, j in self.edges):
+            self.gap_history.append((statistics.median(t),
+                                     max(abs(x[i] - x[j]) for i, j in self.edges)))
 
     def snapshot(self, now_s: float | None = None) -> dict:
         """The station's state as plain data (for the API, status files and tests)."""
