@@ -39,7 +39,7 @@ with cycles longer loops are bounded by ``max_age_s``.
 
 Speed adaptation (``speed_adapt_s`` > 0; ``guidance.adaptation``): each drone knows its speed
 factor rho_i (achieved over model average speed at the amplitude it flies). The rearmost
-relays its top speed rho_r v (or its measured rate, if higher) as its estimate's rate, copies
+relays its top speed rho_r v as its estimate's rate, copies
 advance at that rate, and a drone ahead asks the amplitude law for the *achieved* speed
 rate - slope g_i, that is x_bar_dot_d = (rate - slope g_i) / rho_i. In steady state every
 drone then averages the rearmost's real speed with g = 0, whatever its airspeed offset or the
@@ -143,7 +143,9 @@ class RearmostConsensus:
         adaptation of the module docstring."""
         lay = self.layout
         top = None if rho is None else rho * self.v  # each drone's own top speed [m/s]
-        own_rate = x_bar_dot if top is None else np.maximum(x_bar_dot, top)
+        # a rearmost relays its top speed: its mean (a max() with the noisy x_bar_dot would
+        # bias the reference up in gusts: 2 m of steady gap in paper_flight_2)
+        own_rate = x_bar_dot if top is None else top
         cand = nb.rear
         ok = nb.rear_age < self.max_age_s
         if nb.fresh is not None:
