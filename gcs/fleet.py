@@ -136,11 +136,13 @@ class Fleet:
         self.config_ids = list(config_ids)
         self.lost_after_s = lost_after_s  # of drone time
         self.vehicles: dict[int, Vehicle] = {}
-        self.events: list[tuple[str, int, str]] = []  # (kind, sysid, text), oldest first
+        self.events: list[tuple[str, int, str]] = []  # (kind, sysid, text): the last 1000
+        self.events_total = 0  # every event ever: events[k] is number events_total - len + k
         self.listeners: list = []  # called with each new event (the session recorder)
 
     def event(self, kind: str, sysid: int, text: str) -> None:
         self.events.append((kind, sysid, text))
+        self.events_total += 1
         del self.events[:-1000]
         for listener in self.listeners:
             listener(kind, sysid, text)

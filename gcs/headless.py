@@ -54,9 +54,11 @@ async def serve(cfg: FormationConfig, links: list[str], relay_hz: float = 5.0,
                 await asyncio.wait_for(stop.wait(), 1.0)
             except TimeoutError:
                 pass
-            for kind, _sysid, text in station.fleet.events[seen_events:]:
+            fleet = station.fleet
+            new = min(fleet.events_total - seen_events, len(fleet.events))
+            for kind, _sysid, text in fleet.events[len(fleet.events) - new:]:
                 out(f"event {kind}: {text}")
-            seen_events = len(station.fleet.events)
+            seen_events = fleet.events_total
             elapsed = time.monotonic() - start
             out(station.status_line(elapsed))
             for link in station.links:

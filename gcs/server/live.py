@@ -52,7 +52,7 @@ class LiveHub:
             snap.update(t_unix_s=(player.replay.t0_unix_s or 0.0) + player.now_s,
                         revision="replay", pending=[], replay=player.state())
         snap.update(alerts=alerts(station), config_name=station.cfg.name,
-                    events=len(station.fleet.events))
+                    events=station.fleet.events_total)
         return json.dumps(clean(snap), allow_nan=False)
 
     def publish(self, payload: str) -> None:

@@ -13,10 +13,14 @@ router = APIRouter(prefix="/api", tags=["events"])
 
 @router.get("/events")
 def events(station: Station, _: Reader, since: int = 0) -> dict:
-    ev = station.fleet.events
-    return {"next": len(ev), "events": [{"index": k, "kind": kind, "sysid": sysid, "text": text}
-                                        for k, (kind, sysid, text) in enumerate(ev)
-                                        if k >= since]}
+    """Events numbered from the station's start; the last 1000 are kept. ``next`` is the
+    number to ask ``since`` next time (it keeps counting past 1000)."""
+    fleet = station.fleet
+    first = fleet.events_total - len(fleet.events)
+    return {"next": fleet.events_total, "first_kept": first,
+            "events": [{"index": first + k, "kind": kind, "sysid": sysid, "text": text}
+                       for k, (kind, sysid, text) in enumerate(fleet.events)
+                       if first + k >= since]}
 
 
 @router.get("/alerts")

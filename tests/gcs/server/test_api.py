@@ -263,3 +263,17 @@ def test_recorded_sessions_are_listed_reported_and_exported(tmp_path):
         assert csv.status_code == 200 and csv.text.startswith("t_unix_s,sysid,")
         assert c.get("/api/sessions/99/report", headers=R).status_code == 404
         assert c.get("/api/sessions/1/export?format=xls", headers=R).status_code == 422
+
+
+def test_events_keep_counting_past_the_thousand_kept(client):
+    fleet = client.app.state.station.fleet
+    for k in range(1005):
+        fleet.event("test", 0, f"event {k}")
+    total = fleet.events_total
+    r = client.get(f"/api/events?since={total - 3}", headers=R).json()
+    assert r["next"] == total and [e["text"] for e in r["events"]] == [
+        "event 1002", "event 1003", "event 1004"]
+    assert r["first_kept"] == total - 1000
+    fleet.event("test", 0, "one more")  # new events are served after the thousandth
+    r = client.get(f"/api/events?since={r['next']}", headers=R).json()
+    assert [e["text"] for e in r["events"]] == ["one more"] and r["next"] == total + 1
