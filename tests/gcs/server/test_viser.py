@@ -90,6 +90,15 @@ def test_releasing_a_path_gizmo_proposes_a_revision_the_operator_applies(client)
         fly.close()
 
 
+def _camera(ws) -> None:
+    """What a viser client sends first: its camera (viser registers the client on it)."""
+    ws.send_bytes(msgspec.msgpack.encode({
+        "type": "ViewerCameraMessage", "wxyz": [1.0, 0.0, 0.0, 0.0],
+        "position": [0.0, 0.0, 100.0], "fov": 1.0, "near": 0.1, "far": 1000.0,
+        "image_height": 480, "image_width": 640, "look_at": [0.0, 0.0, 0.0],
+        "up_direction": [0.0, 0.0, 1.0]}))
+
+
 def _click(ws, handle) -> None:
     """What a viser client sends when its user presses a button."""
     ws.send_bytes(msgspec.msgpack.encode({"type": "GuiUpdateMessage",
@@ -97,7 +106,7 @@ def _click(ws, handle) -> None:
                                           "updates": {"value": True}}))
 
 
-def test_a_read_token_s_clicks_in_the_scene_never_reach_viser(client):
+def test_a_read_token_s_clicks_in_the_scene_never_reach_viser_an_operator_s_do(client):
     fly = Flying(client)
     scene = client.app.state.scene
     try:
@@ -106,12 +115,22 @@ def test_a_read_token_s_clicks_in_the_scene_never_reach_viser(client):
         with client.websocket_connect(f"/viser/ws?token={READ}",
                                       subprotocols=[PROTOCOL]) as ws:
             ws.receive_bytes()
+            _camera(ws)  # allowed through: a viewer may look around
+            wait_for(lambda: len(scene.server.get_clients()) >= 1)
             _click(ws, scene.apply_gains_btn)
             wait_for(lambda: client.get("/api/scene", headers=R).json()["proxied"][
                 "refused_read_only"] >= 1)
         time.sleep(1.0)
         assert client.get("/api/formation", headers=R).json()["revision"] == 0
         assert "applied" not in scene.result_md.content
+        with client.websocket_connect(f"/viser/ws?token={TOKEN}",
+                                      subprotocols=[PROTOCOL]) as ws:
+            ws.receive_bytes()
+            _camera(ws)
+            wait_for(lambda: len(scene.server.get_clients()) >= 1)
+            _click(ws, scene.apply_gains_btn)  # the same click by an operator does apply
+            wait_for(lambda: client.get("/api/formation", headers=R).json()["revision"] == 1,
+                     timeout_s=20.0)
     finally:
         fly.close()
 
