@@ -38,12 +38,20 @@ age never grows (seen with in-memory agents). On a tree this removes every such 
 with cycles longer loops are bounded by ``max_age_s``.
 
 Speed adaptation (``speed_adapt_s`` > 0; ``guidance.adaptation``): each drone knows its speed
-factor rho_i (achieved over model average speed at the amplitude it flies). The rearmost
-relays its top speed rho_r v as its estimate's rate, copies
-advance at that rate, and a drone ahead asks the amplitude law for the *achieved* speed
-rate - slope g_i, that is x_bar_dot_d = (rate - slope g_i) / rho_i. In steady state every
-drone then averages the rearmost's real speed with g = 0, whatever its airspeed offset or the
-wind; without it the gap is Delta v / slope.
+factor rho_i (achieved over model average speed at the amplitude it flies) and so its top speed
+T_i = rho_i v. Then::
+
+    rate of an estimate that is its own = T_i          (its mean: no max() with x_bar_dot)
+    ff_i = min(rate of the estimate it follows, T_i)   (a drone that cannot keep up waits)
+    x_bar_dot_d = clip((ff_i - slope (g_i + damping_s (x_bar_dot_i - ff_i))) / rho_i, floor, v)
+
+copies advance at their rate (``Gains.advance_floor`` is 0), and a drone faster than the
+reference it would replace (T_i > rate + ``SAME_SPEED_MPS``) takes the rear's place only once
+more than ``REAR_HYSTERESIS_M`` behind: the overshoot of a fast drone behind the slowest one
+used to make it the reference, relay its higher top speed, and the rear role hunted. In steady
+state every drone averages the slowest drone's real speed with g = 0, whatever its airspeed
+offset or the wind; without adaptation the gap is Delta v / slope (15-20 m on default_8 with a
+4 m/s crosswind and +-1 m/s offsets).
 
 The rearmost drone (g = 0) flies straight at v, as in the paper; feeding forward the rear's
 *measured* rate instead lets a slow transient of the rearmost become a fixed point in which every
@@ -55,9 +63,8 @@ never undercut its source and no stale minimum can form below the truth.
 The age carried with each estimate bounds how long a value may circulate without being
 refreshed by its source (a min-propagation otherwise keeps stale minima forever).
 
-Integral action removes the steady gap Delta v / slope that speed mismatch leaves (a drone
-faster than the model, or slowed less by its oscillation in wind, needs more amplitude than
-the model gives at a gap of zero). It integrates the *signed* error s_i, not g_i: g_i >= 0, so
+Integral action (``k_i``; off in every config: speed adaptation is what removes the mismatch
+gap, the integral alone did not) integrates the *signed* error s_i, not g_i: g_i >= 0, so
 its integral could only grow, and a drone that overshot to the rear kept its amplitude, fell
 back, and every drone ended at the cap (38-54 m gaps with k_i = 0.02 on default_8). s_i is
 g_i for a drone ahead and minus its lead on the nearest neighbour for the rearmost, so the
