@@ -14,9 +14,10 @@ simply followed. Sending uses the vehicle's *primary* route: among the routes he
 ``ROUTE_ACTIVE_S``, the one with the least sequence loss, then the most recent.
 
 Clocks: each vehicle's clock (``gcs.protocol.clock.PeerClock``) is bounded by the time_boot_ms
-of its FORMATION_STATUS and by its TIMESYNC answers, against their arrival; ``clock_rate`` is
-drone s per wall s; ``one_way_s`` is half the median TIMESYNC round trip of the last few
-[wall s].
+of its FORMATION_STATUS against their arrival (not by TIMESYNC midpoints: a link slower one way
+than the other, as under fault injection on the station's sends, would bias them by half the
+difference); ``clock_rate`` is drone s per wall s; ``one_way_s`` is half the median TIMESYNC
+round trip of the last few [wall s].
 """
 
 from __future__ import annotations
@@ -95,8 +96,8 @@ class Vehicle:
                          * 1000), 0)
 
     def drone_now_s(self, now_wall_s: float) -> float:
-        """This drone's clock now [s], from its recent FORMATION_STATUS stamps and TIMESYNC
-        answers (``PeerClock``): the tightest of the bounds each arrival sets, advanced at the
+        """This drone's clock now [s], from its recent FORMATION_STATUS stamps
+        (``PeerClock``): the tightest of the bounds each arrival sets, advanced at the
         clock rate, so a burst of queued statuses processed late does not make them look
         young (which, taken from the arrival time, biased gaps by v x queueing: 1-2 m under
         load)."""

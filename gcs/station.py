@@ -197,7 +197,6 @@ class Station:
         sent = self._timesync.pop(msg.ts1, None)
         if sent is not None and sent[0] == v.sysid:  # ours, answered by that drone
             v.rtt_s.append(now_s - sent[1])
-            v.clock.exchange(msg.tc1 / 1e9, sent[1], now_s)
 
     def _on_param_value(self, v: Vehicle, msg, now_s: float) -> None:
         v.params[msg.param_id] = msg.param_value

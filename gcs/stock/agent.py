@@ -222,7 +222,10 @@ class StockAgent:
         self._control(omega, dt)
         if t >= self._next_status_s:
             self._next_status_s = t + 0.1
-            self.station.send(self.status(msg.time_boot_ms).to_message())
+            # stamped when it leaves, x_bar carried over the autopilot link's lag: the station
+            # bounds this drone's clock by the stamps, which would miss that lag otherwise
+            lag_s = max(self.clock.now(now_s) - t, 0.0)
+            self.station.send(self.status(msg.time_boot_ms, lag_s).to_message())
 
     # -- control -------------------------------------------------------------------------------
     @property
@@ -332,10 +335,16 @@ class StockAgent:
             why += f"; {mode} set"
         self.report(f"formation disengaged: {why}")
 
-    def status(self, time_boot_ms: int):
+    def status(self, time_boot_ms: int, lag_s: float = 0.0):
+        """FORMATION_STATUS of the fix at ``time_boot_ms``, carried forward by ``lag_s`` [s of
+        the autopilot's clock] to when it is sent."""
         s = self.formation.status(time_boot_ms)
         flags = s.flags | Flags.STOCK_AUTOPILOT | (Flags.IN_CONTROL if self.in_control else 0)
-        return dataclasses.replace(s, flags=flags)
+        return dataclasses.replace(
+            s, flags=flags, time_boot_ms=(time_boot_ms + round(lag_s * 1000)) & 0xFFFFFFFF,
+            x_bar_m=s.x_bar_m + s.x_bar_dot_mps * lag_s,
+            rear_m=s.rear_m + max(s.rear_rate_mps, self.formation.gains.advance_floor) * lag_s,
+            rear_age_s=s.rear_age_s + lag_s)
 
     # -- from the station ----------------------------------------------------------------------
     def _from_station(self, msg, link: Link, key, now_s: float) -> None:
