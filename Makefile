@@ -34,6 +34,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/station_web.py
 	$(BIN)/python benchmarks/replay_speed.py
 	$(BIN)/python benchmarks/stock_tracking.py
+	$(BIN)/python benchmarks/formation_holding.py
 
 clean:
 	rm -rf $(VENV) figures .pytest_cache

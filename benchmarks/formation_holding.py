@@ -7,7 +7,8 @@ Each scenario is flown by the batch simulator for seeds 0..N-1 under three laws:
 bound for that seed (``sim.bounds``: the drone pair that must close the most ground at its
 fastest closing speed, measured on the plant, plus path capture and one window). "Converged"
 is the first time after which every neighbour gap stays below 1 m; the residual is the RMS of
-the largest gap after that (or the last 60 s when it never converged).
+the largest gap after that (or the last 60 s when it never converged); the mean gap over the
+last 100 s is the steady gap (gusts keep it moving: "< 1 m for good" is then a harsh test).
 Prints a Markdown table for the README.
 """
 
@@ -42,7 +43,7 @@ def scenario(name: str, base: str, wind_mps: float = 0.0, offsets: bool | None =
 
 SCENARIOS = [
     scenario("default_8", "default_8.yaml"),
-    scenario("default_8 + 4 m/s crosswind", "default_8.yaml", wind_mps=4.0),
+    scenario("4 m/s crosswind, equal airspeeds", "wind_mismatch_8.yaml", offsets=False),
     scenario("wind_mismatch_8 (4 m/s crosswind, ±1 m/s)", "wind_mismatch_8.yaml"),
     scenario("paper_flight_2 (3.5 m/s crosswind, gusts, ±0.1 m/s)", "paper_flight_2.yaml"),
 ]
@@ -72,31 +73,37 @@ def fly(data: dict, seed: int, duration_s: float):
     conv = res.converged_at()
     gaps = res.max_gap_m
     tail = gaps[res.gap_t_s > (conv if conv is not None else res.gap_t_s[-1] - 60.0)]
-    return conv, float(np.sqrt(np.mean(tail ** 2))), convergence_bound(cfg, seed).time_s
+    steady = gaps[res.gap_t_s > res.gap_t_s[-1] - 100.0]
+    return (conv, float(np.sqrt(np.mean(tail ** 2))), convergence_bound(cfg, seed).time_s,
+            float(steady.mean()))
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=10)
     ap.add_argument("--quick", action="store_true", help="2 seeds, for a smoke run")
+    ap.add_argument("--scenario", default="", help="only scenarios whose name contains this")
     args = ap.parse_args()
     seeds = range(2 if args.quick else args.seeds)
     product = load_config(CONFIGS / "wind_mismatch_8.yaml").model_dump(mode="json")
     print("| law | scenario | bound [s] | converged (< 1 m for good) [s] | / bound (worst) | "
-          "residual RMS after [m] (worst) |")
-    print("|---|---|---:|---:|---:|---:|")
+          "residual RMS after [m] (worst) | mean gap, last 100 s [m] (worst) |")
+    print("|---|---|---:|---:|---:|---:|---:|")
     for name, data in SCENARIOS:
+        if args.scenario not in name:
+            continue
         duration = max(400.0, float(data["sim"]["duration_s"]))
         for which in ("paper", "rearmost", "rearmost + speed adaptation"):
             runs = [fly(law(data, which, product), s, duration) for s in seeds]
-            bounds = [b for _, _, b in runs]
-            conv = [c for c, _, _ in runs]
-            ratio = max((c if c is not None else math.inf) / b for c, _, b in runs)
+            bounds = [b for _, _, b, _ in runs]
+            conv = [c for c, _, _, _ in runs]
+            ratio = max((c if c is not None else math.inf) / b for c, _, b, _ in runs)
             done = [c for c in conv if c is not None]
             conv_txt = (f"{min(done):.0f}–{max(done):.0f}" if done else "never") + (
                 f" ({len(conv) - len(done)} never)" if done and len(done) < len(conv) else "")
             print(f"| {which} | {name} | {min(bounds):.0f}–{max(bounds):.0f} | {conv_txt} | "
-                  f"{ratio:.2f} | {max(r for _, r, _ in runs):.2f} |", flush=True)
+                  f"{ratio:.2f} | {max(r for _, r, _, _ in runs):.2f} | "
+                  f"{max(m for _, _, _, m in runs):.2f} |", flush=True)
 
 
 if __name__ == "__main__":

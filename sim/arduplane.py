@@ -10,6 +10,16 @@ with ``turn_efficiency`` eta (0.7 was measured on a real plane: it turns slower 
 so an agent must close its loop on measured course), airspeed V pulled to its target with a
 2 s time constant and bled by banking (load factor), altitude held by a first-order loop.
 
+Position as ArduPlane reports it: GPS fixes at ``gps_hz`` reach the EKF ``gps_latency_s`` (plus
+up to ``gps_jitter_s``) late; GLOBAL_POSITION_INT is the EKF's output, the last fix that has
+arrived carried forward to now with the current velocity (its output predictor), so in a turn
+the reported position is off by what the velocity change over the latency makes. Modelled as
+well: wind (steady and gusts, ``sim.wind``), the roll lag, per-plane true airspeed (the config's
+``airspeed_offset_mps``: the plane holds its AIRSPEED_CRUISE on a biased sensor). Not modelled:
+TECS's pitch/throttle dynamics (airspeed follows its target at 2 s), the EKF's own errors, GPS
+noise, sensor failures, the scheduler's timing. Reached over UDP (``udpin:`` of its agent) or
+over TCP (it listens, as SITL does: ``sim.swarm``).
+
 ArduPlane behaviour implemented (4.x, ``ArduPlane/mode_guided.cpp`` and ``GCS_MAVLink_Plane``):
 
 - HEARTBEAT: MAV_TYPE_FIXED_WING, MAV_AUTOPILOT_ARDUPILOTMEGA, custom_mode = PLANE_MODE number;
@@ -80,6 +90,10 @@ class ArduPlane:
         self.intervals_s: dict[str, float | None] = dict.fromkeys(STREAMS)
         self.intervals_s["HEARTBEAT"] = 1.0
         self._next_s = dict.fromkeys(self.intervals_s, 0.0)
+        self.listen: tuple[str, int] | None = None  # a TCP port the agent connects to (SITL)
+        self._gps_rng = np.random.default_rng(sysid)
+        self._gps_next_s = 0.0
+        self._gps: list[tuple[float, float, float, float]] = []  # (delivered, t, e, n)
         self.commands_seen: list[str] = []  # what it obeyed, for tests
         self.max_forced_roll_deg = 0.0  # largest roll target received, for tests
         self._clear_overrides()
@@ -166,6 +180,23 @@ class ArduPlane:
         self.climb = max(-3.0, min(3.0, (self.alt_target_m - self.alt_m) / 5.0))
         self.alt_m += self.climb * dt_s
         self.wind.step(dt_s)
+        end_s = t_s + dt_s
+        if end_s >= self._gps_next_s:  # a GPS fix of the position at end_s
+            p = self.cfg
+            late = p.gps_latency_s + float(self._gps_rng.uniform(0.0, p.gps_jitter_s))
+            self._gps.append((end_s + late, end_s, self.px, self.py))
+            self._gps_next_s = max(self._gps_next_s + 1.0 / p.gps_hz, end_s)
+            del self._gps[:-16]
+
+    def reported_position(self, t_s: float) -> tuple[float, float]:
+        """The EKF's position at ``t_s`` [ENU m]: the newest fix that has arrived, carried
+        forward with the current ground velocity; the true position before any has."""
+        arrived = [f for f in self._gps if f[0] <= t_s]
+        if not arrived:
+            return self.px, self.py
+        _, t_fix, e, n = max(arrived, key=lambda f: f[1])
+        vx, vy = self.ground_velocity()
+        return e + vx * (t_s - t_fix), n + vy * (t_s - t_fix)
 
     # -- telemetry -----------------------------------------------------------------------------
     def due(self, t_s: float) -> list[tuple[int, mavlink.MAVLink_message]]:
@@ -184,7 +215,8 @@ class ArduPlane:
                 R.MAV_TYPE_FIXED_WING, R.MAV_AUTOPILOT_ARDUPILOTMEGA, base, self.mode,
                 R.MAV_STATE_ACTIVE if self.armed else R.MAV_STATE_STANDBY, 3)
         if name == "GLOBAL_POSITION_INT":
-            lat, lon, alt = pymap3d.enu2geodetic(self.px, self.py, self.alt_m, *self.home)
+            lat, lon, alt = pymap3d.enu2geodetic(*self.reported_position(t_s), self.alt_m,
+                                                 *self.home)
             return R.MAVLink_global_position_int_message(
                 ms, round(float(lat) * 1e7), round(float(lon) * 1e7), round(float(alt) * 1000),
                 round(self.alt_m * 1000), round(vy * 100), round(vx * 100),

@@ -83,7 +83,8 @@ class Autopilot(Strict):
     kind: Literal["arduplane", "px4"] = "arduplane"
     url: str | None = Field(None, description="where the agent reaches it: udpin:127.0.0.1:14600"
                             " (what SITL's --out sends to), tcp:127.0.0.1:5760, serial:/dev/"
-                            "ttyACM0:115200; the simulated ArduPlane sends to a udpin's port")
+                            "ttyACM0:115200; the simulated ArduPlane sends to a udpin's port or "
+                            "listens on a tcp one, as SITL does")
 
 
 class Drone(Strict):
@@ -177,6 +178,12 @@ class ArduPlaneSim(Strict):
     boot_arming_delay_s: NonNeg = Field(15.0, description="arming refused this long after boot")
     start_mode: Literal["FLY_BY_WIRE_A", "LOITER", "GUIDED", "AUTO"] = Field(
         "FLY_BY_WIRE_A", description="flying when the simulation starts (FBWA: wings level)")
+    gps_hz: Annotated[float, Field(gt=0, le=50)] = Field(
+        5.0, description="GPS fixes per second (a u-blox M8/M9 in a plane: 5-10)")
+    gps_latency_s: Annotated[float, Field(ge=0, le=1)] = Field(
+        0.15, description="a fix reaches the EKF this late (100-200 ms)")
+    gps_jitter_s: Annotated[float, Field(ge=0, le=0.5)] = Field(
+        0.05, description="plus up to this much, uniform")
 
 
 class SimConfig(Strict):

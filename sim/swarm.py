@@ -97,23 +97,27 @@ def build_drones(cfg: FormationConfig, seed: int | None = None,
 
 def _stock(cfg: FormationConfig, d, sim: Simulation, k: int, home, rng) -> ArduPlane:
     """A drone with a stock autopilot: the simulated ArduPlane, sending where its agent
-    listens (the udpin of ``autopilot.url``, as SITL's ``--out`` would)."""
+    listens (the udpin of ``autopilot.url``, as SITL's ``--out`` would), or listening on the
+    TCP port of ``tcp:`` for its agent to connect (as SITL's 5760 + 10 i)."""
     import re
 
     if d.autopilot.kind != "arduplane":
         raise ValueError(f"drones[{k}].autopilot.kind: only the ArduPlane is simulated here")
-    url = re.match(r"^udpin:(127(?:\.\d{1,3}){3}|localhost):(\d+)(\?.*)?$",
+    url = re.match(r"^(udpin|tcp):(127(?:\.\d{1,3}){3}|localhost):(\d+)(\?.*)?$",
                    d.autopilot.url or "")
-    if url is None or not 0 < int(url.group(2)) < 65536:
+    if url is None or not 0 < int(url.group(3)) < 65536:
         raise ValueError(f"drones[{k}].autopilot.url: the simulated ArduPlane sends to its "
-                         "agent's udpin:127.x.x.x:PORT (loopback, with a port), got "
-                         f"{d.autopilot.url!r}")
+                         "agent's udpin:127.x.x.x:PORT or listens on tcp:127.x.x.x:PORT "
+                         f"(loopback, with a port), got {d.autopilot.url!r}")
     w, p = cfg.sim.wind, sim.plant
     wind = Wind(1, w.east_mps, w.north_mps, w.gust_std_mps, w.gust_tau_s, rng)
     ap = cfg.sim.arduplane
-    return ArduPlane(d.id, (p.px[k], p.py[k], p.theta[k]), float(p.airspeed[k]), home, wind, ap,
-                     getattr(mavlink, f"PLANE_MODE_{ap.start_mode}"),
-                     (url.group(1), int(url.group(2))))
+    where = (url.group(2), int(url.group(3)))
+    plane = ArduPlane(d.id, (p.px[k], p.py[k], p.theta[k]), float(p.airspeed[k]), home, wind,
+                      ap, getattr(mavlink, f"PLANE_MODE_{ap.start_mode}"),
+                      where if url.group(1) == "udpin" else None)
+    plane.listen = where if url.group(1) == "tcp" else None
+    return plane
 
 
 class _Radio(asyncio.DatagramProtocol):
@@ -141,6 +145,9 @@ class _Radio(asyncio.DatagramProtocol):
         for msg in self.rx.decode(data):
             self.send(self.drone.handle(msg, self.swarm.t_s))
 
+    def _out(self, frame: bytes) -> None:
+        self.transport.sendto(frame)
+
     def error_received(self, exc) -> None:  # e.g. ICMP port unreachable: station not up yet
         self.swarm.errors += 1
 
@@ -151,13 +158,37 @@ class _Radio(asyncio.DatagramProtocol):
         for comp, msg in items:
             frame = self.tx[comp].encode(msg)
             if latency:
-                asyncio.get_running_loop().call_later(latency, self._sendto, frame)
+                asyncio.get_running_loop().call_later(latency, self._later, frame)
             else:
-                self.transport.sendto(frame)
+                self._out(frame)
 
-    def _sendto(self, frame: bytes) -> None:
+    def _later(self, frame: bytes) -> None:
         if self.transport is not None and not self.transport.is_closing():
-            self.transport.sendto(frame)
+            self._out(frame)
+
+
+class _StreamRadio(_Radio):
+    """A stock autopilot listening on TCP, as SITL does (port 5760 + 10 i): the agent connects;
+    what it sends before anyone has connected is dropped."""
+
+    def _out(self, frame: bytes) -> None:
+        self.transport.write(frame)
+
+
+class _Connection(asyncio.Protocol):
+    def __init__(self, radio: _StreamRadio) -> None:
+        self.radio = radio
+
+    def connection_made(self, transport) -> None:
+        self.transport = transport
+        self.radio.transport = transport  # the newest connection is the one served
+
+    def data_received(self, data: bytes) -> None:
+        self.radio.datagram_received(data, None)
+
+    def connection_lost(self, exc) -> None:
+        if self.radio.transport is self.transport:
+            self.radio.transport = None
 
 
 @dataclass
@@ -180,10 +211,17 @@ class Swarm:
                   stop: asyncio.Event | None = None) -> None:
         """Fly for ``duration_s`` simulated seconds (or until ``stop``), ``speedup`` x real time."""
         loop = asyncio.get_running_loop()
+        servers = []
         for d in self.drones:
-            _, radio = await loop.create_datagram_endpoint(
-                lambda d=d: _Radio(self, d), local_addr=("127.0.0.1", 0),
-                remote_addr=getattr(d, "remote", None) or station)
+            listen = getattr(d, "listen", None)
+            if listen is not None:  # a TCP autopilot: the agent connects to it
+                radio = _StreamRadio(self, d)
+                servers.append(await loop.create_server(lambda r=radio: _Connection(r),
+                                                        *listen))
+            else:
+                _, radio = await loop.create_datagram_endpoint(
+                    lambda d=d: _Radio(self, d), local_addr=("127.0.0.1", 0),
+                    remote_addr=getattr(d, "remote", None) or station)
             self.radios.append(radio)
         try:
             start = time.monotonic()
@@ -201,3 +239,5 @@ class Swarm:
             for radio in self.radios:
                 if radio.transport is not None:
                     radio.transport.close()
+            for server in servers:
+                server.close()

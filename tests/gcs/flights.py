@@ -26,6 +26,14 @@ async def fly(cfg, duration_s, speedup, seed=0, link="udpin:127.0.0.1:0", **stat
     return station, swarm
 
 
+def free_tcp_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
 class StockFlight:
     """Stock drones on loopback: simulated ArduPlanes, one agent each (on UDP, as separate
     processes would be) and a station; the test drives it in flight time::
@@ -37,10 +45,12 @@ class StockFlight:
     """
 
     def __init__(self, cfg, speedup: float = 5.0, seed: int = 0, mapping=None,
-                 duration_s: float = 1e6, autopilot_latency_wall_s: float = 0.0) -> None:
+                 duration_s: float = 1e6, autopilot_latency_wall_s: float = 0.0,
+                 tcp: bool = False) -> None:
         self.cfg, self.speedup, self.seed, self.mapping = cfg, speedup, seed, mapping
         self.duration_s = duration_s
         self.latency_s = autopilot_latency_wall_s
+        self.tcp = tcp  # each plane listens on TCP, as SITL does, and its agent connects
         self.samples: list[tuple] = []  # (t_s, {sysid: x_bar at t_s}, {sysid: (east, north)})
 
     async def __aenter__(self):
@@ -52,16 +62,19 @@ class StockFlight:
         addr = await self.station.start()
         self.stop = asyncio.Event()
         self.tasks = [asyncio.create_task(self.station.run(self.stop))]
-        self.agents = {d.id: StockAgent(cfg, d.id, "udpin:127.0.0.1:0",
-                                        f"udpout:127.0.0.1:{addr[1]}", self.mapping)
-                       for d in cfg.drones if d.autopilot is not None}
+        stock = [d.id for d in cfg.drones if d.autopilot is not None]
+        urls = {i: f"tcp:127.0.0.1:{free_tcp_port()}" if self.tcp else "udpin:127.0.0.1:0"
+                for i in stock}
+        self.agents = {i: StockAgent(cfg, i, urls[i], f"udpout:127.0.0.1:{addr[1]}",
+                                     self.mapping) for i in stock}
         for a in self.agents.values():
             await a.open()
             self.tasks.append(asyncio.create_task(a.run(self.stop)))
         data = cfg.model_dump(mode="json")
         for d in data["drones"]:
             if d["id"] in self.agents:
-                d["autopilot"]["url"] = f"udpin:127.0.0.1:{self.agents[d['id']].ap.bound[1]}"
+                d["autopilot"]["url"] = urls[d["id"]] if self.tcp else (
+                    f"udpin:127.0.0.1:{self.agents[d['id']].ap.bound[1]}")
         self.swarm = Swarm(build_drones(parse_config(data), self.seed), cfg.sim.dt_s,
                            autopilot_latency_wall_s=self.latency_s)
         self.planes = {d.sysid: d for d in self.swarm.drones}

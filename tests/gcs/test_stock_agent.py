@@ -122,3 +122,17 @@ def test_both_mappings_track_the_oscillation_within_a_few_metres():
     assert n_att > 300 and n_hdg > 300
     assert rms_att < 4.0 and rms_hdg < 4.0
     assert str(mavlink.MAV_CMD_GUIDED_CHANGE_HEADING) in seen  # it really flew by heading
+
+
+def test_the_agent_reaches_an_autopilot_listening_on_tcp_as_sitl_does():
+    async def main():
+        async with StockFlight(config(), speedup=6.0, tcp=True) as f:
+            await f.until(2.0)
+            assert all(a.ap.describe().startswith("tcp:") for a in f.agents.values())
+            assert all(r.state == "acked" for r in await f.engage())
+            await f.until(f.t_s + 5.0)
+            snap = {v["sysid"]: v for v in f.station.snapshot()["vehicles"]}
+            assert all(snap[i]["in_control"] for i in (1, 2, 3))
+            assert [snap[i]["loss_pct"] for i in (1, 2, 3)] == [0.0, 0.0, 0.0]
+            assert all(f.planes[i].max_forced_roll_deg > 1.0 for i in (1, 2, 3))  # it obeys
+    asyncio.run(main())
