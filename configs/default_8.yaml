@@ -6,8 +6,7 @@
 #  - x_bar over half a period: on straight paths the path speed ripples at 2w, which half a
 #    period removes exactly, with half the lag (use a whole period on curved paths);
 #  - the exact elliptic amplitude law (no fitted k_a);
-#  - slope 0.12 (1/s): fastest of 0.08 / 0.10 / 0.12 / 0.15 in the sweep;
-#  - speed adaptation (10 s): the same 31-45 s here, and no steady gap from airspeed offsets.
+#  - slope 0.12 (1/s): fastest of 0.08 / 0.10 / 0.12 / 0.15 in the sweep.
 # Result: all neighbour gaps below 1 m within 31-45 s for seeds 0-9 (paper law: 139-395 s,
 # three seeds not within 450 s).
 name: default_8
@@ -43,8 +42,8 @@ gains:
     k_i_mps_per_m_s: 0.0
     max_age_s: 5.0
     window_periods: 0.5          # in wind use 1.0 (x ripples at w): configs/wind_mismatch_8.yaml
-    speed_adapt_s: 10.0          # each drone learns achieved / model speed: no gap from airspeed
-                                 # offsets or wind (guidance.adaptation); 0 turns it off
+    speed_adapt_s: 0.0           # speed adaptation (guidance.adaptation) is off here: it holds in
+                                 # the batch simulator but not yet through the real relay (README)
 
 sim:
   dt_s: 0.01

@@ -47,9 +47,11 @@ def test_distributed_swarm_converges_like_the_batch_simulator(flight):
 
 def test_the_paper_law_flown_through_the_relay_converges_like_the_batch_simulator():
     # The published law (paper_sim_8, seed 0: 150 s in the batch run) approaches slowly, so
-    # its convergence time is a sensitive check of the relay's timing: at 3x for 60 s wall.
+    # its convergence time is a sensitive check of the relay's timing. At 3x the one process
+    # flying 8 drones and the station fell behind the wall clock on this 2-core machine (it
+    # failed on the landed code too): at SPEEDUP, as the other relay tests, 93 s wall.
     cfg = load_config(CONFIGS / "paper_sim_8.yaml")
-    station, swarm = asyncio.run(_fly(cfg, 0, 185.0, 3.0))
+    station, swarm = asyncio.run(_fly(cfg, 0, 185.0, SPEEDUP))
     batch = Simulation(cfg, 0).run(185.0, log_every=10).converged_at()
     conv = _converged(station.gap_history)
     assert conv is not None and conv == pytest.approx(batch, rel=0.15)

@@ -28,7 +28,7 @@ def test_station_and_swarm_processes_converge_and_stop_cleanly(tmp_path):
     try:
         time.sleep(1.5)
         swarm = subprocess.run([FGCS, "sim", "swarm", "configs/default_8.yaml", "--gcs",
-                                f"udp:127.0.0.1:{port}", "--speedup", "6", "--duration", "70",
+                                f"udp:127.0.0.1:{port}", "--speedup", "3", "--duration", "70",
                                 "--processes", "2"], cwd=ROOT, capture_output=True, text=True,
                                timeout=120)
         assert swarm.returncode == 0, swarm.stderr
@@ -44,7 +44,8 @@ def test_station_and_swarm_processes_converge_and_stop_cleanly(tmp_path):
     assert lines[1] == f"recording {tlog}" and tlog.stat().st_size > 100_000  # flushed on stop
     assert lines[-1] == "station stopped"
     assert any("drones 8/8" in ln and "converged" in ln for ln in lines), out
-    assert any("clock x6.0" in ln for ln in lines)  # follows the drones' clocks
+    assert any("clock x3.0" in ln for ln in lines)  # follows the drones' clocks (at 6x the
+    # two swarm processes fell behind on this 2-core machine, the landed code too: drones lost)
 
 
 @pytest.mark.parametrize(("args", "words"), [
