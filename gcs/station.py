@@ -289,12 +289,13 @@ class Station:
             t.append(v.status.time_boot_ms / 1000.0 + age_s)
         if not t:
             return
+        t_s = statistics.median(t)
+        gaps = {(i, j): abs(x[i] - x[j]) for i, j in self.edges if i in x and j in x}
         engaged = {i for i, v in vs.items() if v.status.flags & Flags.ENGAGED}
-        self.edge_gaps.append((statistics.median(t), {
-            (i, j): abs(x[i] - x[j]) for i, j in self.edges if i in engaged and j in engaged}))
-        if all(i in vs and j in vs for i, j in self.edges):
-            self.gap_history.append((statistics.median(t),
-                                     max(abs(x[i] - x[j]) for i, j in self.edges)))
+        self.edge_gaps.append((t_s, {e: g for e, g in gaps.items()
+                                     if e[0] in engaged and e[1] in engaged}))
+        if len(gaps) == len(self.edges):
+            self.gap_history.append((t_s, max(gaps.values())))
 
     def snapshot(self, now_s: float | None = None) -> dict:
         """The station's state as plain data (for the API, status files and tests)."""
