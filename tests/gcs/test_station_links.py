@@ -12,7 +12,7 @@ import pytest
 
 from gcs.protocol import formation_dialect as mavlink
 from gcs.protocol.codec import Codec, signing_key
-from gcs.protocol.messages import AGENT_COMPID, FormationStatus
+from gcs.protocol.messages import AGENT_COMPID, Flags, FormationStatus
 from gcs.station import SIGNING_STATE, Station
 from sim.config import load_config
 from sim.swarm import Swarm, build_drones
@@ -27,7 +27,9 @@ def hb():
 
 
 def status(ms):
-    return FormationStatus(ms, 0, 10.0, 9.0, 8.0, 0.0, 0.0, 0.0, 0.0, 8.0).to_message()
+    """An engaged drone's FORMATION_STATUS (the station relays only drones in the formation)."""
+    return FormationStatus(ms, 0, 10.0, 9.0, 8.0, 0.0, 0.0, 0.0, 0.0, 8.0,
+                           flags=Flags.ENGAGED).to_message()
 
 
 def udp():
