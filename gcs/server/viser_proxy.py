@@ -12,7 +12,9 @@ Nothing but this proxy may reach viser. Its port is on 127.0.0.1 only, and every
 (``guarded_viser``); without it viser answers 403, so another local user or a browser tab on
 the same machine cannot stream the scene or press its buttons. A read-only viewer's messages
 to viser are limited to ``READ_ONLY_TYPES`` (the camera): its GUI clicks, edits and gizmo drags
-never reach viser's callbacks (counted as ``refused_read_only``).
+never reach viser's callbacks (counted as ``refused_read_only``), and what viser sends it is
+rewritten (``read_only_window``) so that every control and gizmo shows disabled: the viewer
+sees it cannot act rather than clicks and sees nothing happen.
 """
 
 from __future__ import annotations
@@ -70,6 +72,48 @@ def guarded_viser(**kw):
         raise RuntimeError("viser's server could not be guarded (its websockets serve call "
                            "changed): refusing to run it unguarded")
     return server, secret
+
+
+DISABLE_KEYS = ("disable_axes", "disable_sliders", "disable_rotations")  # a gizmo's
+
+
+def _disable(props: dict) -> bool:
+    changed = False
+    if "disabled" in props and props["disabled"] is not True:
+        props["disabled"] = changed = True
+    for key in DISABLE_KEYS:
+        if key in props and props[key] is not True:
+            props[key] = changed = True
+    return changed
+
+
+def read_only_window(frame: bytes) -> bytes:
+    """viser's server-to-client frame with every GUI control and gizmo disabled: the props of
+    each added element and each property update. The frame is ``[8 B inner size][8 B
+    compressed size][zstd(msgpack {messages, ...})]``, padding to 8 bytes, then the raw
+    buffers; only the msgpack part is rewritten, the buffers are carried over as they were
+    (their offsets, relative to an 8-byte-aligned start, do not change)."""
+    import msgspec
+    import zstandard
+
+    size = int.from_bytes(frame[8:16], "little")
+    inner = zstandard.ZstdDecompressor().decompress(frame[16:16 + size],
+                                                    max_output_size=int.from_bytes(frame[:8],
+                                                                                   "little"))
+    window = msgspec.msgpack.decode(inner)
+    changed = False
+    for m in window.get("messages", ()):
+        for key in ("props", "updates"):
+            if isinstance(m.get(key), dict):
+                changed |= _disable(m[key])
+    if not changed:
+        return frame
+    inner = msgspec.msgpack.encode(window)
+    packed = zstandard.ZstdCompressor(level=1).compress(inner)
+    start = 16 + size
+    buffers = frame[start + (8 - start % 8) % 8:]
+    head = len(inner).to_bytes(8, "little") + len(packed).to_bytes(8, "little") + packed
+    return head + b"\0" * ((8 - len(head) % 8) % 8) + buffers
 
 
 def client_build() -> Path:
@@ -145,7 +189,7 @@ async def viser_socket(ws: WebSocket) -> None:
     async def to_client() -> None:
         async for data in upstream:
             if isinstance(data, bytes):
-                await ws.send_bytes(data)
+                await ws.send_bytes(data if role == "write" else read_only_window(data))
             else:
                 await ws.send_text(data)
 

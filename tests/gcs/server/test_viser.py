@@ -135,6 +135,55 @@ def test_a_read_token_s_clicks_in_the_scene_never_reach_viser_an_operator_s_do(c
         fly.close()
 
 
+def _gui_seen(ws, until) -> tuple[dict, dict]:
+    """Frames until ``until(labels)``: ({control label: props}, {gizmo name: props}); each
+    frame's raw buffers checked whole (the read-only rewrite must carry them over)."""
+    labels, gizmos = {}, {}
+    end = time.monotonic() + 15
+    while not until(labels, gizmos) and time.monotonic() < end:
+        frame = ws.receive_bytes()
+        size = int.from_bytes(frame[8:16], "little")
+        inner = zstandard.ZstdDecompressor().decompress(frame[16:16 + size],
+                                                        max_output_size=1 << 26)
+        lengths = msgspec.msgpack.decode(inner)["binaryBufferLengths"]
+        offset = 16 + size
+        for n in lengths:  # each buffer 8-byte aligned, as viser's client reads them
+            offset += (8 - offset % 8) % 8 + n
+        assert offset == len(frame)
+        for m in window(frame):
+            props = m.get("props") or {}
+            if m.get("type", "").startswith("Gui") and "label" in props:
+                labels[props["label"]] = props
+            if m.get("type") == "TransformControlsMessage":
+                gizmos[m["name"]] = props
+    return labels, gizmos
+
+
+def test_a_read_only_viewer_sees_every_control_and_gizmo_disabled(client):
+    fly = Flying(client)
+    try:
+        wait_for(lambda: client.get("/api/scene", headers=R).json()["drones"] == 3)
+
+        def complete(labels, gizmos):
+            return "Apply gains" in labels and len(gizmos) == 3
+        with client.websocket_connect(f"/viser/ws?token={READ}",
+                                      subprotocols=[PROTOCOL]) as ws:
+            labels, gizmos = _gui_seen(ws, complete)
+        assert complete(labels, gizmos), (sorted(labels), sorted(gizmos))
+        for name in ("Apply gains", "Apply proposal", "Consensus slope [1/s]", "k_e [1/s]"):
+            assert labels[name]["disabled"] is True, name
+        assert all(p[k] is True for p in gizmos.values()
+                   for k in ("disable_axes", "disable_sliders", "disable_rotations"))
+        with client.websocket_connect(f"/viser/ws?token={TOKEN}",
+                                      subprotocols=[PROTOCOL]) as ws:
+            labels, gizmos = _gui_seen(ws, complete)
+        assert labels["Apply gains"]["disabled"] is False  # the operator's are live
+        assert labels["Consensus slope [1/s]"]["disabled"] is False
+        assert not any(p["disable_axes"] for p in gizmos.values())
+    finally:
+        fly.close()
+
+
 def test_viser_s_own_port_answers_only_the_proxy_and_is_never_printed(capsys, client):
     import httpx
     import websockets.sync.client
