@@ -81,6 +81,28 @@ def migrate(db: sqlite3.Connection) -> int:
     return found
 
 
+class NoSessionError(KeyError):
+    """No session ``session_id`` in the store: ``str()`` names the store's file (for the
+    CLI), ``public`` does not (for the web, whose errors must not reveal server paths)."""
+
+    def __init__(self, session_id: int, path, known: list[int]) -> None:
+        self.public = f"no session {session_id} (sessions: {known})"
+        super().__init__(f"no session {session_id} in {path} (sessions: {known})")
+
+    def __str__(self) -> str:
+        return str(self.args[0])
+
+
+def require_session(db: sqlite3.Connection, path, session_id: int) -> None:
+    """Raise ``NoSessionError`` unless the store holds ``session_id`` (an id out of SQLite's
+    64-bit range is simply not there)."""
+    found = (-(1 << 63) <= session_id < 1 << 63 and db.execute(
+        "SELECT 1 FROM sessions WHERE id = ?", (session_id,)).fetchone() is not None)
+    if not found:
+        known = [r[0] for r in db.execute("SELECT id FROM sessions ORDER BY id")]
+        raise NoSessionError(session_id, path, known)
+
+
 class Recorder:
     """The session store. ``record_*`` calls only enqueue (safe on the event loop)."""
 
@@ -201,9 +223,7 @@ def session_sources(path: str | Path, session_id: int) -> tuple[list[Path], dict
     """A session's tlogs (those still on disk) and its last running config (as stored)."""
     db = sqlite3.connect(path)
     try:
-        if db.execute("SELECT 1 FROM sessions WHERE id = ?", (session_id,)).fetchone() is None:
-            known = [r[0] for r in db.execute("SELECT id FROM sessions ORDER BY id")]
-            raise KeyError(f"no session {session_id} in {path} (sessions: {known})")
+        require_session(db, path, session_id)
         tlogs = [Path(r[0]) for r in db.execute(
             "SELECT tlog_path FROM links WHERE session_id = ? AND tlog_path IS NOT NULL "
             "ORDER BY opened_unix_s", (session_id,))]
@@ -219,9 +239,7 @@ def export_status(path: str | Path, session_id: int, out: str | Path, fmt: str =
     """Write a session's decimated status to ``out`` (csv or parquet); returns the rows."""
     db = sqlite3.connect(path)
     try:
-        if db.execute("SELECT 1 FROM sessions WHERE id = ?", (session_id,)).fetchone() is None:
-            known = [r[0] for r in db.execute("SELECT id FROM sessions ORDER BY id")]
-            raise KeyError(f"no session {session_id} in {path} (sessions: {known})")
+        require_session(db, path, session_id)
         cols = STATUS_COLUMNS[1:]
         rows = db.execute(f"SELECT {', '.join(cols)} FROM status WHERE session_id = ? "
                           "ORDER BY t_unix_s, sysid", (session_id,)).fetchall()

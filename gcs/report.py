@@ -199,13 +199,12 @@ def rows_from_session(db_path, session_id: int):
     import json
     import sqlite3
 
+    from gcs.records import require_session
     from sim.config import parse_config
 
     db = sqlite3.connect(db_path)
     try:
-        if db.execute("SELECT 1 FROM sessions WHERE id = ?", (session_id,)).fetchone() is None:
-            known = [r[0] for r in db.execute("SELECT id FROM sessions ORDER BY id")]
-            raise KeyError(f"no session {session_id} in {db_path} (sessions: {known})")
+        require_session(db, db_path, session_id)
         raw = db.execute("SELECT t_unix_s, sysid, x_bar_m, amplitude_m, x_bar_dot_d_mps, "
                          "groundspeed_mps, lat_deg, lon_deg, loss_pct FROM status WHERE "
                          "session_id = ? ORDER BY t_unix_s", (session_id,)).fetchall()

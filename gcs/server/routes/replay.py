@@ -16,6 +16,7 @@ from pathlib import Path
 from fastapi import APIRouter, HTTPException, Request
 from pydantic import BaseModel, Field
 
+from gcs.records import NoSessionError
 from gcs.server.auth import Reader, Writer
 from gcs.server.deps import Store, Who
 from gcs.server.replayer import SPEEDS, Player
@@ -104,8 +105,8 @@ async def start(body: StartBody, request: Request, station: Store, _: Writer,
             raise HTTPException(404, "the session store is off (no record folder)")
         try:
             tlogs, raw = session_sources(station.recorder.path, body.session_id)
-        except KeyError as exc:
-            raise HTTPException(404, str(exc.args[0])) from None
+        except NoSessionError as exc:
+            raise HTTPException(404, exc.public) from None
         if not tlogs:
             raise HTTPException(409, f"session {body.session_id} has no tlog on disk")
         if raw is not None:

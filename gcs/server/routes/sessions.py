@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import shutil
 import tempfile
 from pathlib import Path
 
 from fastapi import APIRouter, HTTPException
 from fastapi.responses import FileResponse, HTMLResponse
+from starlette.background import BackgroundTask
 
+from gcs.records import NoSessionError
 from gcs.server.auth import Reader
 from gcs.server.deps import Store
 
@@ -34,8 +37,8 @@ def session_report(session_id: int, station: Store, _: Reader) -> HTMLResponse:
 
     try:
         rows, events, cfg = report.rows_from_session(_db(station), session_id)
-    except KeyError as exc:
-        raise HTTPException(404, str(exc.args[0])) from None
+    except NoSessionError as exc:
+        raise HTTPException(404, exc.public) from None
     if not rows:
         raise HTTPException(409, f"session {session_id} has no formation status yet")
     with tempfile.TemporaryDirectory() as tmp:
@@ -52,9 +55,16 @@ def session_export(session_id: int, station: Store, _: Reader,
 
     if format not in ("csv", "parquet"):
         raise HTTPException(422, f"format {format!r}: expected csv or parquet")
-    out = Path(tempfile.mkdtemp(prefix="fgcs-export-")) / f"session_{session_id}.{format}"
+    folder = Path(tempfile.mkdtemp(prefix="fgcs-export-"))
+    out = folder / f"session_{session_id}.{format}"
     try:
         export_status(_db(station), session_id, out, format)
-    except KeyError as exc:
-        raise HTTPException(404, str(exc.args[0])) from None
-    return FileResponse(out, filename=out.name)
+    except NoSessionError as exc:
+        shutil.rmtree(folder, ignore_errors=True)
+        raise HTTPException(404, exc.public) from None
+    except BaseException:
+        shutil.rmtree(folder, ignore_errors=True)
+        raise
+    # the temporary folder goes once the file has been sent
+    return FileResponse(out, filename=out.name,
+                        background=BackgroundTask(shutil.rmtree, folder, ignore_errors=True))

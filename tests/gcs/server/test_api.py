@@ -3,6 +3,7 @@ simulated drones (a real swarm on loopback UDP, in a thread) where drones must a
 
 import asyncio
 import socket
+import tempfile
 import threading
 import time
 from pathlib import Path
@@ -259,9 +260,20 @@ def test_recorded_sessions_are_listed_reported_and_exported(tmp_path):
         assert s["current"] and s["ended_unix_s"] is None and s["config"] == "delta_3"
         page = c.get(f"/api/sessions/{s['id']}/report?token={READ}")
         assert page.status_code == 200 and page.text.count("data:image/png;base64,") == 5
-        csv = c.get(f"/api/sessions/{s['id']}/export", headers=R)
-        assert csv.status_code == 200 and csv.text.startswith("t_unix_s,sysid,")
-        assert c.get("/api/sessions/99/report", headers=R).status_code == 404
+        exports = set(Path(tempfile.gettempdir()).glob("fgcs-export-*"))
+        for _ in range(3):
+            csv = c.get(f"/api/sessions/{s['id']}/export", headers=R)
+            assert csv.status_code == 200 and csv.text.startswith("t_unix_s,sysid,")
+        assert set(Path(tempfile.gettempdir()).glob("fgcs-export-*")) == exports  # none left
+        for url in ("/api/sessions/99/report", "/api/sessions/-1/export",
+                    f"/api/sessions/{10**30}/report", f"/api/sessions/{10**30}/export"):
+            r = c.get(url, headers=R)
+            assert r.status_code == 404, (url, r.status_code)
+            detail = r.json()["detail"]
+            assert detail.startswith("no session") and f"sessions: [{s['id']}]" in detail
+            assert str(tmp_path) not in detail and "sqlite" not in detail  # no server paths
+        r = c.post("/api/replay", json={"session_id": 10**30}, headers=W)
+        assert r.status_code == 404 and str(tmp_path) not in r.json()["detail"]
         assert c.get("/api/sessions/1/export?format=xls", headers=R).status_code == 422
 
 
