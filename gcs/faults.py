@@ -13,6 +13,8 @@ import random
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+MAX_DELAY_S = 60.0  # longest added delay or jitter [s of drone time]
+
 
 @dataclass
 class Faults:
@@ -30,8 +32,9 @@ class Faults:
             if not 0.0 <= p <= 1.0:
                 raise ValueError(f"faults.{name}: {p} is not a probability in [0, 1]")
         for name in ("delay_s", "jitter_s"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"faults.{name}: must be >= 0 s")
+            if not 0.0 <= getattr(self, name) <= MAX_DELAY_S:  # NaN fails this too
+                raise ValueError(f"faults.{name}: {getattr(self, name)} must be >= 0 s and "
+                                 f"<= {MAX_DELAY_S:g} s")
         self._rng = random.Random(self.seed)
 
     @property

@@ -21,20 +21,29 @@ from guidance.formation import Gains
 from guidance.graph import components, has_cycle
 from guidance.pathset import EllipseSpec, LineSpec, PathSpec
 
-NonNeg = Annotated[float, Field(ge=0)]
-Pos = Annotated[float, Field(gt=0)]
+# Every number is finite (``allow_inf_nan=False``) and within a physical range, so a typo, a
+# degree given as radians or an outsider's 1e308 is refused by its field's name, never flown.
+Metres = Annotated[float, Field(ge=-1e6, le=1e6)]  # a position: within 1 000 km of the origin
+Size = Annotated[float, Field(gt=0, le=1e5)]  # a radius, semi-axis or distance [m]
+Angle = Annotated[float, Field(ge=-2 * math.pi, le=2 * math.pi)]  # [rad]
+Speed = Annotated[float, Field(gt=0, le=100)]  # an airspeed [m/s]
+SpeedDelta = Annotated[float, Field(ge=-30, le=30)]  # an airspeed offset or wind [m/s]
+Gain = Annotated[float, Field(gt=0, le=100)]  # a rate or gain [1/s, rad/s]
+Altitude = Annotated[float, Field(ge=-1000, le=20000)]  # [m]
+Seconds = Annotated[float, Field(gt=0, le=3600)]
+XY = tuple[Metres, Metres]
 
 
 class Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class LinePath(Strict):
     """Straight line through ``origin_m`` [east, north] with ``heading_rad`` from east, CCW."""
 
     type: Literal["line"]
-    origin_m: tuple[float, float] = (0.0, 0.0)
-    heading_rad: float = 0.0
+    origin_m: XY = (0.0, 0.0)
+    heading_rad: Angle = 0.0
 
     def spec(self) -> PathSpec:
         return LineSpec(self.origin_m[0], self.origin_m[1], self.heading_rad)
@@ -44,10 +53,10 @@ class EllipsePath(Strict):
     """Ellipse: ``semi_x_m`` along its rotated x axis, ``semi_y_m`` along y; travel ccw or cw."""
 
     type: Literal["ellipse"]
-    center_m: tuple[float, float] = (0.0, 0.0)
-    semi_x_m: Pos
-    semi_y_m: Pos
-    rotation_rad: float = 0.0
+    center_m: XY = (0.0, 0.0)
+    semi_x_m: Size
+    semi_y_m: Size
+    rotation_rad: Angle = 0.0
     direction: Literal["ccw", "cw"] = "ccw"
 
     def spec(self) -> PathSpec:
@@ -57,8 +66,8 @@ class EllipsePath(Strict):
 
 class CirclePath(Strict):
     type: Literal["circle"]
-    center_m: tuple[float, float] = (0.0, 0.0)
-    radius_m: Pos
+    center_m: XY = (0.0, 0.0)
+    radius_m: Size
     direction: Literal["ccw", "cw"] = "ccw"
 
     def spec(self) -> PathSpec:
@@ -72,9 +81,9 @@ Path_ = Annotated[LinePath | EllipsePath | CirclePath, Field(discriminator="type
 class Pose(Strict):
     """Initial pose in local ENU: position [m] and heading [rad] from east, CCW."""
 
-    x_m: float
-    y_m: float
-    heading_rad: float = 0.0
+    x_m: Metres
+    y_m: Metres
+    heading_rad: Angle = 0.0
 
 
 class Autopilot(Strict):
@@ -91,7 +100,7 @@ class Drone(Strict):
     id: Annotated[int, Field(ge=1, le=250, description="MAVLink sysid")]
     path: Path_
     initial: Pose | None = None
-    airspeed_offset_mps: float = 0.0
+    airspeed_offset_mps: SpeedDelta = 0.0
     autopilot: Autopilot | None = Field(None, description="a stock autopilot flown by the "
                                         "agent; None: the formation agent runs on board")
 
@@ -102,31 +111,34 @@ class Graph(Strict):
 
 class AmplitudeGains(Strict):
     law: Literal["k_a", "exact"] = "k_a"
-    k_a: Annotated[float, Field(gt=1, description="paper A_i gain (> 1)")] = 1.35
-    a_max_m: Pos | None = Field(None, description="amplitude cap (<= v/w); default 0.97 v/w")
-    filter_radps: Pos = Field(2.0, description="amplitude filter natural frequency")
+    k_a: Annotated[float, Field(gt=1, le=100, description="paper A_i gain (> 1)")] = 1.35
+    a_max_m: Size | None = Field(None, description="amplitude cap (<= v/w); default 0.97 v/w")
+    filter_radps: Gain = Field(2.0, description="amplitude filter natural frequency")
 
 
 class ConsensusGains(Strict):
     law: Literal["paper", "rearmost"] = "paper"
-    slope_mps_per_m: Pos = Field(0.07, description="d x_bar_dot_d / d e")
-    k_i_mps_per_m_s: NonNeg = Field(0.0, description="integral gain (rearmost law)")
-    max_age_s: Pos = Field(5.0, description="oldest rearmost estimate accepted (rearmost law)")
+    slope_mps_per_m: Gain = Field(0.07, description="d x_bar_dot_d / d e")
+    k_i_mps_per_m_s: float = Field(0.0, ge=0, le=100,
+        description="integral gain (rearmost law)")
+    max_age_s: Seconds = Field(5.0, description="oldest rearmost estimate accepted (rearmost law)")
     window_periods: Annotated[float, Field(gt=0, le=2)] = 1.0
-    speed_adapt_s: Annotated[float, Field(ge=0, le=600)] = Field(
-        0.0, description="rearmost law: time constant of each drone's speed factor (achieved "
+    speed_adapt_s: float = Field(
+        0.0, ge=0, le=600,
+        description="rearmost law: time constant of each drone's speed factor (achieved "
         "over model average speed), which removes the gap airspeed offsets and wind leave; 0 off")
-    damping_s: Annotated[float, Field(ge=0, le=30)] = Field(
-        0.0, description="with speed adaptation: the gap's rate (own x_bar_dot minus the "
+    damping_s: float = Field(
+        0.0, ge=0, le=30,
+        description="with speed adaptation: the gap's rate (own x_bar_dot minus the "
         "reference) times this is added to the gap, which damps the approach")
 
 
 class GainsConfig(Strict):
-    v_mps: Pos
-    w_radps: Pos = 0.6
-    k_e_per_s: Pos = 0.18
-    k_n_radps: Pos = 1.0
-    omega_max_radps: Pos | None = None
+    v_mps: Speed
+    w_radps: Gain = 0.6
+    k_e_per_s: Gain = 0.18
+    k_n_radps: Gain = 1.0
+    omega_max_radps: Gain | None = None
     amplitude: AmplitudeGains = AmplitudeGains()
     consensus: ConsensusGains = ConsensusGains()
 
@@ -150,50 +162,56 @@ class GainsConfig(Strict):
 
 
 class Wind(Strict):
-    east_mps: float = 0.0
-    north_mps: float = 0.0
-    gust_std_mps: NonNeg = 0.0
-    gust_tau_s: Pos = 3.0
+    east_mps: SpeedDelta = 0.0
+    north_mps: SpeedDelta = 0.0
+    gust_std_mps: Annotated[float, Field(ge=0, le=30)] = 0.0
+    gust_tau_s: Seconds = 3.0
     gust_per_drone: bool = Field(False, description="independent gusts per drone (else shared)")
 
 
 class InitialSpread(Strict):
     """Random initial poses in each path's frame, for drones without ``initial`` (seeded)."""
 
-    along_m: tuple[float, float] = (0.0, 100.0)
-    left_m: tuple[float, float] = (0.0, 20.0)
-    heading_rad: tuple[float, float] = (-math.pi / 2, math.pi / 2)
+    along_m: XY = (0.0, 100.0)
+    left_m: XY = (0.0, 20.0)
+    heading_rad: tuple[Angle, Angle] = (-math.pi / 2, math.pi / 2)
 
 
 class ArduPlaneSim(Strict):
     """The simulated ArduPlane (``sim.arduplane``): what differs from the ideal unicycle."""
 
-    turn_efficiency: Annotated[float, Field(gt=0, le=1.5)] = Field(
-        0.7, description="course rate / (g tan(bank) / V): 0.7 was measured on a real plane")
-    roll_tau_s: Pos = Field(0.4, description="first-order bank response")
+    turn_efficiency: float = Field(
+        0.7, gt=0, le=1.5,
+        description="course rate / (g tan(bank) / V): 0.7 was measured on a real plane")
+    roll_tau_s: float = Field(0.4, gt=0, le=10,
+        description="first-order bank response")
     roll_limit_deg: Annotated[float, Field(gt=0, le=80)] = 45.0
-    alt_m: float = Field(100.0, description="cruise altitude above home")
-    airspeed_min_mps: Pos = 12.0
-    airspeed_max_mps: Pos = 32.0
-    boot_arming_delay_s: NonNeg = Field(15.0, description="arming refused this long after boot")
+    alt_m: Altitude = Field(100.0, description="cruise altitude above home")
+    airspeed_min_mps: Speed = 12.0
+    airspeed_max_mps: Speed = 32.0
+    boot_arming_delay_s: float = Field(15.0, ge=0, le=3600,
+        description="arming refused this long after boot")
     start_mode: Literal["FLY_BY_WIRE_A", "LOITER", "GUIDED", "AUTO"] = Field(
         "FLY_BY_WIRE_A", description="flying when the simulation starts (FBWA: wings level)")
-    gps_hz: Annotated[float, Field(gt=0, le=50)] = Field(
-        5.0, description="GPS fixes per second (a u-blox M8/M9 in a plane: 5-10)")
-    gps_latency_s: Annotated[float, Field(ge=0, le=1)] = Field(
-        0.15, description="a fix reaches the EKF this late (100-200 ms)")
-    gps_jitter_s: Annotated[float, Field(ge=0, le=0.5)] = Field(
-        0.05, description="plus up to this much, uniform")
+    gps_hz: float = Field(
+        5.0, gt=0, le=50,
+        description="GPS fixes per second (a u-blox M8/M9 in a plane: 5-10)")
+    gps_latency_s: float = Field(
+        0.15, ge=0, le=1,
+        description="a fix reaches the EKF this late (100-200 ms)")
+    gps_jitter_s: float = Field(
+        0.05, ge=0, le=0.5,
+        description="plus up to this much, uniform")
 
 
 class SimConfig(Strict):
-    dt_s: Pos = 0.01
-    duration_s: Pos = 120.0
+    dt_s: Annotated[float, Field(gt=0, le=1)] = 0.01
+    duration_s: Annotated[float, Field(gt=0, le=1e6)] = 120.0
     seed: int = 0
     integrator: Literal["euler", "rk4"] = "euler"
-    omega_limit_radps: Pos | None = Field(None, description="plant turn-rate limit")
+    omega_limit_radps: Gain | None = Field(None, description="plant turn-rate limit")
     wind: Wind = Wind()
-    airspeed_offset_std_mps: NonNeg = 0.0
+    airspeed_offset_std_mps: Annotated[float, Field(ge=0, le=10)] = 0.0
     initial: InitialSpread = InitialSpread()
     arduplane: ArduPlaneSim = ArduPlaneSim()
 
@@ -201,7 +219,7 @@ class SimConfig(Strict):
 class Home(Strict):
     lat_deg: Annotated[float, Field(ge=-90, le=90)] = 37.1773
     lon_deg: Annotated[float, Field(ge=-180, le=180)] = -3.5986
-    alt_m: float = 720.0
+    alt_m: Altitude = 720.0
 
 
 class StationConfig(Strict):
@@ -212,8 +230,9 @@ class StationConfig(Strict):
                              description="link URLs with options, e.g. udpin:127.0.0.1:14550"
                              "?loss=0.1&delay_ms=200 or serial:/dev/ttyUSB0:57600")
     forwards: list[str] = Field([], description="watch-only copies, e.g. udpout:127.0.0.1:14551")
-    relay_hz: Pos = Field(5.0, description="relay rate of each edge, in the drones' clock")
-    lost_after_s: Pos = Field(3.0, description="silence after which a drone is lost")
+    relay_hz: float = Field(5.0, gt=0, le=100,
+        description="relay rate of each edge, in the drones' clock")
+    lost_after_s: Seconds = Field(3.0, description="silence after which a drone is lost")
     sysid: Annotated[int, Field(ge=250, le=255)] = 255
 
 
@@ -224,16 +243,19 @@ class StockConfig(Strict):
         "attitude", description="attitude: roll targets (SET_ATTITUDE_TARGET); heading: lead "
         "course targets (MAV_CMD_GUIDED_CHANGE_HEADING); heading_field: the field's course as "
         "the target (lags ~3 s: kept to measure against)")
-    position_hz: Annotated[float, Field(ge=10, le=50)] = Field(
-        20.0, description="GLOBAL_POSITION_INT rate asked for; a command follows each fix")
+    position_hz: float = Field(
+        20.0, ge=10, le=50,
+        description="GLOBAL_POSITION_INT rate asked for; a command follows each fix")
     max_bank_deg: Annotated[float, Field(gt=0, le=70)] = 45.0
-    alt_floor_m: float = Field(40.0, description="below this (above home) the agent disengages")
-    alt_ceiling_m: float = Field(400.0, description="above this (above home) it disengages")
-    fence_margin_m: Pos = Field(150.0, description="farthest a drone may be from its own path")
-    fence_radius_m: Pos = Field(5000.0, description="farthest a drone may be from home")
-    cruise_mps: Pos | None = Field(None, description="GUIDED_CHANGE_SPEED sent on engage "
+    alt_floor_m: Altitude = Field(40.0, description="below this (above home) the agent disengages")
+    alt_ceiling_m: Altitude = Field(400.0, description="above this (above home) it disengages")
+    fence_margin_m: Size = Field(150.0, description="farthest a drone may be from its own path")
+    fence_radius_m: float = Field(5000.0, gt=0, le=1e6,
+        description="farthest a drone may be from home")
+    cruise_mps: Speed | None = Field(None, description="GUIDED_CHANGE_SPEED sent on engage "
                                    "(None: the autopilot keeps its own cruise)")
-    telemetry_timeout_s: Pos = Field(1.0, description="no position for this long: stop")
+    telemetry_timeout_s: float = Field(1.0, gt=0, le=60,
+        description="no position for this long: stop")
     fallback_mode: Literal["LOITER", "RTL", "CIRCLE"] | None = Field(
         "LOITER", description="set when the agent disengages while still in GUIDED (breach, "
         "lost telemetry, operator): clears GUIDED's targets; None leaves the mode")

@@ -21,8 +21,9 @@ from contextlib import asynccontextmanager
 from pathlib import Path
 
 from fastapi import FastAPI, WebSocket
+from fastapi.exceptions import RequestValidationError
 from fastapi.middleware.cors import CORSMiddleware
-from fastapi.responses import FileResponse
+from fastapi.responses import FileResponse, JSONResponse
 from fastapi.staticfiles import StaticFiles
 
 from gcs.formation_ops import FormationManager
@@ -119,6 +120,14 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     for r in (vehicles, links, formation, commands, events, swarm, sessions, replay,
               viser_proxy):
         app.include_router(r.router)
+
+    @app.exception_handler(RequestValidationError)
+    async def invalid_request(_request, exc: RequestValidationError) -> JSONResponse:
+        # FastAPI's own handler echoes each bad input, and a NaN or Infinity in the body
+        # cannot be written as JSON: it answered 500. Name the field and the rule only.
+        return JSONResponse(status_code=422, content={"detail": [
+            {"type": e.get("type"), "loc": list(e.get("loc", ())), "msg": e.get("msg")}
+            for e in exc.errors()]})
 
     @app.websocket("/ws")
     async def live(ws: WebSocket) -> None:

@@ -117,3 +117,39 @@ def test_schema_is_json_and_forbids_extras():
     assert "drones" in schema["required"]
     json.dumps(schema)
     yaml.safe_dump(schema)
+
+
+NAN, INF = float("nan"), float("inf")
+
+
+@pytest.mark.parametrize(("mutation", "path", "words"), [
+    (lambda d: d["gains"].update(v_mps=INF), "gains.v_mps", "finite number"),
+    (lambda d: d["gains"].update(v_mps=1e308), "gains.v_mps", "less than or equal to 100"),
+    (lambda d: d["gains"].update(consensus={"slope_mps_per_m": INF}),
+     "gains.consensus.slope_mps_per_m", "finite number"),
+    (lambda d: d["drones"][0]["path"].update(heading_rad=NAN), "drones[0].path.heading_rad",
+     "finite number"),
+    (lambda d: d["drones"][0]["path"].update(heading_rad=90.0), "drones[0].path.heading_rad",
+     "less than or equal to 6.28"),  # degrees given where radians belong
+    (lambda d: d["drones"][0]["path"].update(origin_m=[INF, 0.0]),
+     "drones[0].path.origin_m[0]", "finite number"),
+    (lambda d: d["drones"][0]["path"].update(origin_m=[1e308, 0.0]),
+     "drones[0].path.origin_m[0]", "less than or equal to 1000000"),
+    (lambda d: d["drones"][1].update(airspeed_offset_mps=NAN),
+     "drones[1].airspeed_offset_mps", "finite number"),
+    (lambda d: d["drones"][2]["path"].update(radius_m=-INF), "drones[2].path.radius_m",
+     "finite number"),
+    (lambda d: d.update(sim={"wind": {"east_mps": 1e9}}), "sim.wind.east_mps",
+     "less than or equal to 30"),
+    (lambda d: d.update(home={"alt_m": NAN}), "home.alt_m", "finite number"),
+])
+def test_every_number_is_finite_and_physical(mutation, path, words):
+    problems, _ = _problems(_mutate(mutation))
+    assert any(p == path and words in m for p, m in problems), problems
+
+
+def test_yaml_inf_and_nan_are_refused_by_name():
+    text = yaml.safe_dump(_base()).replace("v_mps: 8.0", "v_mps: .inf")
+    assert ".inf" in text
+    with pytest.raises(ConfigError, match=r"gains\.v_mps: .*finite number"):
+        parse_config(yaml.safe_load(text))

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 from fastapi import APIRouter, HTTPException
-from pydantic import BaseModel, Field
+from pydantic import BaseModel, ConfigDict, Field
 
-from gcs.faults import Faults
+from gcs.faults import MAX_DELAY_S, Faults
 from gcs.server.auth import Reader, Writer
 from gcs.server.deps import Live, Station, Who
 from gcs.server.live import clean
@@ -19,11 +19,14 @@ class NewLink(BaseModel):
 
 
 class FaultSettings(BaseModel):
-    loss: float = 0.0
-    delay_ms: float = 0.0
-    jitter_ms: float = 0.0
-    duplicate: float = 0.0
-    seed: int = 0
+    """Finite and in range (NaN, Infinity and 1e308 are 422, named)."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    loss: float = Field(0.0, ge=0, le=1)
+    delay_ms: float = Field(0.0, ge=0, le=1000 * MAX_DELAY_S)
+    jitter_ms: float = Field(0.0, ge=0, le=1000 * MAX_DELAY_S)
+    duplicate: float = Field(0.0, ge=0, le=1)
+    seed: int = Field(0, ge=0, lt=1 << 63)
 
 
 def _find(station, name: str):

@@ -95,6 +95,32 @@ def test_a_broken_config_is_refused_with_field_paths_and_changes_nothing(client)
     assert client.get("/api/formation", headers=R).json() == before
 
 
+@pytest.mark.parametrize(("where", "literal", "loc"), [
+    (("gains", "v_mps"), ".inf", "gains.v_mps"),
+    (("gains", "v_mps"), "1e308", "gains.v_mps"),
+    (("drones", 0, "path", "heading_rad"), ".nan", "drones[0].path.heading_rad"),
+    (("drones", 0, "path", "origin_m"), "[1e308, 0]", "drones[0].path.origin_m[0]"),
+    (("drones", 0, "airspeed_offset_mps"), ".nan", "drones[0].airspeed_offset_mps"),
+    (("gains", "consensus", "slope_mps_per_m"), ".inf", "gains.consensus.slope_mps_per_m"),
+])
+def test_non_finite_or_unphysical_numbers_are_refused_before_anything_is_pushed(
+        client, where, literal, loc):
+    """YAML's .inf / .nan and 1e308: validate said valid, apply pushed, then failed half-way."""
+    cfg = yaml.safe_load(DELTA.read_text())
+    node = cfg
+    for key in where[:-1]:
+        node = node[key] if isinstance(key, int) else node.setdefault(key, {})
+    node[where[-1]] = "@"
+    text = yaml.safe_dump(cfg).replace("'@'", literal)
+    before = client.get("/api/formation", headers=R).json()
+    for route in ("validate", "apply"):
+        r = client.post(f"/api/formation/{route}", content=text,
+                        headers={**W, "Content-Type": "application/yaml"})
+        assert r.status_code == 422, (route, r.status_code, r.text[:200])
+        assert loc in {p["loc"] for p in r.json()["detail"]["problems"]}, r.json()
+    assert client.get("/api/formation", headers=R).json() == before
+
+
 def test_validate_shows_the_diff(client):
     new = yaml.safe_load(DELTA.read_text())
     new["drones"][1]["path"]["origin_m"] = [0.0, 40.0]
@@ -198,8 +224,14 @@ def test_links_can_be_added_faulted_and_removed(client):
     name = r.json()["name"]
     names = [x["name"] for x in client.get("/api/links", headers=R).json()]
     assert name in names and len(names) == 2
-    r = client.put(f"/api/links/{name}/faults", json={"loss": 2.0}, headers=W)
-    assert r.status_code == 422 and "not a probability" in r.json()["detail"]
+    for body, field in (({"loss": 2.0}, "loss"), ('{"delay_ms": NaN}', "delay_ms"),
+                        ('{"jitter_ms": Infinity}', "jitter_ms"), ({"delay_ms": 1e308}, "delay_ms"),
+                        ({"seed": 10**30}, "seed")):
+        kw = {"json": body} if isinstance(body, dict) else {
+            "content": body, "headers": {**W, "Content-Type": "application/json"}}
+        r = client.put(f"/api/links/{name}/faults", **{"headers": W, **kw})
+        assert r.status_code == 422, (body, r.status_code)
+        assert [e["loc"][-1] for e in r.json()["detail"]] == [field], r.json()
     r = client.put(f"/api/links/{name}/faults", json={"delay_ms": 100}, headers=W)
     assert r.status_code == 200
     assert client.post("/api/links", json={"url": "tcp:nowhere"}, headers=W).status_code == 422
