@@ -130,13 +130,17 @@ class FormationManager:
         req = self.station.requests
 
         async def one(sysid: int) -> Result:
-            path = next(d for d in cfg.drones if d.id == sysid).path.spec()
-            r = await req.push_assignment(Assignment(sysid, revision, path,
-                                                     neighbours_of(cfg, sysid)))
-            for name, value in sets if r.ok else ():
-                r = await req.set_param(sysid, name, value)
-                if not r.ok:
-                    break
+            try:
+                path = next(d for d in cfg.drones if d.id == sysid).path.spec()
+                r = await req.push_assignment(Assignment(sysid, revision, path,
+                                                         neighbours_of(cfg, sysid)))
+                for name, value in sets if r.ok else ():
+                    r = await req.set_param(sysid, name, value)
+                    if not r.ok:
+                        break
+            except Exception as exc:  # e.g. a value the wire cannot carry: this drone failed
+                return Result(sysid, f"revision {revision}", "failed",
+                              f"{type(exc).__name__}: {exc}")
             return r
 
         results = await asyncio.gather(*(one(i) for i in sysids))
@@ -160,10 +164,18 @@ class FormationManager:
             drones = {i: {"state": r.state, "reason": r.reason} for i, r in results.items()}
             for i in missing:
                 drones[i] = {"state": "pending", "reason": "not connected"}
-            if all(r.ok for r in results.values()):
+            switched = all(r.ok for r in results.values())
+            if switched:
+                try:
+                    self.station.reconfigure(new)
+                except Exception as exc:  # the station could not follow: all go back
+                    switched = False
+                    self.station.reconfigure(old)
+                    for v in drones.values():
+                        v["reason"] = f"station: {type(exc).__name__}: {exc}"
+            if switched:
                 self.revision = rev
                 self.pending = dict.fromkeys(missing, "not connected")
-                self.station.reconfigure(new)
                 outcome = "applied"
             else:
                 back = param_order(new.gains.gains(), old.gains.gains())

@@ -206,6 +206,36 @@ def test_a_drone_that_never_answers_rolls_the_apply_back(client):
         fly.close()
 
 
+def test_an_apply_that_raises_half_way_puts_every_drone_back(client):
+    """Whatever raises (here the station's own switch to the new config, after every drone
+    acked it): the drones already on the new revision get the old config again."""
+    fly = Flying(client)
+    station = client.app.state.station
+    try:
+        wait_for(lambda: len(client.get("/api/vehicles", headers=R).json()) == 3)
+        new = yaml.safe_load(DELTA.read_text())
+        new["drones"][0]["path"]["origin_m"] = [0.0, -20.0]
+        switch = station.reconfigure
+
+        def broken(cfg):
+            if cfg.drones[0].path.origin_m == (0.0, -20.0):
+                raise RuntimeError("disk full")
+            switch(cfg)
+        station.reconfigure = broken
+        r = client.post("/api/formation/apply", json=new, headers=W)
+        station.reconfigure = switch
+        body = r.json()
+        assert r.status_code == 200 and body["outcome"] == "rolled_back", body
+        assert "RuntimeError: disk full" in body["drones"]["1"]["reason"]
+        assert all(d["rollback"] == "acked" for d in body["drones"].values())
+        old = load_config(DELTA).drones[0].path
+        agents = {d.sysid: d.agent for d in fly.swarm.drones}
+        assert agents[1].revision == body["revision"] == 2 and agents[1].path == old.spec()
+        assert station.cfg.drones[0].path == old
+    finally:
+        fly.close()
+
+
 def test_edges_and_gains_edits_go_through_the_same_validation(client):
     r = client.put("/api/formation/edges", json={"edges": [[1, 2]]}, headers=W)
     assert r.status_code == 422
