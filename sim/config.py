@@ -15,7 +15,14 @@ from pathlib import Path
 from typing import Annotated, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    model_validator,
+)
 
 from guidance.formation import Gains
 from guidance.graph import components, has_cycle
@@ -32,6 +39,19 @@ Gain = Annotated[float, Field(gt=0, le=100)]  # a rate or gain [1/s, rad/s]
 Altitude = Annotated[float, Field(ge=-1000, le=20000)]  # [m]
 Seconds = Annotated[float, Field(gt=0, le=3600)]
 XY = tuple[Metres, Metres]
+
+
+def _utf8(text: str) -> str:
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        raise ValueError("not text: a lone surrogate (e.g. \\ud800) cannot be stored or "
+                         "shown") from None
+    return text
+
+
+Text = Annotated[str, AfterValidator(_utf8), Field(max_length=10_000)]
+Name = Annotated[str, AfterValidator(_utf8), Field(max_length=200)]
 
 
 class Strict(BaseModel):
@@ -90,7 +110,7 @@ class Autopilot(Strict):
     """A stock autopilot (no formation code) flown by the formation agent (``gcs.stock``)."""
 
     kind: Literal["arduplane", "px4"] = "arduplane"
-    url: str | None = Field(None, description="where the agent reaches it: udpin:127.0.0.1:14600"
+    url: Name | None = Field(None, description="where the agent reaches it: udpin:127.0.0.1:14600"
                             " (what SITL's --out sends to), tcp:127.0.0.1:5760, serial:/dev/"
                             "ttyACM0:115200; the simulated ArduPlane sends to a udpin's port or "
                             "listens on a tcp one, as SITL does")
@@ -226,10 +246,10 @@ class StationConfig(Strict):
     """How ``fgcs station`` runs this formation (command-line flags override it). Link URLs
     are checked by the station when it starts (``gcs.urls``), with these field paths."""
 
-    links: list[str] = Field(["udpin:127.0.0.1:14550"],
+    links: list[Name] = Field(["udpin:127.0.0.1:14550"],
                              description="link URLs with options, e.g. udpin:127.0.0.1:14550"
                              "?loss=0.1&delay_ms=200 or serial:/dev/ttyUSB0:57600")
-    forwards: list[str] = Field([], description="watch-only copies, e.g. udpout:127.0.0.1:14551")
+    forwards: list[Name] = Field([], description="watch-only copies, e.g. udpout:127.0.0.1:14551")
     relay_hz: float = Field(5.0, gt=0, le=100,
         description="relay rate of each edge, in the drones' clock")
     lost_after_s: Seconds = Field(3.0, description="silence after which a drone is lost")
@@ -269,8 +289,8 @@ class StockConfig(Strict):
 
 
 class FormationConfig(Strict):
-    name: str = "formation"
-    description: str = ""
+    name: Name = "formation"
+    description: Text = ""
     home: Home = Home()
     drones: Annotated[list[Drone], Field(min_length=1)]
     graph: Graph = Graph()

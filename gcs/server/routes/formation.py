@@ -9,6 +9,7 @@ order) is 409 with the reason; an apply that fails on a drone is rolled back (se
 
 from __future__ import annotations
 
+import asyncio
 import json
 
 import yaml
@@ -21,7 +22,13 @@ from gcs.server.deps import Live, LiveManager, Manager, Station, Who
 from sim.config import ConfigError, FormationConfig, parse_config
 
 router = APIRouter(prefix="/api/formation", tags=["formation"])
-MAX_UPLOAD_BYTES = 1 << 20
+# A config for 250 drones is ~50 kB of YAML. Larger bodies are refused from their
+# Content-Length before they are read; parsing runs off the event loop (a worker thread), and a
+# document of more nodes or deeper nesting than any config has is refused before validation.
+MAX_CONFIG_BYTES = 256 * 1024
+MULTIPART_SLACK_BYTES = 16 * 1024  # boundaries and part headers around an uploaded file
+MAX_NODES = 20_000  # values in the document, aliases expanded
+MAX_DEPTH = 32
 
 
 def _problems(exc: ConfigError) -> HTTPException:
@@ -29,31 +36,94 @@ def _problems(exc: ConfigError) -> HTTPException:
                                "problems": [{"loc": p, "msg": m} for p, m in exc.problems]})
 
 
+def _shape(data) -> tuple[int, int]:
+    """(values, depth) of a loaded document, aliases expanded (a YAML alias bomb is small in
+    memory and exponential once expanded), without recursion."""
+    size: dict[int, int] = {}
+    depth = 0
+    stack = [(data, 1, False)]
+    while stack:
+        node, d, done = stack.pop()
+        depth = max(depth, d)
+        if depth > MAX_DEPTH:
+            return size.get(id(data), 0), depth
+        kids = (list(node.keys()) + list(node.values()) if isinstance(node, dict)
+                else node if isinstance(node, list) else ())
+        if not kids or id(node) in size:
+            size.setdefault(id(node), 1)
+            continue
+        if done:
+            size[id(node)] = 1 + sum(size.get(id(k), 1) for k in kids)
+            if size[id(node)] > MAX_NODES:
+                return size[id(node)], depth
+        else:
+            stack.append((node, d, True))
+            stack.extend((k, d + 1, False) for k in kids)
+    return size.get(id(data), 1), depth
+
+
+def _load(raw: bytes, is_json: bool, source: str) -> FormationConfig:
+    """Text -> config, in a worker thread: decode, YAML or JSON, shape limits, schema."""
+    try:
+        text = raw.decode()
+        loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+        data = json.loads(text) if is_json else yaml.load(text, Loader=loader)
+    except RecursionError:
+        data = None
+        nodes, depth = 0, MAX_DEPTH + 1
+    except (UnicodeDecodeError, ValueError, yaml.YAMLError) as exc:
+        raise HTTPException(422, {"message": f"{source}: not valid YAML or JSON",
+                                  "problems": [{"loc": "", "msg": str(exc)}]}) from None
+    else:
+        nodes, depth = _shape(data)
+    if depth > MAX_DEPTH or nodes > MAX_NODES:
+        raise HTTPException(422, {"message": f"{source}: too large a document for a formation "
+                                  f"config (more than {MAX_NODES} values or nested deeper "
+                                  f"than {MAX_DEPTH})", "problems": []})
+    try:
+        return parse_config(data, source)
+    except ConfigError as exc:
+        raise _problems(exc) from None
+
+
+async def _body(request: Request, limit: int, source: str) -> bytes:
+    """The body, refused (413) from its Content-Length, or as soon as it streams past
+    ``limit`` without one, so an oversized body is never held in memory."""
+    declared = request.headers.get("content-length")
+    if declared is not None and declared.isdigit() and int(declared) > limit:
+        raise HTTPException(413, f"{source}: {declared} bytes, more than the {limit} a "
+                            "formation config may take")
+    chunks, size = [], 0
+    async for chunk in request.stream():
+        size += len(chunk)
+        if size > limit:
+            raise HTTPException(413, f"{source}: more than the {limit} bytes a formation "
+                                "config may take")
+        chunks.append(chunk)
+    return b"".join(chunks)
+
+
 async def config_from_request(request: Request) -> FormationConfig:
     """A config from a multipart upload (field ``file``), YAML text or a JSON body."""
     kind = request.headers.get("content-type", "")
     source = "body"
     if kind.startswith("multipart/form-data"):
+        declared = request.headers.get("content-length", "")
+        if not declared.isdigit() or int(declared) > MAX_CONFIG_BYTES + MULTIPART_SLACK_BYTES:
+            raise HTTPException(413, f"upload: {declared or 'no'} Content-Length; a formation "
+                                f"config may take {MAX_CONFIG_BYTES} bytes")
         form = await request.form()
         upload = form.get("file")
         if upload is None or isinstance(upload, str):
             raise HTTPException(422, {"message": "multipart upload needs a 'file' field",
                                       "problems": [{"loc": "file", "msg": "missing"}]})
-        raw, source = await upload.read(MAX_UPLOAD_BYTES + 1), upload.filename or "upload"
+        raw, source = await upload.read(MAX_CONFIG_BYTES + 1), upload.filename or "upload"
+        if len(raw) > MAX_CONFIG_BYTES:
+            raise HTTPException(413, f"{source}: more than the {MAX_CONFIG_BYTES} bytes a "
+                                "formation config may take")
     else:
-        raw = await request.body()
-    if len(raw) > MAX_UPLOAD_BYTES:
-        raise HTTPException(413, f"{source}: larger than {MAX_UPLOAD_BYTES} bytes")
-    try:
-        text = raw.decode()
-        data = json.loads(text) if "json" in kind else yaml.safe_load(text)
-    except (UnicodeDecodeError, ValueError, yaml.YAMLError) as exc:
-        raise HTTPException(422, {"message": f"{source}: not valid YAML or JSON",
-                                  "problems": [{"loc": "", "msg": str(exc)}]}) from None
-    try:
-        return parse_config(data, source)
-    except ConfigError as exc:
-        raise _problems(exc) from None
+        raw = await _body(request, MAX_CONFIG_BYTES, source)
+    return await asyncio.to_thread(_load, raw, "json" in kind, source)
 
 
 def _variant(station, **changes) -> FormationConfig:

@@ -2,6 +2,7 @@
 simulated drones (a real swarm on loopback UDP, in a thread) where drones must answer."""
 
 import asyncio
+import json
 import socket
 import tempfile
 import threading
@@ -119,6 +120,48 @@ def test_non_finite_or_unphysical_numbers_are_refused_before_anything_is_pushed(
         assert r.status_code == 422, (route, r.status_code, r.text[:200])
         assert loc in {p["loc"] for p in r.json()["detail"]["problems"]}, r.json()
     assert client.get("/api/formation", headers=R).json() == before
+
+
+def test_oversized_deep_or_huge_documents_are_refused_by_what_is_wrong(client):
+    before = client.get("/api/formation", headers=R).json()
+    yaml_h = {**W, "Content-Type": "application/yaml"}
+    json_h = {**W, "Content-Type": "application/json"}
+    # 1 MB: refused from its Content-Length (it was read whole, parsed for 6 s, then 413)
+    r = client.post("/api/formation/validate", content=b"- 1\n" * 262_144, headers=yaml_h)
+    assert r.status_code == 413 and "1048576 bytes" in r.json()["detail"]
+    r = client.post("/api/formation/apply", files={"file": ("big.yaml", b"#" * 400_000)},
+                    headers=W)
+    assert r.status_code == 413
+    # within the size limit, but more values than any config has
+    r = client.post("/api/formation/validate", content=b"- 1\n" * 60_000, headers=yaml_h)
+    assert r.status_code == 422 and "more than 20000 values" in r.json()["detail"]["message"]
+    # an alias bomb: small, exponential once expanded
+    bomb = "a: &a [x, x, x, x, x, x, x, x, x, x]\n" + "".join(
+        f"{chr(98 + k)}: &{chr(98 + k)} [*{chr(97 + k)}, *{chr(97 + k)}, *{chr(97 + k)}, "
+        f"*{chr(97 + k)}, *{chr(97 + k)}, *{chr(97 + k)}, *{chr(97 + k)}, *{chr(97 + k)}]\n"
+        for k in range(8))
+    r = client.post("/api/formation/validate", content=bomb, headers=yaml_h)
+    assert r.status_code == 422 and "more than 20000 values" in r.json()["detail"]["message"]
+    # nested 1 000 deep, as JSON and as YAML (500 before)
+    for text, h in (("[" * 1000 + "]" * 1000, json_h), ("[" * 1000 + "]" * 1000, yaml_h),
+                    ('{"a":' * 5000 + "1" + "}" * 5000, json_h)):
+        r = client.post("/api/formation/validate", content=text, headers=h)
+        assert r.status_code == 422, (text[:10], r.status_code)
+        assert "nested deeper than 32" in r.json()["detail"]["message"]
+    assert client.get("/api/formation", headers=R).json() == before
+
+
+def test_a_name_that_is_not_text_is_refused_and_the_formation_stays_readable(client):
+    cfg = yaml.safe_load(DELTA.read_text())
+    cfg["name"] = "@"
+    body = json.dumps(cfg).replace('"@"', '"bad \\ud800 name"')
+    for route in ("validate", "apply"):
+        r = client.post(f"/api/formation/{route}", content=body,
+                        headers={**W, "Content-Type": "application/json"})
+        assert r.status_code == 422, (route, r.status_code)
+        (problem,) = r.json()["detail"]["problems"]
+        assert problem["loc"] == "name" and "lone surrogate" in problem["msg"]
+    assert client.get("/api/formation", headers=R).status_code == 200
 
 
 def test_validate_shows_the_diff(client):
