@@ -24,12 +24,16 @@ def _replay(args: argparse.Namespace) -> int:
     end = replay.run(args.speed, out=lambda s: print(s, flush=True) if args.speed else None)
     vs = sorted(station.vehicles)
     gap = station.max_gap_m()
-    print(f"replayed {end.frames} frames, {replay.now_s:.1f} s of {args.tlog}: vehicles {vs}, "
-          f"state {station.monitor.state}, max gap "
+    damage = replay.damage()
+    if replay.valid_frames == 0:
+        raise ConfigError(args.tlog, [("", "no valid MAVLink frame: not a tlog, or damaged "
+                                       "throughout" + "".join(f"; {d}" for d in damage))])
+    print(f"replayed {replay.valid_frames} of {end.frames} frames, {replay.now_s:.1f} s of "
+          f"{args.tlog}: vehicles {vs}, state {station.monitor.state}, max gap "
           f"{'-' if gap is None else f'{gap:.2f} m'}", flush=True)
-    if end.stopped_at is not None:
-        print(f"stopped at byte {end.stopped_at}: {end.reason} (everything before it replayed)",
-              flush=True)
+    for d in damage:
+        print(f"damaged: {d}" + (" (everything before it replayed)" if d.startswith("stopped")
+                                 else ""), flush=True)
     return 0
 
 

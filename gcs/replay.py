@@ -3,12 +3,18 @@
 ``read_tlog`` walks the standard tlog format (big-endian uint64 Unix µs, then one MAVLink 1
 or 2 frame; ours, QGroundControl's, MAVProxy's, mavlogdump's) and stops at the first damage,
 saying at which byte and why (a truncated last frame after a crash, a bad magic byte, a
-timestamp running backwards by more than a day). ``Replay`` feeds the frames to a ``Station``
-through a ``ReplayLink`` whose transport does not exist, on a virtual clock taken from the
-tlog's timestamps, so the registry, the ground monitor, the gap history and the web app's
-views work on it exactly as live. The relay, heartbeats and TIMESYNC are off: a replay never
-sends anything to a real link. Frames the station itself sent (its own sysid) are skipped by
-the station as they are live.
+timestamp running backwards by more than a day). A timestamp more than ``MAX_JUMP_US`` ahead of
+the record before is a jump, counted and skipped: that record is replayed at the time before
+it, and if the records after it carry on from its time (a real gap, or a first record stamped
+0) the replay's time carries on from before the jump, so replay time never leaps a year and a
+seek or a relay tick never walks through it. Frames the decoder refuses (a bad checksum)
+are counted with the first one's offset; a tlog without one valid frame is an error.
+
+``Replay`` feeds the frames to a ``Station`` through a ``ReplayLink`` whose transport does not
+exist, on a virtual clock taken from the tlog's timestamps, so the registry, the ground
+monitor, the gap history and the web app's views work on it exactly as live. The relay,
+heartbeats and TIMESYNC are off: a replay never sends anything to a real link. Frames the
+station itself sent (its own sysid) are skipped by the station as they are live.
 """
 
 from __future__ import annotations
@@ -25,6 +31,7 @@ from gcs.urls import LinkUrl
 
 _STAMP = struct.Struct(">Q")
 MAX_BACKWARDS_US = 86_400 * 10**6
+MAX_JUMP_US = 60 * 10**6  # a record further ahead than this of the one before: a time jump
 
 
 @dataclass
@@ -32,6 +39,24 @@ class TlogEnd:
     frames: int = 0
     stopped_at: int | None = None  # byte offset of the damage, None if read to the end
     reason: str = ""
+    offset: int = 0  # byte offset of the record just read
+    jumps: int = 0  # timestamps that leapt ahead (skipped)
+    first_jump_at: int | None = None
+    bad_frames: int = 0  # frames the decoder refused (counted by ``Replay``)
+    first_bad_at: int | None = None
+
+    def damage(self) -> list[str]:
+        """What was wrong with the file, one line each (empty: nothing)."""
+        out = []
+        if self.bad_frames:
+            out.append(f"{self.bad_frames} damaged frames (bad checksum), the first at byte "
+                       f"{self.first_bad_at}")
+        if self.jumps:
+            out.append(f"{self.jumps} time jumps of over {MAX_JUMP_US / 1e6:g} s skipped, the "
+                       f"first at byte {self.first_jump_at}")
+        if self.stopped_at is not None:
+            out.append(f"stopped at byte {self.stopped_at}: {self.reason}")
+        return out
 
 
 def frame_length(buf: bytes, at: int) -> int | None:
@@ -52,7 +77,8 @@ def read_tlog(path: str | Path, end: TlogEnd | None = None) -> Iterator[tuple[in
     """(unix µs, frame) pairs; ``end`` reports how many and where reading stopped."""
     end = end if end is not None else TlogEnd()
     buf = Path(path).read_bytes()
-    at, last_us = 0, None
+    at, last_us = 0, None  # last_us: the previous record's time as yielded
+    skew, jumped = 0, None  # skew: µs taken out by jumps; jumped: raw µs of a jump just seen
     while at < len(buf):
         if at + 8 > len(buf):
             end.stopped_at, end.reason = at, "truncated timestamp"
@@ -66,15 +92,24 @@ def read_tlog(path: str | Path, end: TlogEnd | None = None) -> Iterator[tuple[in
             end.stopped_at = at
             end.reason = f"no MAVLink frame at byte {at + 8} (0x{buf[at + 8]:02x})"
             return
-        if last_us is not None and us + MAX_BACKWARDS_US < last_us:
-            end.stopped_at, end.reason = at, "timestamp runs backwards: not a tlog record"
-            return
         if at + 8 + n > len(buf):
             end.stopped_at, end.reason = at, f"truncated frame ({len(buf) - at - 8} of {n} bytes)"
             return
-        yield us, buf[at + 8:at + 8 + n]
+        if jumped is not None and abs(us - jumped) <= MAX_JUMP_US:
+            skew = jumped - last_us  # time carries on from the far side: a real gap
+        jumped = None
+        t = us - skew
+        if last_us is not None and t + MAX_BACKWARDS_US < last_us:
+            end.stopped_at, end.reason = at, "timestamp runs backwards: not a tlog record"
+            return
+        if last_us is not None and t - last_us > MAX_JUMP_US:
+            end.jumps += 1
+            end.first_jump_at = at if end.first_jump_at is None else end.first_jump_at
+            jumped, t = us, last_us
+        end.offset = at
+        yield t, buf[at + 8:at + 8 + n]
         end.frames += 1
-        last_us = us
+        last_us = t
         at += 8 + n
 
 
@@ -120,10 +155,10 @@ class Replay:
         station.links = list(self.links)
         for link in self.links:
             link.up = True
-        self._frames = heapq.merge(*(((us, k, f) for us, f in read_tlog(p, e))
+        self._frames = heapq.merge(*(((us, k, f, e.offset) for us, f in read_tlog(p, e))
                                      for k, (p, e) in enumerate(zip(paths, self.ends,
                                                                     strict=True))))
-        self._next: tuple[int, int, bytes] | None = None
+        self._next: tuple[int, int, bytes, int] | None = None
         self.t0_us: int | None = None
         self.now_s = 0.0
         self.frames = 0
@@ -144,7 +179,17 @@ class Replay:
     def t0_unix_s(self) -> float | None:
         return None if self.t0_us is None else self.t0_us / 1e6
 
-    def _peek(self) -> tuple[int, int, bytes] | None:
+    def damage(self) -> list[str]:
+        """Every tlog's damage, one line each, prefixed by its name when there are several."""
+        many = len(self.paths) > 1
+        return [f"{p.name}: {d}" if many else d
+                for p, e in zip(self.paths, self.ends, strict=True) for d in e.damage()]
+
+    @property
+    def valid_frames(self) -> int:
+        return sum(link.stats.frames_in for link in self.links)
+
+    def _peek(self) -> tuple[int, int, bytes, int] | None:
         if self._next is None:
             self._next = next(self._frames, None)
         return self._next
@@ -162,12 +207,17 @@ class Replay:
         if nxt is None:
             return False
         self._next = None
-        us, k, frame = nxt
+        us, k, frame, offset = nxt
         if self.t0_us is None:
             self.t0_us = us
         self.now_s = max(self.now_s, (us - self.t0_us) / 1e6)  # merged tlogs: never back
         src = frame[5] if frame[0] == 0xFD else frame[3]
-        self.links[k].received(frame, ("replay", src), self.now_s)
+        link, end = self.links[k], self.ends[k]
+        bad = link.stats.bad_frames
+        link.received(frame, ("replay", src), self.now_s)
+        if link.stats.bad_frames > bad:
+            end.bad_frames += 1
+            end.first_bad_at = offset if end.first_bad_at is None else end.first_bad_at
         self.frames += 1
         self._tick()
         return True
@@ -191,6 +241,8 @@ class Replay:
 
     def _tick(self) -> None:
         st, now = self.station, self.now_s
+        if now - self._next_relay_s > MAX_JUMP_US / 1e6:  # a seek far ahead: no round between
+            self._next_relay_s = now
         while now >= self._next_relay_s:  # what run() does live, minus anything it sends
             st.fleet.check_lost(self._next_relay_s)
             st.watch_alerts()
@@ -219,6 +271,17 @@ class Replay:
                 next_line += 1.0
         self.station.monitor.flush()  # every fix read is processed
         return self.end
+
+
+def check_tlog(path: str | Path, cfg) -> None:
+    """``ValueError`` naming what is wrong unless the tlog holds a valid MAVLink frame (it is
+    empty, random, text, or damaged throughout); read only up to its first valid frame."""
+    replay = Replay(replay_station(cfg), path)
+    while replay.valid_frames == 0 and replay.step():
+        pass
+    if replay.valid_frames == 0:
+        raise ValueError("no valid MAVLink frame: not a tlog, or damaged throughout" + "".join(
+            f"; {d}" for d in replay.damage()))
 
 
 def tlog_span_s(paths: list[str | Path]) -> tuple[float, float]:

@@ -68,7 +68,8 @@ class Player:
                 "t_s": self.replay.now_s, "duration_s": self.duration_s,
                 "t0_unix_s": self.replay.t0_unix_s, "speed": self.speed, "paused": self.paused,
                 "finished": self.finished, "behind": self.behind, "epoch": self.epoch,
-                "frames": self.replay.frames,
+                "frames": self.replay.frames, "valid_frames": self.replay.valid_frames,
+                "damage": self.replay.damage(),
                 "stopped_at": end.stopped_at, "stop_reason": end.reason or None}
 
     async def run(self, stop: asyncio.Event) -> None:

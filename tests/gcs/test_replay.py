@@ -89,5 +89,74 @@ def test_a_damaged_tlog_replays_up_to_the_damage_and_says_where(live, tmp_path):
                         str(ROOT / "configs/delta_3.yaml")], capture_output=True, text=True,
                        timeout=120)
     assert r.returncode == 0, r.stderr
-    assert "replayed 2000 frames" in r.stdout
+    assert "replayed 2000 of 2000 frames" in r.stdout
     assert f"stopped at byte {records[2000]}: no MAVLink frame" in r.stdout
+
+
+def _records(path):
+    """[(offset, unix µs, frame)] of a tlog."""
+    out, at = [], 0
+    for us, frame in read_tlog(path):
+        out.append((at, us, frame))
+        at += 8 + len(frame)
+    return out
+
+
+def _write(path, records):
+    path.write_bytes(b"".join(us.to_bytes(8, "big") + f for _, us, f in records))
+    return path
+
+
+def _fgcs(*args):
+    return subprocess.run([FGCS, *args, "--config", str(ROOT / "configs/delta_3.yaml")],
+                          capture_output=True, text=True, timeout=120)
+
+
+def test_time_jumps_are_skipped_and_reported_never_walked(live, tmp_path):
+    """A record stamped a year ahead, or a first record stamped 0, hung replay and report
+    (the relay ticks walked the year at 5 Hz)."""
+    _, path = live
+    rec = _records(path)
+    span_s = (rec[-1][1] - rec[0][1]) / 1e6
+    year_us = 365 * 86_400 * 10**6
+    ahead = [*rec[:500], (rec[500][0], rec[500][1] + year_us, rec[500][2]), *rec[501:]]
+    zero = [(rec[0][0], 0, rec[0][2]), *rec[1:]]
+    for name, records, at in (("ahead", ahead, rec[500][0]), ("zero", zero, rec[1][0])):
+        tlog = _write(tmp_path / f"{name}.tlog", records)
+        r = _fgcs("replay", str(tlog))
+        assert r.returncode == 0, r.stderr
+        assert f"damaged: 1 time jumps of over 60 s skipped, the first at byte {at}" in r.stdout
+        replay = Replay(Station(CFG, []), tlog)
+        replay.run()
+        assert replay.now_s <= span_s + 1e-6  # replay time never leapt
+        assert sorted(replay.station.vehicles) == [1, 2, 3]
+        r = subprocess.run([FGCS, "report", str(tlog), "--out", str(tmp_path / f"{name}.html"),
+                            "--config", str(ROOT / "configs/delta_3.yaml")],
+                           capture_output=True, text=True, timeout=120)
+        assert r.returncode == 0, r.stderr
+
+
+def test_damage_is_counted_and_a_file_without_a_valid_frame_is_an_error(live, tmp_path):
+    _, path = live
+    rec = _records(path)
+
+    def broken(frame):  # the last CRC byte flipped
+        return frame[:-1] + bytes([frame[-1] ^ 0xFF])
+    some = [(a, us, broken(f) if 100 <= k < 500 else f) for k, (a, us, f) in enumerate(rec)]
+    r = _fgcs("replay", str(_write(tmp_path / "some.tlog", some)))
+    assert r.returncode == 0, r.stderr
+    assert f"damaged: 400 damaged frames (bad checksum), the first at byte {rec[100][0]}" \
+        in r.stdout
+    assert f"replayed {len(rec) - 400} of {len(rec)} frames" in r.stdout
+    every = [(a, us, broken(f)) for a, us, f in rec[:3000]]
+    files = {"all_bad": _write(tmp_path / "all_bad.tlog", every)}
+    for name, data in (("empty", b""), ("seven", b"\x00" * 7), ("text", b"hello, tlog\n" * 50),
+                       ("random", bytes(range(256)) * 40)):
+        files[name] = tmp_path / f"{name}.tlog"
+        files[name].write_bytes(data)
+    for name, tlog in files.items():
+        for cmd in (("replay", str(tlog)),
+                    ("report", str(tlog), "--out", str(tmp_path / f"{name}.html"))):
+            r = _fgcs(*cmd)
+            assert r.returncode == 2, (name, cmd[0], r.returncode, r.stdout)
+            assert "no valid MAVLink frame" in r.stderr, (name, cmd[0], r.stderr)

@@ -17,6 +17,7 @@ from fastapi import APIRouter, HTTPException, Request
 from pydantic import BaseModel, Field
 
 from gcs.records import NoSessionError
+from gcs.replay import check_tlog
 from gcs.server.auth import Reader, Writer
 from gcs.server.deps import Store, Who
 from gcs.server.replayer import SPEEDS, Player
@@ -154,6 +155,10 @@ async def upload(request: Request, station: Store, _: Writer) -> dict:
                 if size > MAX_TLOG_BYTES:
                     raise HTTPException(413, f"{name}: larger than {MAX_TLOG_BYTES} bytes")
                 out.write(chunk)
+        try:  # kept only if it holds a flight
+            await asyncio.to_thread(check_tlog, part, station.cfg)
+        except ValueError as exc:
+            raise HTTPException(422, f"{name}: {exc}") from None
         part.replace(folder / name)  # whole or not at all
     finally:
         part.unlink(missing_ok=True)

@@ -142,6 +142,37 @@ def test_an_uploaded_tlog_replays_and_a_damaged_one_says_where_it_stopped(record
         assert r.status_code == 201 and r.json()["source"] == "qgc-flight.tlog"
 
 
+def test_a_file_without_a_flight_is_refused_and_a_leap_in_time_cannot_hang_the_server(
+        recorded):
+    d, live = recorded
+    raw = Path(live.links[0].tlog.path).read_bytes()
+    records, at = [], 0
+    while at < len(raw):
+        n = 8 + frame_length(raw, at + 8)
+        records.append(bytearray(raw[at:at + n]))
+        at += n
+    with TestClient(app_on(d)) as c:
+        bad = b"".join(bytes(r[:-1]) + bytes([r[-1] ^ 0xFF]) for r in records[:3000])
+        for name, data in (("bad.tlog", bad), ("empty.tlog", b""), ("text.tlog", b"hi\n" * 99)):
+            r = c.post("/api/replay/upload", files={"file": (name, data)}, headers=W)
+            assert r.status_code == 422 and "no valid MAVLink frame" in r.text, (name, r.text)
+        kept = c.get("/api/replay/sources", headers=R).json()["uploads"]
+        assert not {"bad.tlog", "empty.tlog", "text.tlog"} & set(kept)  # none kept
+        us = int.from_bytes(records[400][:8], "big") + 365 * 86_400 * 10**6  # a year ahead
+        records[400][:8] = us.to_bytes(8, "big")
+        leap = b"".join(bytes(r) for r in records)
+        assert c.post("/api/replay/upload", files={"file": ("leap.tlog", leap)},
+                      headers=W).status_code == 201
+        r = c.post("/api/replay", json={"upload": "leap.tlog", "paused": True}, headers=W)
+        assert r.status_code == 201 and r.json()["duration_s"] < 60
+        r = c.put("/api/replay", json={"seek_s": 1e9}, headers=W)  # it never answered
+        assert r.status_code == 200 and r.json()["t_s"] == pytest.approx(
+            r.json()["duration_s"], abs=0.5)
+        assert r.json()["damage"] == [  # known once read past it
+            f"1 time jumps of over 60 s skipped, the first at byte {sum(map(len, records[:400]))}"]
+        assert c.get("/api/health").status_code == 200
+
+
 def test_without_a_record_folder_there_is_nothing_to_upload_to(recorded):
     with TestClient(app_on(None)) as c:
         r = c.post("/api/replay/upload", files={"file": ("a.tlog", b"\0" * 20)}, headers=W)
