@@ -15,6 +15,7 @@ import warnings
 from pathlib import Path
 
 from gcs.cli_records import _export, _replay, _report, _sessions
+from gcs.records import StoreError, probe_store
 from sim.config import ConfigError, FormationConfig, load_config
 
 
@@ -98,6 +99,8 @@ def _station(args: argparse.Namespace) -> int:
         asyncio.run(serve(cfg, [u for _, u in links], relay_hz, args.duration,
                           out=lambda s: print(s, flush=True), record_dir=record,
                           forwards=[u for _, u in forwards], db_path=db))
+    except StoreError as exc:
+        raise ConfigError("--db", [("--db", str(exc))]) from None
     except OSError as exc:  # e.g. the port is taken, the serial device is missing
         raise ConfigError("--link", [("--link", f"cannot open: {exc}")]) from None
     except ValueError as exc:
@@ -154,6 +157,12 @@ def _serve(args: argparse.Namespace, demo: bool = False) -> int:
             raise ConfigError("--link", [("--link", str(exc))]) from None
     if not demo and args.host not in ("127.0.0.1", "localhost", "::1"):
         print(f"warning: serving on {args.host}: reachable beyond this machine", file=sys.stderr)
+    record = None if args.record_dir in ("", "none") else Path(args.record_dir)
+    if record is not None:  # before the server starts: a clear message, not a traceback
+        try:
+            probe_store(record / "sessions.sqlite")
+        except StoreError as exc:
+            raise ConfigError("--record-dir", [("--record-dir", str(exc))]) from None
     kw = {"token": args.token} if args.token else {}
     settings = Settings(config_path=config, links=links, host=args.host, port=args.port,
                         record_dir=None if args.record_dir in ("", "none") else

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import sqlite3
 from pathlib import Path
 
+from gcs.records import StoreError, check_store
 from sim.config import ConfigError, load_config
 
 
@@ -69,6 +71,9 @@ def _export(args: argparse.Namespace) -> int:
         n = export_status(db, args.session, out, args.format)
     except KeyError as exc:
         raise ConfigError("SESSION_ID", [("", str(exc.args[0]))]) from None
+    except sqlite3.DatabaseError as exc:
+        raise ConfigError("--db", [("--db", f"{db}: not a usable session store ({exc})")]) \
+            from None
     except RuntimeError as exc:
         raise ConfigError("--format", [("--format", str(exc))]) from None
     print(f"wrote {n} rows to {out}")
@@ -82,7 +87,12 @@ def _sessions(args: argparse.Namespace) -> int:
 
     if not Path(args.db).is_file():
         raise ConfigError("--db", [("--db", f"{args.db}: no such session database")])
-    for s in sessions(args.db):
+    try:
+        check_store(args.db)
+        found = sessions(args.db)
+    except (StoreError, sqlite3.DatabaseError) as exc:
+        raise ConfigError("--db", [("--db", f"{args.db}: {exc}")]) from None
+    for s in found:
         start = datetime.fromtimestamp(s["started_unix_s"], UTC).strftime("%Y-%m-%d %H:%M:%S")
         end = "open" if s["ended_unix_s"] is None else (
             f"{s['ended_unix_s'] - s['started_unix_s']:.0f} s, "
@@ -113,6 +123,9 @@ def _report(args: argparse.Namespace) -> int:
         m = report.write_report(rows, events, cfg, title, args.out, args.png)
     except (KeyError, ValueError) as exc:
         raise ConfigError(src, [("", str(exc.args[0]))]) from None
+    except sqlite3.DatabaseError as exc:
+        raise ConfigError("--db", [("--db", f"{args.db}: not a usable session store ({exc})")]) \
+            from None
     conv = m["converged_below_1m_at_s"]
     print(f"wrote {args.out}: converged at {'-' if conv is None else f'{conv:.1f} s'}, "
           f"residual RMS {m['residual_rms_m'] or 0:.2f} m")

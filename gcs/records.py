@@ -67,12 +67,49 @@ def schema_version(db: sqlite3.Connection) -> int:
     return int(row[0]) if row else 0
 
 
-def migrate(db: sqlite3.Connection) -> int:
+class StoreError(RuntimeError):
+    """A session store this station cannot use: the message names the file and why; nothing
+    in it was changed."""
+
+
+def _too_new(found: int, path) -> StoreError:
+    return StoreError(f"{path}: session store schema {found}, newer than this station's "
+                      f"({SCHEMA_VERSION}): upgrade formation-gcs; nothing was changed")
+
+
+def check_store(path: str | Path) -> None:
+    """Read-only look at an existing store: ``StoreError`` if it is not one (random bytes, a
+    truncated or damaged file) or is newer than this station, before anything writes to it."""
+    path = Path(path)
+    if not path.exists():
+        return
+    try:
+        db = sqlite3.connect(f"file:{path}?mode=ro", uri=True)
+        try:
+            db.execute("PRAGMA quick_check").fetchall()
+            found = schema_version(db)
+        finally:
+            db.close()
+    except sqlite3.DatabaseError as exc:
+        raise StoreError(f"{path}: not a usable session store ({exc}); nothing was changed: "
+                         "move it aside or give another record folder") from None
+    if found > SCHEMA_VERSION:
+        raise _too_new(found, path)
+
+
+def probe_store(path: str | Path) -> None:
+    """``check_store``, and ``StoreError`` if another station holds it (the lock is taken and
+    let go at once)."""
+    check_store(path)
+    if Path(path).parent.is_dir():
+        _lock(Path(path)).close()
+
+
+def migrate(db: sqlite3.Connection, path="the records database") -> int:
     """Upgrade ``db`` to ``SCHEMA_VERSION``; returns the version it had."""
     found = schema_version(db)
     if found > SCHEMA_VERSION:
-        raise RuntimeError(f"records database is schema {found}, newer than this station "
-                           f"({SCHEMA_VERSION}): upgrade formation-gcs, nothing was changed")
+        raise _too_new(found, path)
     for k in range(found + 1, SCHEMA_VERSION + 1):
         with db:
             for stmt in MIGRATIONS[k]:
@@ -109,15 +146,27 @@ class Recorder:
     def __init__(self, path: str | Path, config_name: str) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        db = sqlite3.connect(self.path)
-        db.execute("PRAGMA journal_mode=WAL")
-        self.migrated_from = migrate(db)
-        self.unclean = self._end_unclean(db)
-        with db:
-            cur = db.execute("INSERT INTO sessions (started_unix_s, config_name) VALUES (?, ?)",
-                             (time.time(), config_name))
+        self._lock = _lock(self.path)  # one station per store: the second is refused
+        try:
+            check_store(self.path)
+            db = sqlite3.connect(self.path)
+            try:
+                db.execute("PRAGMA journal_mode=WAL")
+                self.migrated_from = migrate(db, self.path)
+                self.unclean = self._end_unclean(db)
+                with db:
+                    cur = db.execute("INSERT INTO sessions (started_unix_s, config_name) "
+                                     "VALUES (?, ?)", (time.time(), config_name))
+            finally:
+                db.close()
+        except sqlite3.DatabaseError as exc:
+            self._lock.close()
+            raise StoreError(f"{self.path}: not a usable session store ({exc}): move it aside "
+                             "or give another record folder") from None
+        except BaseException:
+            self._lock.close()
+            raise
         self.session_id = int(cur.lastrowid)
-        db.close()
         self._q: queue.Queue = queue.Queue()
         self._last_status: dict[int, float] = {}
         self.rows_written = 0
@@ -200,9 +249,32 @@ class Recorder:
         db.close()
 
     def close(self) -> None:
-        """Flush what is queued, end the session cleanly."""
+        """Flush what is queued, end the session cleanly, let the store go."""
         self._q.put(None)
         self._thread.join(timeout=10)
+        self._lock.close()
+
+
+def _lock(path: Path):
+    """An exclusive lock on ``<store>.lock``, held while the station records: a second station
+    on the same folder would otherwise mark the running one's session as ended and unclean."""
+    import fcntl
+    import os
+
+    f = open(path.with_name(path.name + ".lock"), "a+")  # held until the recorder closes
+    try:
+        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        f.seek(0)
+        holder = f.read().strip() or "?"
+        f.close()
+        raise StoreError(f"{path}: in use by another station (pid {holder}); give this one "
+                         "another record folder (--record / --db)") from None
+    f.seek(0)
+    f.truncate()
+    f.write(f"{os.getpid()}\n")
+    f.flush()
+    return f
 
 
 # -- reading back ------------------------------------------------------------------------------

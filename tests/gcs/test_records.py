@@ -12,7 +12,14 @@ from types import SimpleNamespace
 import pytest
 
 from gcs.protocol.messages import FormationStatus
-from gcs.records import MIGRATIONS, SCHEMA_VERSION, Recorder, migrate, schema_version
+from gcs.records import (
+    MIGRATIONS,
+    SCHEMA_VERSION,
+    Recorder,
+    StoreError,
+    migrate,
+    schema_version,
+)
 
 ROOT = Path(__file__).resolve().parents[2]
 FGCS = str(Path(sys.executable).with_name("fgcs"))
@@ -65,12 +72,59 @@ def test_a_version_2_database_gains_link_loss_and_keeps_its_rows(tmp_path):
 
 
 def test_a_newer_database_is_refused_untouched(tmp_path):
-    db = sqlite3.connect(tmp_path / "future.sqlite")
+    path = tmp_path / "future.sqlite"
+    db = sqlite3.connect(path)
     migrate(db)
     db.execute("UPDATE meta SET value = '99' WHERE key = 'schema_version'")
     db.commit()
-    with pytest.raises(RuntimeError, match="schema 99, newer than this station"):
-        migrate(db)
+    db.close()
+    before = path.read_bytes()
+    with pytest.raises(StoreError, match="schema 99, newer than this station"):
+        Recorder(path, "delta_3")
+    # "nothing was changed" is true: not even WAL mode (it was switched on before the check)
+    assert path.read_bytes() == before and not path.with_name("future.sqlite-wal").exists()
+
+
+def _fgcs(*args, timeout=60):
+    return subprocess.run([FGCS, *args], cwd=ROOT, capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def test_a_damaged_store_is_named_not_a_traceback(tmp_path):
+    good = tmp_path / "good.sqlite"
+    Recorder(good, "delta_3").close()
+    stores = {"random.sqlite": bytes(range(256)) * 64,
+              "truncated.sqlite": good.read_bytes()[:3000]}
+    for name, data in stores.items():
+        folder = tmp_path / name.split(".")[0]
+        folder.mkdir()
+        (folder / "sessions.sqlite").write_bytes(data)
+        for cmd in (("sessions", "--db", str(folder / "sessions.sqlite")),
+                    ("station", "--config", "configs/delta_3.yaml", "--link",
+                     "udpin:127.0.0.1:0", "--record-dir", str(folder), "--duration", "1")):
+            r = _fgcs(*cmd)
+            assert r.returncode == 2, (name, cmd[0], r.returncode, r.stderr[-500:])
+            assert "Traceback" not in r.stderr and "not a usable session store" in r.stderr
+        assert (folder / "sessions.sqlite").read_bytes() == data  # left as it was
+
+
+def test_a_second_station_on_the_same_store_is_refused_and_the_first_keeps_recording(
+        tmp_path):
+    path = tmp_path / "sessions.sqlite"
+    first = Recorder(path, "delta_3")
+    try:
+        with pytest.raises(StoreError, match="in use by another station"):
+            Recorder(path, "delta_3")
+        r = _fgcs("station", "--config", "configs/delta_3.yaml", "--link", "udpin:127.0.0.1:0",
+                  "--record-dir", str(tmp_path), "--duration", "1")
+        assert r.returncode == 2 and "in use by another station" in r.stderr, r.stderr[-500:]
+        db = sqlite3.connect(path)  # the running station's session: still open, not unclean
+        assert db.execute("SELECT ended_unix_s, clean FROM sessions WHERE id = ?",
+                          (first.session_id,)).fetchone() == (None, None)
+        db.close()
+    finally:
+        first.close()
+    Recorder(path, "delta_3").close()  # once it has stopped, the store is free again
 
 
 def test_status_is_decimated_and_a_crash_leaves_an_unclean_session(tmp_path):
