@@ -15,9 +15,12 @@ drones' time to above ``DIVERGING_M``.
 
 from __future__ import annotations
 
+import time
+
 from gcs.protocol.messages import Flags
 from guidance.graph import components
 
+IMPLAUSIBLE_S = 10.0  # station s an implausible status keeps its alert up
 DIVERGING_M = 3.0
 DIVERGING_GROWTH_M = 2.0
 DIVERGING_WINDOW_S = 5.0
@@ -54,6 +57,7 @@ def graph_split(ids: list[int], edges: list[tuple[int, int]], down: set[int]) ->
 
 def alerts(station) -> list[dict]:
     out: list[dict] = []
+    station_now = time.monotonic()
 
     def add(kind: str, severity: str, text: str, sysid: int | None = None) -> None:
         out.append({"kind": kind, "severity": severity, "sysid": sysid, "text": text})
@@ -75,6 +79,10 @@ def alerts(station) -> list[dict]:
                 v.sysid)
         if not v.in_config:
             add("unknown_drone", "warning", f"sysid {v.sysid} is not in the config", v.sysid)
+        if v.implausible is not None and station_now - v.implausible[0] < IMPLAUSIBLE_S:
+            add("implausible", "error", f"drone {v.sysid}: {v.refused_status} FORMATION_STATUS "
+                f"refused ({v.implausible[1]}): a faulty or spoofed sender; only MAVLink "
+                "signing stops a determined spoofer", v.sysid)
         if v.status is None or v.lost:
             continue
         f = v.status.flags

@@ -22,6 +22,7 @@ round trip of the last few [wall s].
 
 from __future__ import annotations
 
+import math
 import statistics
 from collections import deque
 from dataclasses import dataclass, field
@@ -78,6 +79,8 @@ class Vehicle:
     rejoins: int = 0
     redundant: bool = False
     conflict: str | None = None
+    implausible: tuple[float, str] | None = None  # (station s, why) of the last refused status
+    refused_status: int = 0  # FORMATION_STATUS refused as physically impossible
     _conflict_streak: int = 0
     _recent: dict = field(default_factory=dict)  # frame key -> (route key, wall s)
 
@@ -130,6 +133,34 @@ class Vehicle:
         self.clock.stamped(time_boot_ms / 1000.0, now_s)
 
 
+STATUS_SPEED_FACTOR = 3.0  # x-bar may move at most this many times v ...
+STATUS_SLACK_M = 5.0  # ... plus this much, between two statuses of one revision
+
+
+def implausible(old, new, v_mps: float, signed: bool) -> str | None:
+    """Why ``new`` (a FORMATION_STATUS) cannot follow ``old`` from the same drone, or None.
+
+    Non-finite values are refused on every link. On unsigned links a status whose x_bar moved
+    farther than ``STATUS_SPEED_FACTOR`` v dt + ``STATUS_SLACK_M`` since the drone's last one
+    (same revision, its clock moved on by 0-10 s) is refused: anyone can claim a sysid there,
+    and a claimed x_bar of 654 321 m was relayed to the real drone's neighbours at 4 Hz. A new
+    revision, a reboot or a long silence starts the history again; signing stops a determined
+    spoofer, this only stops the crude one."""
+    values = (new.x_m, new.x_bar_m, new.x_bar_dot_mps, new.amplitude_m, new.e_m)
+    if not all(math.isfinite(x) for x in values):
+        return "a value is not finite"
+    if signed or old is None or new.revision != old.revision:
+        return None
+    dt = (new.time_boot_ms - old.time_boot_ms) / 1000.0
+    if not 0.0 < dt <= 10.0:
+        return None
+    allowed = STATUS_SPEED_FACTOR * v_mps * dt + STATUS_SLACK_M
+    moved = abs(new.x_bar_m - old.x_bar_m)
+    if moved > allowed:
+        return f"x_bar moved {moved:.0f} m in {dt:.2f} s (at most {allowed:.0f} m at {v_mps:g} m/s)"
+    return None
+
+
 class Fleet:
     """Vehicles by sysid, with route bookkeeping and the events it noticed."""
 
@@ -139,6 +170,7 @@ class Fleet:
         self.vehicles: dict[int, Vehicle] = {}
         self.events: list[tuple[str, int, str]] = []  # (kind, sysid, text): the last 1000
         self.events_total = 0  # every event ever: events[k] is number events_total - len + k
+        self.sysid_zero = 0  # frames claiming sysid 0 (broadcast), dropped
         self.listeners: list = []  # called with each new event (the session recorder)
 
     def event(self, kind: str, sysid: int, text: str) -> None:
@@ -151,6 +183,9 @@ class Fleet:
     def on_frame(self, msg, link: Link, key, now_s: float) -> Vehicle | None:
         """Book one decoded frame; returns its vehicle, or None for a redundant copy."""
         sysid = msg.get_srcSystem()
+        if sysid == 0:  # MAVLink's broadcast id: no vehicle has it, never registered
+            self.sysid_zero += 1
+            return None
         v = self.vehicles.get(sysid)
         if v is None:
             v = self.vehicles[sysid] = Vehicle(sysid, sysid in self.config_ids)

@@ -5,8 +5,12 @@ codec only: each peer its own parser, sequence numbers and signing streams). Wha
 goes to the station's ``sink(msg, link, peer, now_s)``; what the station sends goes out through
 the link's fault injection (``gcs.faults``) and, when recording, into the link's tlog.
 
-Peers: a ``udpin`` link has one per source address heard (a restarted drone on a new socket is
-a new peer); ``udpout``, ``tcp`` and ``serial`` have one, ``REMOTE``. Stream links (tcp,
+Peers: a ``udpin`` link has one per source address that sent a valid frame (signed, where
+signing is on; a restarted drone on a new socket is a new peer); ``udpout``, ``tcp`` and
+``serial`` have one, ``REMOTE``. A source that sent only garbage is not kept, so nothing is
+ever sent back to it (3 000 spoofed sources each sending one garbage datagram used to get 7 000
+HEARTBEATs back in 3 s: a reflector). A listener keeps at most ``MAX_PEERS``; a new source past
+that is refused (counted), and peers silent for ``PEER_IDLE_S`` are let go. Stream links (tcp,
 serial) reopen on their own after a drop, once a second, and say why they are down.
 
 Statistics and the relay's byte budget are in ``gcs.linkstats``.
@@ -31,6 +35,8 @@ from gcs.urls import LinkUrl
 REMOTE = "remote"
 REOPEN_S = 1.0
 RCVBUF_BYTES = 4 << 20
+MAX_PEERS = 1024  # sources one udpin link keeps (a fleet of 250 drones, each with a companion)
+PEER_IDLE_S = 120.0  # a udpin peer silent this long (station monotonic) is let go
 MAX_PENDING_BYTES = 65536  # serial output queued beyond this is dropped, never blocks the loop
 
 
@@ -40,6 +46,7 @@ class Peer:
     tx: Codec
     addr: object
     last_heard_s: float = 0.0
+    valid: bool = False  # it sent at least one frame that decoded (and verified)
 
 
 Sink = Callable[[object, "Link", object, float], None]
@@ -90,6 +97,10 @@ class Link:
 
     # -- in ----------------------------------------------------------------------------------
     def received(self, data: bytes, key, now_s: float, addr=None) -> None:
+        listener = self.url.scheme == "udpin"
+        if listener and key not in self.peers and len(self.peers) >= MAX_PEERS:
+            self.stats.refused_peers += 1
+            return
         p = self.peer(key, addr)
         p.last_heard_s = now_s
         before = p.rx.stats
@@ -100,6 +111,10 @@ class Link:
         st.bad_frames += p.rx.stats.bad_frames - b_bad
         st.unknown_ids += p.rx.stats.unknown_ids - b_unk
         st.refused_signature += p.rx.stats.refused_signature - b_ref
+        if msgs:
+            p.valid = True
+        elif listener and not p.valid:
+            del self.peers[key]  # garbage from a source never heard right: not a peer
         for msg in msgs:
             st.frames_in += 1
             st.tracker(msg.get_srcSystem(), msg.get_srcComponent()).add(msg.get_seq())
@@ -228,6 +243,15 @@ class UdpLink(Link):
         if self.transport is not None:
             self.transport.close()
         super().close()
+
+    def expire_peers(self, now_s: float) -> list[object]:
+        """Let go of listener peers silent for ``PEER_IDLE_S``; returns their keys."""
+        if self.url.scheme != "udpin":
+            return []
+        gone = [k for k, p in self.peers.items() if now_s - p.last_heard_s > PEER_IDLE_S]
+        for k in gone:
+            del self.peers[k]
+        return gone
 
 
 class StreamLink(Link):

@@ -49,6 +49,7 @@ class LinkStats:
     bad_frames: int = 0
     unknown_ids: int = 0
     refused_signature: int = 0
+    refused_peers: int = 0  # new sources past a listener's peer cap
     over_budget: int = 0  # relay messages skipped to stay within the link's budget
     send_errors: int = 0  # link down, buffer full, OS error
     rate_in_hz: float = 0.0

@@ -25,7 +25,7 @@ from collections import deque
 from pathlib import Path
 
 from gcs.alerts import alerts
-from gcs.fleet import Fleet, Vehicle
+from gcs.fleet import Fleet, Vehicle, implausible
 from gcs.links import REMOTE, Link, UdpLink, make_link
 from gcs.monitor import GroundMonitor
 from gcs.protocol import formation_dialect as mavlink
@@ -39,6 +39,7 @@ from gcs.protocol.messages import (
 )
 from gcs.relay import Relay
 from gcs.requests import Requests
+from gcs.statustext import TextInbox
 from gcs.stock.mapping import mode_name
 from gcs.urls import LinkUrl, parse_link
 from sim.config import FormationConfig
@@ -100,7 +101,7 @@ class Station:
         self.requests = Requests(self)
         self.db_path = db_path
         self.recorder = None  # opened in start(): gcs.records
-        self._text_chunks: dict[tuple[int, int], list[str]] = {}
+        self.texts = TextInbox()  # STATUSTEXT reassembly and rate limit (gcs.statustext)
         self._alerts_up: dict[tuple[str, int | None], str] = {}  # (kind, sysid) -> text
 
     def reconfigure(self, cfg: FormationConfig) -> None:
@@ -165,7 +166,17 @@ class Station:
                        "autopilot_name": AUTOPILOTS.get(msg.autopilot, str(msg.autopilot))}
 
     def _on_status(self, v: Vehicle, msg, now_s: float) -> None:
-        v.status = FormationStatus.from_message(msg)
+        status = FormationStatus.from_message(msg)
+        why = implausible(v.status, status, self.cfg.gains.v_mps,
+                          signed=bool(getattr(msg, "_signed", False)))
+        if why is not None:
+            v.refused_status += 1
+            if v.implausible is None or now_s - v.implausible[0] > 5.0:
+                self.fleet.event("implausible", v.sysid, f"drone {v.sysid}: FORMATION_STATUS "
+                                 f"refused, {why}: a faulty or spoofed sender")
+            v.implausible = (now_s, why)
+            return
+        v.status = status
         v.observe_clock(v.status.time_boot_ms, now_s)
 
     def _on_position(self, v: Vehicle, msg, now_s: float) -> None:
@@ -212,13 +223,9 @@ class Station:
         self.requests.answered(("command", v.sysid, msg.command), msg.result)
 
     def _on_statustext(self, v: Vehicle, msg, now_s: float) -> None:
-        text = msg.text.rstrip("\x00")
-        if msg.id:  # chunked (MAVLink 2): the chunk shorter than 50 bytes ends it
-            parts = self._text_chunks.setdefault((v.sysid, msg.id), [])
-            parts.append(text)
-            if len(msg.text) >= 50 and "\x00" not in msg.text:
-                return
-            text = "".join(self._text_chunks.pop((v.sysid, msg.id)))
+        text = self.texts.receive(v.sysid, msg, now_s)
+        if text is None:
+            return
         self.requests.statustext(v.sysid, text, now_s)
         self.fleet.event("statustext", v.sysid, f"drone {v.sysid}: {text}")
 
@@ -242,13 +249,17 @@ class Station:
 
     def _each_second(self, now_s: float) -> None:
         self.fleet.evaluate(now_s)
+        for sysid, n in self.texts.dropped().items():
+            self.fleet.event("statustext_dropped", sysid, f"sysid {sysid}: {n} STATUSTEXT "
+                             "dropped in the last second (over the per-source rate limit)")
         hb = mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID,
                                                0, 0, mavlink.MAV_STATE_ACTIVE, 3)
         for link in self.links + self.forwards:
             link.stats.tick(now_s)
             if isinstance(link, UdpLink) and link.url.scheme == "udpin":
+                link.expire_peers(now_s)
                 for key, p in list(link.peers.items()):
-                    if now_s - p.last_heard_s < 10.0:
+                    if p.valid and now_s - p.last_heard_s < 10.0:
                         link.send(hb, key)
             else:
                 link.send(hb, REMOTE)

@@ -254,10 +254,12 @@ def test_the_relay_keeps_to_a_link_budget_and_thins_every_edge_alike():
     codecs = {i: Codec(i, AGENT_COMPID) for i in (1, 2, 3)}
     socks = {i: udp() for i in (1, 2, 3)}
     heard = {i: [] for i in (1, 2, 3)}
+    elapsed = {}
 
     async def body():
         addr = station.links[0].bound
-        for k in range(150):  # 3 s
+        t0 = time.monotonic()
+        for k in range(150):  # 3 s when the machine keeps up
             for i in (1, 2, 3):
                 socks[i].sendto(codecs[i].encode(status(k * 20)), addr)
                 while True:
@@ -266,6 +268,7 @@ def test_the_relay_keeps_to_a_link_budget_and_thins_every_edge_alike():
                     except BlockingIOError:
                         break
             await asyncio.sleep(0.02)
+        elapsed["s"] = time.monotonic() - t0
 
     asyncio.run(with_station(station, body))
     for s in socks.values():
@@ -278,6 +281,133 @@ def test_the_relay_keeps_to_a_link_budget_and_thins_every_edge_alike():
     sent = sum(pairs.values())
     # 4 directed edges at 10 Hz for 3 s would be 120 messages of 64 B (~2.6 kB/s)
     assert station.relay.skipped > 0 and station.links[0].stats.over_budget > 0
-    assert sent * 64 <= budget * 3 + budget  # three seconds plus one second of burst
+    # the budget is a rate over station monotonic time: the flight's length (3 s, longer on a
+    # loaded machine) plus one second of burst
+    assert sent * 64 <= budget * elapsed["s"] + budget
     assert len(pairs) == 2 * len(station.edges)
     assert max(pairs.values()) - min(pairs.values()) <= 3  # every edge thinned alike
+
+
+def test_statustext_floods_and_endless_chunks_are_bounded_and_sysid_0_is_never_a_drone():
+    """1 500 texts from an unregistered sysid became 946 event lines; a chunked text that never
+    ends grew without bound; sysid 0 (broadcast) was registered as a vehicle."""
+    from gcs.statustext import MAX_CHUNKS, MAX_PENDING
+
+    station = Station(CFG, ["udpin:127.0.0.1:0"])
+    flood, chunks, zero = Codec(77, 1), Codec(78, 1), Codec(0, 1)
+    sock = udp()
+
+    def text(s, i=0, seq=0):
+        return mavlink.MAVLink_statustext_message(mavlink.MAV_SEVERITY_INFO, s.encode(), i, seq)
+
+    async def body():
+        addr = station.links[0].bound
+        for k in range(1500):  # ~1 s
+            sock.sendto(flood.encode(text(f"flood {k}")), addr)
+            if k % 50 == 0:
+                await asyncio.sleep(0.03)
+        for k in range(5000):  # 50-byte chunks with no end, over ten text ids
+            sock.sendto(chunks.encode(text("x" * 50, 1 + k % 10, k % 256)), addr)
+            if k % 100 == 0:
+                await asyncio.sleep(0.005)
+        sock.sendto(zero.encode(hb()), addr)
+        sock.sendto(zero.encode(text("I am everyone")), addr)
+        await asyncio.sleep(2.2)  # the housekeeping says how many were dropped
+
+    asyncio.run(with_station(station, body))
+    sock.close()
+    kinds = [(kind, sysid) for kind, sysid, _ in station.fleet.events]
+    shown = kinds.count(("statustext", 77))
+    assert 10 <= shown <= 40, shown  # a burst, then the rate; never 1 500
+    assert ("statustext_dropped", 77) in kinds
+    assert station.texts.dropped_total + shown + kinds.count(("statustext", 78)) >= 1500
+    assert station.texts.pending_chunks <= MAX_CHUNKS * MAX_PENDING
+    assert 0 not in station.vehicles and station.fleet.sysid_zero == 2
+
+
+def test_a_listener_answers_only_sources_that_sent_a_valid_frame(monkeypatch):
+    """Garbage from spoofed sources got HEARTBEATs back (a reflector: 3 000 sources, 7 000
+    HEARTBEATs in 3 s); a listener keeps a bounded number of peers."""
+    import gcs.links
+
+    monkeypatch.setattr(gcs.links, "MAX_PEERS", 6)
+    station = Station(CFG, ["udpin:127.0.0.1:0"])
+    garbage = [udp() for _ in range(200)]
+    good = [udp() for _ in range(8)]
+    back = {"garbage": 0, "good": [0] * len(good)}
+
+    async def body():
+        addr = station.links[0].bound
+        for s in garbage:
+            s.sendto(b"\xfd\x09" + bytes(40), addr)  # a v2 magic, then nonsense
+        for _ in range(25):  # 2.5 s: two or three rounds of heartbeats
+            for i, s in enumerate(good):
+                s.sendto(Codec(100 + i, 1).encode(hb()), addr)
+            await asyncio.sleep(0.1)
+            for s in garbage:
+                while True:
+                    try:
+                        s.recv(500)
+                        back["garbage"] += 1
+                    except BlockingIOError:
+                        break
+            for i, s in enumerate(good):
+                while True:
+                    try:
+                        s.recv(500)
+                        back["good"][i] += 1
+                    except BlockingIOError:
+                        break
+
+    asyncio.run(with_station(station, body))
+    for s in garbage + good:
+        s.close()
+    link = station.links[0]
+    assert back["garbage"] == 0  # nothing reflected
+    assert link.stats.bad_frames >= 200
+    assert sum(1 for n in back["good"] if n > 0) == 6 == len(link.peers)  # the first six
+    assert link.stats.refused_peers > 0
+
+
+def test_a_spoofed_status_with_an_impossible_jump_is_refused_and_alerted():
+    """On an unsigned link anyone can claim a drone: x_bar = 654 321 m was relayed to the real
+    drone's neighbours at 4 Hz."""
+    from gcs.alerts import alerts
+
+    station = Station(CFG, ["udpin:127.0.0.1:0"], relay_hz=10.0)
+    real = {i: (udp(), Codec(i, AGENT_COMPID)) for i in (1, 2)}
+    spoof_sock, spoof = udp(), Codec(1, AGENT_COMPID)
+    heard = []
+
+    def moving(ms, x_bar):
+        return FormationStatus(ms, 0, x_bar, x_bar, 8.0, 0.0, 0.0, 0.0, 0.0, 8.0,
+                               flags=Flags.ENGAGED).to_message()
+
+    async def body():
+        addr = station.links[0].bound
+        for k in range(60):  # 3 s at 20 Hz, both drones at 8 m/s
+            ms = 1000 + 50 * k
+            for i, (s, c) in real.items():
+                s.sendto(c.encode(moving(ms, 100.0 * i + 8.0 * ms / 1000)), addr)
+            if k >= 20:  # a second in, someone claims drone 1
+                spoof_sock.sendto(spoof.encode(moving(ms + 10, 654_321.0)), addr)
+            s2 = real[2][0]
+            while True:
+                try:
+                    heard.extend(m for m in Codec(2, 1).decode(s2.recv(500))
+                                 if m.get_type() == "FORMATION_NEIGHBOR")
+                except BlockingIOError:
+                    break
+            await asyncio.sleep(0.05)
+        heard.append(alerts(station))
+
+    asyncio.run(with_station(station, body))
+    for s, _ in real.values():
+        s.close()
+    spoof_sock.close()
+    live_alerts = heard.pop()
+    about_1 = [m.x_bar for m in heard if m.neighbor_sysid == 1]
+    assert about_1 and max(about_1) < 1000.0  # never relayed
+    assert station.vehicles[1].refused_status >= 30
+    assert any(a["kind"] == "implausible" and a["sysid"] == 1 for a in live_alerts)
+    assert any(k == "implausible" and i == 1 for k, i, _ in station.fleet.events)
