@@ -115,7 +115,11 @@ class Vehicle:
 
     @property
     def one_way_s(self) -> float:
-        return statistics.median(self.rtt_s) / 2 if self.rtt_s else 0.0
+        """Half the least of the last 8 TIMESYNC round trips [station s]: the link's own
+        latency. A round trip that waited in a queue (this station busy, the drone's loop
+        late) says how busy something was, not how long a relayed value spends on the way;
+        the median of them overstated the transit under load and biased every neighbour."""
+        return min(self.rtt_s) / 2 if self.rtt_s else 0.0
 
     @property
     def one_way_drone_ms(self) -> float:

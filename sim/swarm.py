@@ -208,8 +208,14 @@ class Swarm:
         return self.autopilot_latency_wall_s if isinstance(drone, ArduPlane) else 0.0
 
     async def run(self, station: tuple[str, int], duration_s: float, speedup: float = 1.0,
-                  stop: asyncio.Event | None = None) -> None:
-        """Fly for ``duration_s`` simulated seconds (or until ``stop``), ``speedup`` x real time."""
+                  stop: asyncio.Event | None = None, max_lag_wall_s: float | None = None) -> None:
+        """Fly for ``duration_s`` simulated seconds (or until ``stop``), ``speedup`` x real time.
+
+        A late ticker runs the missed ticks back to back, so the drones' clocks keep to
+        ``speedup`` x the wall clock (what keeps swarms in several processes in step). With
+        ``max_lag_wall_s`` it never falls further behind than that: like SITL under
+        ``--speedup`` on a loaded machine, simulated time slows down instead of running many
+        ticks while whatever shares this loop (agents, station) cannot answer."""
         loop = asyncio.get_running_loop()
         servers = []
         for d in self.drones:
@@ -229,12 +235,24 @@ class Swarm:
             steps = round(duration_s / self.dt_s)
             while k <= steps and not (stop is not None and stop.is_set()):
                 self.t_s = k * self.dt_s
+                sent = 0
                 for d, radio in zip(self.drones, self.radios, strict=True):
                     d.step(self.t_s, self.dt_s)
-                    radio.send(d.due(self.t_s))
+                    out = d.due(self.t_s)
+                    radio.send(out)
+                    sent += len(out)
                 k += 1
                 delay = start + k * self.dt_s / speedup - time.monotonic()
-                await asyncio.sleep(max(delay, 0.0))  # yields to the radios every tick
+                if max_lag_wall_s is not None and delay < -max_lag_wall_s:
+                    start -= delay + max_lag_wall_s  # slow down rather than burst
+                    delay = -max_lag_wall_s
+                if delay > 0:
+                    await asyncio.sleep(delay)  # the loop reads every socket meanwhile
+                else:  # late: asyncio reads one datagram per socket per turn of the loop, so
+                    # a receiver sharing it (the station) gets a turn per datagram sent, or
+                    # its socket backs up and everything it reads is old
+                    for _ in range(max(sent, 1)):
+                        await asyncio.sleep(0)
         finally:
             for radio in self.radios:
                 if radio.transport is not None:

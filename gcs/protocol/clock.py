@@ -6,21 +6,33 @@ simulation's speedup under SITL or a simulated swarm) and this side's monotonic 
 wall-clock latency at a fixed rate of 1 is what made a flight's result depend on the speedup.
 
 Every frame stamped ``remote_s`` that arrives at ``local_s`` bounds the peer's clock from below
-(it was at least ``remote_s`` then: transit and queueing are never negative). The estimate is
-the tightest bound over the last ``samples`` arrivals, each advanced at the measured rate, so a
-burst of frames queued in a socket under load does not make them look young. A TIMESYNC round
-trip (``exchange``) adds the peer's clock at the round trip's midpoint, which removes the
-bound's one remaining bias (the least one-way latency) where the link is symmetric. A stamp
-more than ``REBOOT_BACK_S`` behind the estimate means the peer rebooted: it starts again.
+(it was at least ``remote_s`` then: transit and queueing are never negative). The rate is
+measured over everything since the first stamp. The estimate is the tightest bound among the
+arrivals of the last ``SPAN_S`` (local), each advanced at that rate, so a frame that waited in a
+socket while this side was busy does not make the peer look young.
+
+The span is short on purpose: a peer's clock need not run at a steady rate. SITL or a swarm
+under ``--speedup`` on a loaded machine stalls and resumes, and a bound advanced at the average
+rate across a stall runs ahead of the peer by the stall times the rate. With a 3 s window, on
+this machine with two CPU hogs, the station put every drone ~80 ms (p95 240 ms) ahead of its
+clock and judged its stamps seconds back: "rebooted", its rate measured again from a second of
+stamps, and the formation failed. With 0.1 s: ~14 ms, no restarts, converged as the batch run.
+
+A TIMESYNC round trip (``exchange``) reads the peer's clock at the round trip's midpoint; the
+reading minus the stamps' estimate there is the least one-way latency the stamps miss (where
+the link is symmetric), kept as ``latency_s`` and added to the estimate. A stamp more than
+``REBOOT_BACK_S`` behind the newest one (never behind an extrapolation) means the peer
+rebooted: it starts again.
 """
 
 from __future__ import annotations
 
 from collections import deque
 
-SAMPLES = 30  # recent bounds kept (3 s of 10 Hz status, 1.5 s of 20 Hz position)
+SAMPLES = 30  # recent bounds kept at most
+SPAN_S = 0.1  # local s of arrivals whose bounds count (longer: a peer's stall runs ahead)
 RATE_AFTER_S = 0.5  # local seconds of stamps before the rate is measured
-REBOOT_BACK_S = 2.0  # farther back than any queueing: the peer's clock restarted
+REBOOT_BACK_S = 2.0  # farther back than any reordering: the peer's clock restarted
 AGREE_S = 1.0  # a round trip's clock reading farther than this from the stamps' is not ours
 
 
@@ -29,9 +41,12 @@ class PeerClock:
 
     def __init__(self, samples: int = SAMPLES) -> None:
         self.rate = 1.0  # peer s per local s
+        self.latency_s = 0.0  # peer s: the least one-way latency, from round trips
+        self.restarts = 0  # the peer's clock went back: it rebooted
         self._first: tuple[float, float] | None = None  # (remote s, local s)
+        self._newest = float("-inf")  # newest stamp [remote s]
         self._bounds: deque[tuple[float, float]] = deque(maxlen=samples)  # (local s, remote s)
-        self._rtt_s: deque[float] = deque(maxlen=8)
+        self._trips: deque[tuple[float, float]] = deque(maxlen=8)  # (rtt s, missed peer s)
         self._cache: tuple[float, float] = (float("nan"), 0.0)
 
     @property
@@ -41,37 +56,47 @@ class PeerClock:
     def stamped(self, remote_s: float, local_s: float) -> None:
         """A frame stamped ``remote_s`` in the peer's clock arrived at ``local_s``."""
         if (self._first is None or remote_s < self._first[0]
-                or remote_s < self.now(local_s) - REBOOT_BACK_S):
+                or remote_s < self._newest - REBOOT_BACK_S):
+            self.restarts += self._first is not None
             self._first = (remote_s, local_s)  # first, or the peer rebooted
+            self._newest = remote_s
             self._bounds.clear()
-            self._rtt_s.clear()
+            self._trips.clear()
+            self.latency_s = 0.0
         elif local_s - self._first[1] > RATE_AFTER_S:
             self.rate = (remote_s - self._first[0]) / (local_s - self._first[1])
+        self._newest = max(self._newest, remote_s)
         self._bounds.append((local_s, remote_s))
+        while self._bounds[0][0] < local_s - SPAN_S:
+            self._bounds.popleft()
         self._cache = (float("nan"), 0.0)
 
     def exchange(self, remote_s: float, sent_local_s: float, received_local_s: float) -> None:
         """A round trip: sent at ``sent_local_s``, answered with the peer's ``remote_s``,
-        received at ``received_local_s``. Kept when its round trip is near the least seen
-        recently (a reply that waited in a queue says little about the clock), and only when
-        it agrees with the stamps to ``AGREE_S`` (a peer answering in another clock, e.g. Unix
-        time, is ignored: the stamps alone then bound its clock)."""
+        received at ``received_local_s``. Of the last 8, the one with the least round trip
+        sets ``latency_s`` (a reply that waited in a queue says little about the clock; the
+        largest of several readings would be biased up by their noise), and only one that
+        agrees with the stamps to ``AGREE_S`` counts (a peer answering in another clock, e.g.
+        Unix time, is ignored: the stamps alone then bound its clock)."""
         rtt = received_local_s - sent_local_s
-        if rtt < 0 or self._first is None or remote_s < self._first[0]:
+        if rtt < 0 or self._first is None or remote_s < self._first[0] or not self._bounds:
             return
         mid = 0.5 * (sent_local_s + received_local_s)
-        if abs(remote_s - self.now(mid)) > AGREE_S:
+        missed = remote_s - self._stamps_now(mid)
+        if abs(missed) > AGREE_S:
             return
-        self._rtt_s.append(rtt)
-        if rtt <= 1.5 * min(self._rtt_s) + 1e-3:
-            self._bounds.append((mid, remote_s))
-            self._cache = (float("nan"), 0.0)
+        self._trips.append((rtt, missed))
+        self.latency_s = max(min(self._trips)[1], 0.0)
+        self._cache = (float("nan"), 0.0)
+
+    def _stamps_now(self, local_s: float) -> float:
+        r = self.rate
+        return max(tb + r * (local_s - w) for w, tb in self._bounds)
 
     def now(self, local_s: float) -> float:
         """The peer's clock at ``local_s`` [s of the peer's clock]; 0 before any stamp."""
         if not self._bounds:
             return 0.0
         if self._cache[0] != local_s:
-            r = self.rate
-            self._cache = (local_s, max(tb + r * (local_s - w) for w, tb in self._bounds))
+            self._cache = (local_s, self._stamps_now(local_s) + self.latency_s)
         return self._cache[1]

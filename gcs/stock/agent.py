@@ -53,6 +53,7 @@ from sim.agent import FormationAgent
 from sim.component import AgentComponent, statustext
 from sim.config import FormationConfig
 
+WATCHDOG_S = 0.1  # agent monotonic s between housekeeping ticks (the telemetry watchdog)
 AP_COMPID = 1
 STREAM_REQUESTS = {"GLOBAL_POSITION_INT": None, "ATTITUDE": None, "VFR_HUD": 4.0,
                    "SYS_STATUS": 1.0}  # Hz; None: stock.position_hz
@@ -84,6 +85,7 @@ class StockAgent:
         self.ap_key = REMOTE
         self._opened = False
         self._hb_s = -1.0  # wall second of the last HEARTBEAT to the station
+        self._watchdog_s: float | None = None  # station monotonic of the last housekeeping
         self.heartbeat: dict | None = None  # the autopilot's last
         self.mode = "unknown"
         self.in_control = False
@@ -119,7 +121,7 @@ class StockAgent:
             while not stop.is_set():
                 self._housekeeping(time.monotonic())
                 with contextlib.suppress(TimeoutError):
-                    await asyncio.wait_for(stop.wait(), 0.1)
+                    await asyncio.wait_for(stop.wait(), WATCHDOG_S)
         finally:
             self.close()
 
@@ -143,7 +145,11 @@ class StockAgent:
                                            or now - self.last_fix_wall_s > 2.0 / self.clock_rate):
             if self._streams_asked_s is None or now - self._streams_asked_s > 2.0:
                 self._ask_streams(now)
-        stale = (self.last_fix_wall_s is not None and
+        # a tick that comes late (this process stalled: a loaded companion computer) judges
+        # nothing: the fixes that arrived meanwhile are still unread, so the next tick does
+        on_time = self._watchdog_s is not None and now - self._watchdog_s < 2.0 * WATCHDOG_S
+        self._watchdog_s = now
+        stale = (on_time and self.last_fix_wall_s is not None and
                  (now - self.last_fix_wall_s) * self.clock_rate > self.limits.telemetry_timeout_s)
         if self.formation.engaged and stale:
             self.disengage(f"no position from the autopilot for "

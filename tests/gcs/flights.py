@@ -6,18 +6,25 @@ import time
 from gcs.station import Station
 from sim.swarm import Swarm, build_drones
 
+MAX_LAG_WALL_S = 0.25  # a flight that falls further behind the wall clock slows down
+
 
 async def fly(cfg, duration_s, speedup, seed=0, link="udpin:127.0.0.1:0", **station_kw):
     """Fly ``cfg``'s drones for ``duration_s`` of drone time through a station listening on
     ``link`` (a free loopback port by default); returns (station, swarm), the station closed
-    and stamped with ``ended_s``, the flight's end, for snapshots read later."""
+    and stamped with ``ended_s``, the flight's end, for snapshots read later; the drones' clock
+    ran at ``swarm.t_s / (station.ended_s - swarm.started_wall_s)`` (the speedup, or less on a
+    machine that could not keep up)."""
     station = Station(cfg, [link], **station_kw)
     addr = await station.start()
     stop = asyncio.Event()
     task = asyncio.create_task(station.run(stop))
     swarm = Swarm(build_drones(cfg, seed), cfg.sim.dt_s)
+    swarm.started_wall_s = time.monotonic()
     try:
-        await swarm.run(addr, duration_s, speedup)
+        # one loop flies the drones and runs the station: on a loaded machine the flight
+        # slows down (as SITL does) rather than runs many ticks while the station cannot read
+        await swarm.run(addr, duration_s, speedup, max_lag_wall_s=MAX_LAG_WALL_S)
     finally:
         station.ended_s = time.monotonic()
         stop.set()

@@ -15,9 +15,10 @@ from sim.swarm import Swarm, build_drones
 from tests.gcs.flights import fly
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
-# Drone time per wall second. Kept low for slack: a swarm ticker that falls behind the wall
-# clock catches up tick by tick and stamps arrivals late, an unaccounted age that biases the
-# rearmost estimates (the open latency item); at 4-5x this flaked on a loaded machine.
+# Drone time per wall second. Kept low for slack: a process that cannot keep up with its
+# speedup slows the flight down (``fly``), but the station's TIMESYNC round trips then include
+# its own queueing and overstate the relay's transit (the open latency item); at 4-5x this
+# flaked on a loaded machine.
 SPEEDUP = 2.0
 
 
@@ -71,7 +72,8 @@ def test_station_sees_every_drone_on_its_own_address(flight):
     assert all(v["rate_hz"] > 25 and v["heartbeat_age_s"] < 2.0 for v in snap["vehicles"])
     assert snap["state"] == "converged" and len(snap["edges"]) == len(cfg.graph.edges)
     assert all(v.heartbeat_wall_s is not None for v in station.vehicles.values())
-    assert station.fleet_clock_rate() == pytest.approx(SPEEDUP, rel=0.1)  # drone clocks
+    flown = swarm.t_s / (station.ended_s - swarm.started_wall_s)  # SPEEDUP, or less if loaded
+    assert station.fleet_clock_rate() == pytest.approx(flown, rel=0.05)  # drone clocks
     assert swarm.errors == 0
 
 
@@ -82,9 +84,14 @@ def test_the_ground_monitor_sees_the_same_formation_from_telemetry_alone(flight)
     assert states[0] == "capturing" and states[-1] == "converged"
     assert "stalled" not in states
     # x_bar recomputed on the ground from GLOBAL_POSITION_INT vs each drone's own report
-    own = {d.sysid: d.agent.guidance.x_bar[0] for d in swarm.drones}
+    # at the same drone time: the station's last fix may be older than the swarm's last tick
+    # (the flight ends with position reports still queued on a loaded machine)
+    own = {d.sysid: d.agent.guidance for d in swarm.drones}
     for sysid, tr in mon.tracks.items():
-        assert abs(tr.x_bar_m - own[sysid]) < 8.0 * 0.2  # < 0.2 s of flight at v apart
+        g = own[sysid]
+        assert swarm.t_s - tr.t_s < 2.0  # the track is current
+        own_then = g.x_bar[0] - g.x_bar_dot[0] * (swarm.t_s - tr.t_s)
+        assert abs(tr.x_bar_m - own_then) < 8.0 * 0.2  # < 0.2 s of flight at v apart
     assert all(abs(err) < 1.0 for err in mon.edge_error_m.values())
     converged_at = next(t for t, s in mon.transitions if s == "converged")
     assert converged_at == pytest.approx(_converged(station.gap_history), abs=5.0)
@@ -161,7 +168,7 @@ def test_relay_with_20_percent_loss_and_200_ms_delay_still_converges():
                                       "?loss=0.2&delay_ms=200&fault_seed=1"))
     faults = station.links[0].faults
     assert faults.dropped > 0.15 * station.relayed
-    rtts = [statistics.median(v.rtt_s) * SPEEDUP for v in station.vehicles.values()]
+    rtts = [statistics.median(v.rtt_s) * v.clock_rate for v in station.vehicles.values()]
     assert min(rtts) > 0.19 and max(rtts) < 0.3  # drone seconds
     conv = _converged(station.gap_history)
     batch = Simulation(cfg, 0).run(100.0, log_every=10).converged_at()
@@ -172,5 +179,6 @@ def test_relay_with_20_percent_loss_and_200_ms_delay_still_converges():
 def test_fault_settings_are_validated():
     with pytest.raises(ValueError, match=r"faults\.loss: 1\.5 is not a probability"):
         Faults(loss=1.5)
-    with pytest.raises(ValueError, match=r"faults\.delay_s: must be >= 0"):
-        Faults(delay_s=-1)
+    for bad in (-1, float("nan"), float("inf"), 1e308):
+        with pytest.raises(ValueError, match=r"faults\.delay_s: .* must be >= 0 s and <= 60 s"):
+            Faults(delay_s=bad)

@@ -102,10 +102,14 @@ def test_roll_targets_never_exceed_the_bank_limit_and_lost_telemetry_stops_the_a
 
 
 def test_both_mappings_track_the_oscillation_within_a_few_metres():
-    """phi - gamma while the amplitude is above 10 m: what the README's table reports."""
+    """phi - gamma while the amplitude is above 10 m: what the README's table reports.
+
+    At 3x: the lead-heading mapping differentiates the course, so its error grows with the
+    command latency in drone time; at 6x on a loaded two-core machine that latency (this
+    one process flies three planes, three agents and the station) reached 7-14 m RMS."""
     async def main(mapping):
         errs = []
-        async with StockFlight(config(), speedup=6.0, mapping=mapping) as f:
+        async with StockFlight(config(), speedup=3.0, mapping=mapping) as f:
             await f.until(2.0)
             await f.engage()
 

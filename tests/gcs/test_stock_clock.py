@@ -34,7 +34,8 @@ def _fly(speedup: float):
             assert all(r.state == "acked" for r in await f.engage())
             t0 = f.t_s
             await f.until(t0 + FLIGHT_S)
-            assert all(a.in_control for a in f.agents.values())
+            assert all(a.in_control for a in f.agents.values()), {
+                i: a.reports[-3:] for i, a in f.agents.items() if not a.in_control}
             return f.samples, t0
 
     samples, t0 = asyncio.run(main())
@@ -68,4 +69,20 @@ def test_peer_clock_bounds_from_stamps_and_a_round_trip_removes_the_latency():
     c.exchange(1.7e9, 1.0, 1.002)
     assert abs(c.now(2.0) - 8.0) < 1e-9
     c.stamped(0.5, 3.0)
-    assert c.now(3.0) == 0.5
+    assert c.now(3.0) == 0.5 and c.restarts == 1
+
+
+def test_a_peer_that_stalls_and_resumes_is_not_taken_for_a_reboot():
+    """SITL or a swarm on a loaded machine: the peer's clock stops for 1.5 s (local), then
+    runs on from where it stopped. Its stamps never go back, so it did not reboot: the rate
+    measured since the first stamp is kept (it was measured again from a second of stamps, and
+    the formation failed), and once the stalled bounds have left the window the estimate is
+    the peer's clock again."""
+    c = PeerClock()
+    for k in range(51):  # 2x, 10 Hz, 0-5 s local
+        c.stamped(2.0 * 0.1 * k, 0.1 * k)
+    assert abs(c.now(5.0) - 10.0) < 1e-9
+    for k in range(40):  # resumed at 6.5 s local from 10.0 s of its own
+        c.stamped(10.0 + 0.2 * k, 6.5 + 0.1 * k)
+    assert c.restarts == 0 and c.rate > 1.7  # since the first stamp, stall included
+    assert abs(c.now(10.4) - 17.8) < 0.1
