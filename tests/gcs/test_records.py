@@ -134,7 +134,8 @@ def test_status_is_decimated_and_a_crash_leaves_an_unclean_session(tmp_path):
     for k in range(50):  # 10 Hz for 5 s of statuses: 2 Hz kept
         rec.record_status(vehicle(1, k * 100), t0 + k * 0.1)
     rec.record_event("lost", 1, "drone 1 lost")
-    time.sleep(0.8)  # one commit period, then "crash": the writer never closes
+    time.sleep(0.8)  # one commit period, then "crash": the writer never closes, and the
+    rec._lock.close()  # kernel lets go of a dead process's flock (the kill -9 test: for real)
     again = Recorder(path, "delta_3")
     again.close()
     db = sqlite3.connect(path)
