@@ -165,8 +165,7 @@ def _serve(args: argparse.Namespace, demo: bool = False) -> int:
             raise ConfigError("--record-dir", [("--record-dir", str(exc))]) from None
     kw = {"token": args.token} if args.token else {}
     settings = Settings(config_path=config, links=links, host=args.host, port=args.port,
-                        record_dir=None if args.record_dir in ("", "none") else
-                        Path(args.record_dir), demo_swarm=demo,
+                        record_dir=record, demo_swarm=demo,
                         demo_speedup=getattr(args, "speedup", 1.0), **kw)
     print(f"dashboard: http://{args.host}:{args.port}/?token={settings.token}", flush=True)
     print(f"token: {settings.token}", flush=True)

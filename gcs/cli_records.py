@@ -6,7 +6,7 @@ import argparse
 import sqlite3
 from pathlib import Path
 
-from gcs.records import StoreError, check_store
+from gcs.records import StoreError, check_store, unusable
 from sim.config import ConfigError, load_config
 
 
@@ -26,14 +26,14 @@ def _replay(args: argparse.Namespace) -> int:
     end = replay.run(args.speed, out=lambda s: print(s, flush=True) if args.speed else None)
     vs = sorted(station.vehicles)
     gap = station.max_gap_m()
-    damage = replay.damage()
-    if replay.valid_frames == 0:
-        raise ConfigError(args.tlog, [("", "no valid MAVLink frame: not a tlog, or damaged "
-                                       "throughout" + "".join(f"; {d}" for d in damage))])
+    try:
+        replay.require_frames()
+    except ValueError as exc:
+        raise ConfigError(args.tlog, [("", str(exc))]) from None
     print(f"replayed {replay.valid_frames} of {end.frames} frames, {replay.now_s:.1f} s of "
           f"{args.tlog}: vehicles {vs}, state {station.monitor.state}, max gap "
           f"{'-' if gap is None else f'{gap:.2f} m'}", flush=True)
-    for d in damage:
+    for d in replay.damage():
         print(f"damaged: {d}" + (" (everything before it replayed)" if d.startswith("stopped")
                                  else ""), flush=True)
     return 0
@@ -72,8 +72,7 @@ def _export(args: argparse.Namespace) -> int:
     except KeyError as exc:
         raise ConfigError("SESSION_ID", [("", str(exc.args[0]))]) from None
     except sqlite3.DatabaseError as exc:
-        raise ConfigError("--db", [("--db", f"{db}: not a usable session store ({exc})")]) \
-            from None
+        raise ConfigError("--db", [("--db", str(unusable(db, exc)))]) from None
     except RuntimeError as exc:
         raise ConfigError("--format", [("--format", str(exc))]) from None
     print(f"wrote {n} rows to {out}")
@@ -90,8 +89,10 @@ def _sessions(args: argparse.Namespace) -> int:
     try:
         check_store(args.db)
         found = sessions(args.db)
-    except (StoreError, sqlite3.DatabaseError) as exc:
-        raise ConfigError("--db", [("--db", f"{args.db}: {exc}")]) from None
+    except StoreError as exc:
+        raise ConfigError("--db", [("--db", str(exc))]) from None
+    except sqlite3.DatabaseError as exc:
+        raise ConfigError("--db", [("--db", str(unusable(args.db, exc)))]) from None
     for s in found:
         start = datetime.fromtimestamp(s["started_unix_s"], UTC).strftime("%Y-%m-%d %H:%M:%S")
         end = "open" if s["ended_unix_s"] is None else (
@@ -124,8 +125,7 @@ def _report(args: argparse.Namespace) -> int:
     except (KeyError, ValueError) as exc:
         raise ConfigError(src, [("", str(exc.args[0]))]) from None
     except sqlite3.DatabaseError as exc:
-        raise ConfigError("--db", [("--db", f"{args.db}: not a usable session store ({exc})")]) \
-            from None
+        raise ConfigError("--db", [("--db", str(unusable(args.db, exc)))]) from None
     conv = m["converged_below_1m_at_s"]
     print(f"wrote {args.out}: converged at {'-' if conv is None else f'{conv:.1f} s'}, "
           f"residual RMS {m['residual_rms_m'] or 0:.2f} m")

@@ -16,8 +16,8 @@ simply followed. Sending uses the vehicle's *primary* route: among the routes he
 Clocks: each vehicle's clock (``gcs.protocol.clock.PeerClock``) is bounded by the time_boot_ms
 of its FORMATION_STATUS against their arrival (not by TIMESYNC midpoints: a link slower one way
 than the other, as under fault injection on the station's sends, would bias them by half the
-difference); ``clock_rate`` is drone s per wall s; ``one_way_s`` is half the median TIMESYNC
-round trip of the last few [wall s].
+difference); ``clock_rate`` is drone s per wall s; ``one_way_s`` is half the least TIMESYNC
+round trip of the last 8 [wall s].
 """
 
 from __future__ import annotations

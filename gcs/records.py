@@ -77,6 +77,12 @@ def _too_new(found: int, path) -> StoreError:
                       f"({SCHEMA_VERSION}): upgrade formation-gcs; nothing was changed")
 
 
+def unusable(path, exc: Exception) -> StoreError:
+    """The store at ``path`` could not be read as one (SQLite said ``exc``)."""
+    return StoreError(f"{path}: not a usable session store ({exc}); nothing was changed: move "
+                      "it aside or give another record folder")
+
+
 def check_store(path: str | Path) -> None:
     """Read-only look at an existing store: ``StoreError`` if it is not one (random bytes, a
     truncated or damaged file) or is newer than this station, before anything writes to it."""
@@ -91,8 +97,7 @@ def check_store(path: str | Path) -> None:
         finally:
             db.close()
     except sqlite3.DatabaseError as exc:
-        raise StoreError(f"{path}: not a usable session store ({exc}); nothing was changed: "
-                         "move it aside or give another record folder") from None
+        raise unusable(path, exc) from None
     if found > SCHEMA_VERSION:
         raise _too_new(found, path)
 
@@ -161,8 +166,7 @@ class Recorder:
                 db.close()
         except sqlite3.DatabaseError as exc:
             self._lock.close()
-            raise StoreError(f"{self.path}: not a usable session store ({exc}): move it aside "
-                             "or give another record folder") from None
+            raise unusable(self.path, exc) from None
         except BaseException:
             self._lock.close()
             raise
@@ -269,7 +273,7 @@ def _lock(path: Path):
         holder = f.read().strip() or "?"
         f.close()
         raise StoreError(f"{path}: in use by another station (pid {holder}); give this one "
-                         "another record folder (--record / --db)") from None
+                         "another record folder (--record-dir / --db)") from None
     f.seek(0)
     f.truncate()
     f.write(f"{os.getpid()}\n")

@@ -189,6 +189,12 @@ class Replay:
     def valid_frames(self) -> int:
         return sum(link.stats.frames_in for link in self.links)
 
+    def require_frames(self) -> None:
+        """``ValueError`` naming the damage if nothing read so far was a valid frame."""
+        if self.valid_frames == 0:
+            raise ValueError("no valid MAVLink frame: not a tlog, or damaged throughout"
+                             + "".join(f"; {d}" for d in self.damage()))
+
     def _peek(self) -> tuple[int, int, bytes, int] | None:
         if self._next is None:
             self._next = next(self._frames, None)
@@ -279,9 +285,7 @@ def check_tlog(path: str | Path, cfg) -> None:
     replay = Replay(replay_station(cfg), path)
     while replay.valid_frames == 0 and replay.step():
         pass
-    if replay.valid_frames == 0:
-        raise ValueError("no valid MAVLink frame: not a tlog, or damaged throughout" + "".join(
-            f"; {d}" for d in replay.damage()))
+    replay.require_frames()
 
 
 def tlog_span_s(paths: list[str | Path]) -> tuple[float, float]:

@@ -251,9 +251,7 @@ def rows_from_tlog(path, cfg, every_s: float = 0.5):
                          "groundspeed_mps": tel.get("groundspeed_mps"),
                          "lat_deg": tel.get("lat_deg"), "lon_deg": tel.get("lon_deg"),
                          "loss_pct": route.link.stats.loss_pct(v.sysid)})
-    if replay.valid_frames == 0:
-        raise ValueError("no valid MAVLink frame in the tlog" + "".join(
-            f"; {d}" for d in replay.damage()))
+    replay.require_frames()
     events += [{"t_s": replay.now_s, "kind": "tlog", "sysid": None, "text": f"damaged: {d}"}
                for d in replay.damage()]
     return rows, events

@@ -85,7 +85,7 @@ class StockAgent:
         self.ap_key = REMOTE
         self._opened = False
         self._hb_s = -1.0  # wall second of the last HEARTBEAT to the station
-        self._watchdog_s: float | None = None  # station monotonic of the last housekeeping
+        self._watchdog_s: float | None = None  # agent monotonic s of the last housekeeping
         self.heartbeat: dict | None = None  # the autopilot's last
         self.mode = "unknown"
         self.in_control = False

@@ -31,6 +31,11 @@ MAX_NODES = 20_000  # values in the document, aliases expanded
 MAX_DEPTH = 32
 
 
+def _too_large(source: str, what: str = "more than") -> HTTPException:
+    return HTTPException(413, f"{source}: {what} the {MAX_CONFIG_BYTES} bytes a formation "
+                         "config may take")
+
+
 def _problems(exc: ConfigError) -> HTTPException:
     return HTTPException(422, {"message": f"invalid formation config {exc.source}",
                                "problems": [{"loc": p, "msg": m} for p, m in exc.problems]})
@@ -86,19 +91,17 @@ def _load(raw: bytes, is_json: bool, source: str) -> FormationConfig:
         raise _problems(exc) from None
 
 
-async def _body(request: Request, limit: int, source: str) -> bytes:
+async def _body(request: Request, source: str) -> bytes:
     """The body, refused (413) from its Content-Length, or as soon as it streams past
-    ``limit`` without one, so an oversized body is never held in memory."""
+    ``MAX_CONFIG_BYTES`` without one, so an oversized body is never held in memory."""
     declared = request.headers.get("content-length")
-    if declared is not None and declared.isdigit() and int(declared) > limit:
-        raise HTTPException(413, f"{source}: {declared} bytes, more than the {limit} a "
-                            "formation config may take")
+    if declared is not None and declared.isdigit() and int(declared) > MAX_CONFIG_BYTES:
+        raise _too_large(source, f"{declared} bytes, more than")
     chunks, size = [], 0
     async for chunk in request.stream():
         size += len(chunk)
-        if size > limit:
-            raise HTTPException(413, f"{source}: more than the {limit} bytes a formation "
-                                "config may take")
+        if size > MAX_CONFIG_BYTES:
+            raise _too_large(source)
         chunks.append(chunk)
     return b"".join(chunks)
 
@@ -119,10 +122,9 @@ async def config_from_request(request: Request) -> FormationConfig:
                                       "problems": [{"loc": "file", "msg": "missing"}]})
         raw, source = await upload.read(MAX_CONFIG_BYTES + 1), upload.filename or "upload"
         if len(raw) > MAX_CONFIG_BYTES:
-            raise HTTPException(413, f"{source}: more than the {MAX_CONFIG_BYTES} bytes a "
-                                "formation config may take")
+            raise _too_large(source)
     else:
-        raw = await _body(request, MAX_CONFIG_BYTES, source)
+        raw = await _body(request, source)
     return await asyncio.to_thread(_load, raw, "json" in kind, source)
 
 
