@@ -18,6 +18,17 @@ of its FORMATION_STATUS against their arrival (not by TIMESYNC midpoints: a link
 than the other, as under fault injection on the station's sends, would bias them by half the
 difference); ``clock_rate`` is drone s per wall s; ``one_way_s`` is half the least TIMESYNC
 round trip of the last 8 [wall s].
+
+Two estimates of that clock, for two questions. The relay asks "how old is this value *now*"
+(``drone_now_s``): an absolute age, so its bounds come from the last 0.1 s only, which a stall
+of the drone's clock (SITL or a swarm on a loaded machine) cannot carry ahead. Comparing drones
+("where is each one at this instant", the station's gap measurement) asks for the *difference*
+between two drones' clocks: a stall that every drone of a swarm shares cancels there, and what
+does not cancel is each drone's arrival jitter, which a bound over a longer span filters
+(``compare_now_s``, ``COMPARE_SPAN_S``). Measured (default_8, 20 % loss, 200 ms delay, two CPU
+hogs, error of the measured max edge gap against the drones' own x_bar at one instant): with
+the 0.1 s span p95 0.10-0.32 m, worst 0.17-1.18 m, which read as "not converged" on a
+formation holding 0.4 m; with 1 s p95 0.03-0.15 m, worst 0.10-0.49 m.
 """
 
 from __future__ import annotations
@@ -33,6 +44,7 @@ from gcs.protocol.messages import FormationStatus
 
 DEDUP_WINDOW_S = 2.0
 ROUTE_ACTIVE_S = 2.0
+COMPARE_SPAN_S = 1.0  # local s of arrivals bounding the clock used to compare drones
 BUSY_FRAMES = 5  # frames a route must carry in a second to judge redundancy / conflict
 
 
@@ -68,6 +80,8 @@ class Vehicle:
     position_wall_s: float | None = None
     status: FormationStatus | None = None
     clock: PeerClock = field(default_factory=PeerClock)  # the drone's clock, seen from here
+    compare_clock: PeerClock = field(  # the same, steadier across drones (see module docstring)
+        default_factory=lambda: PeerClock(span_s=COMPARE_SPAN_S))
     rtt_s: deque = field(default_factory=lambda: deque(maxlen=8))
     messages_in: int = 0
     bytes_in: int = 0
@@ -135,6 +149,14 @@ class Vehicle:
 
     def observe_clock(self, time_boot_ms: int, now_s: float) -> None:
         self.clock.stamped(time_boot_ms / 1000.0, now_s)
+        self.compare_clock.stamped(time_boot_ms / 1000.0, now_s)
+
+    def compare_now_s(self, now_wall_s: float) -> float:
+        """This drone's clock now [s], for comparing it with other drones' (see the module
+        docstring): bounded by the arrivals of the last ``COMPARE_SPAN_S``."""
+        if not self.compare_clock.known:
+            return self.status.time_boot_ms / 1000 if self.status else 0.0
+        return self.compare_clock.now(now_wall_s)
 
 
 STATUS_SPEED_FACTOR = 3.0  # x-bar may move at most this many times v ...

@@ -51,6 +51,9 @@ AUTOPILOTS = {mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA: "ArduPilot", mavlink.MAV_AUTO
               mavlink.MAV_AUTOPILOT_GENERIC: "generic"}
 
 
+GAP_MEDIAN_OF = 3  # relay rounds whose edge gaps make one measurement (see _record_gap)
+
+
 class Station:
     """Registry + relay + monitor over any number of links."""
 
@@ -73,6 +76,7 @@ class Station:
         self.monitor = GroundMonitor(cfg)
         self.gap_history: list[tuple[float, float]] = []  # (drone time s, max edge gap m)
         self.edge_gaps: deque = deque(maxlen=200)  # (drone time s, {edge: gap m}), in formation
+        self._raw_gaps: deque = deque(maxlen=GAP_MEDIAN_OF)  # {edge: gap m}, unfiltered
         urls = [parse_link(u) if isinstance(u, str) else u
                 for u in (["udpin:127.0.0.1:14550"] if links is None else links)]
         fwd = [parse_link(u) if isinstance(u, str) else u for u in forwards]
@@ -288,20 +292,34 @@ class Station:
         self._alerts_up = now
 
     def _record_gap(self, now_s: float) -> None:
-        """Largest edge gap from the drones' own x_bar reports, each extrapolated over its age
-        in that drone's clock (``Vehicle.held_ms``) plus its uplink transit."""
+        """Largest edge gap from the drones' own x_bar reports, each extrapolated to now: over
+        its age in that drone's clock as drones are compared (``Vehicle.compare_now_s``: the
+        stamps' bound, which misses the uplink) plus its uplink transit; each edge's gap the
+        median of its last ``GAP_MEDIAN_OF`` rounds.
+
+        The median is a measurement filter, not smoothing of the formation: an x_bar gap moves
+        at the difference of two one-period averages, centimetres per round, while the
+        extrapolation across a stall of the drones' clocks (SITL or a swarm on a loaded
+        machine) can misplace one round by a metre. Measured (default_8, 20 % loss, 200 ms,
+        two CPU hogs, four flights, against the drones' own x_bar at one instant): worst error
+        0.28-0.64 m unfiltered, 0.10-0.27 m as the median of 3; 0.1 s clock bounds and no
+        median, 0.28-1.24 m, the single rounds that failed CI's convergence at 80 s."""
         vs = {i: v for i, v in self.vehicles.items() if v.status is not None and not v.lost}
         if not self.edges:
             return
         x, t = {}, []
         for i, v in vs.items():
-            age_s = v.held_ms(now_s) / 1000 + v.one_way_drone_ms / 1000
+            age_s = max(v.compare_now_s(now_s) - v.status.time_boot_ms / 1000, 0.0) \
+                + v.one_way_drone_ms / 1000
             x[i] = v.status.x_bar_m + v.status.x_bar_dot_mps * age_s
             t.append(v.status.time_boot_ms / 1000.0 + age_s)
         if not t:
             return
         t_s = statistics.median(t)
-        gaps = {(i, j): abs(x[i] - x[j]) for i, j in self.edges if i in x and j in x}
+        self._raw_gaps.append({(i, j): abs(x[i] - x[j]) for i, j in self.edges
+                               if i in x and j in x})
+        gaps = {e: statistics.median(g[e] for g in self._raw_gaps if e in g)
+                for e in self._raw_gaps[-1]}
         engaged = {i for i, v in vs.items() if v.status.flags & Flags.ENGAGED}
         self.edge_gaps.append((t_s, {e: g for e, g in gaps.items()
                                      if e[0] in engaged and e[1] in engaged}))

@@ -8,8 +8,8 @@ wall-clock latency at a fixed rate of 1 is what made a flight's result depend on
 Every frame stamped ``remote_s`` that arrives at ``local_s`` bounds the peer's clock from below
 (it was at least ``remote_s`` then: transit and queueing are never negative). The rate is
 measured over everything since the first stamp. The estimate is the tightest bound among the
-arrivals of the last ``SPAN_S`` (local), each advanced at that rate, so a frame that waited in a
-socket while this side was busy does not make the peer look young.
+arrivals of the last ``span_s`` (local; ``SPAN_S`` unless asked), each advanced at that rate,
+so a frame that waited in a socket while this side was busy does not make the peer look young.
 
 The span is short on purpose: a peer's clock need not run at a steady rate. SITL or a swarm
 under ``--speedup`` on a loaded machine stalls and resumes, and a bound advanced at the average
@@ -39,7 +39,8 @@ AGREE_S = 1.0  # a round trip's clock reading farther than this from the stamps'
 class PeerClock:
     """Estimate of a peer's clock [s] at a local monotonic time [s]."""
 
-    def __init__(self, samples: int = SAMPLES) -> None:
+    def __init__(self, samples: int = SAMPLES, span_s: float = SPAN_S) -> None:
+        self.span_s = span_s
         self.rate = 1.0  # peer s per local s
         self.latency_s = 0.0  # peer s: the least one-way latency, from round trips
         self.restarts = 0  # the peer's clock went back: it rebooted
@@ -67,7 +68,7 @@ class PeerClock:
             self.rate = (remote_s - self._first[0]) / (local_s - self._first[1])
         self._newest = max(self._newest, remote_s)
         self._bounds.append((local_s, remote_s))
-        while self._bounds[0][0] < local_s - SPAN_S:
+        while self._bounds[0][0] < local_s - self.span_s:
             self._bounds.popleft()
         self._cache = (float("nan"), 0.0)
 
