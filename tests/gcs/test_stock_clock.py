@@ -14,17 +14,21 @@ from pathlib import Path
 import numpy as np
 
 from gcs.protocol.clock import PeerClock
-from sim.config import load_config
+from sim.config import load_config, parse_config
 from tests.gcs.flights import StockFlight, converged_at
 
 CFG = Path(__file__).resolve().parents[2] / "configs" / "arduplane_3.yaml"
-LATENCY_WALL_S = 0.005  # each way, autopilot <-> agent
-FLIGHT_S = 135.0  # after engaging: ~100 s to converge, then the steady part
-STEADY_S = 30.0
+LATENCY_WALL_S = 0.010  # each way, autopilot <-> agent
+OUT_OF_STEP_M = 25.0  # the outer planes start this far ahead of and behind the middle one
+FLIGHT_S = 120.0  # after engaging: ~55 s to converge, ~15 s to settle, then the steady part
+STEADY_S = 50.0
 
 
 def _fly(speedup: float):
-    cfg = load_config(CFG)
+    data = load_config(CFG).model_dump(mode="json")
+    for d, x_m in zip(data["drones"], (OUT_OF_STEP_M, 0.0, -OUT_OF_STEP_M), strict=True):
+        d["initial"]["x_m"] = x_m
+    cfg = parse_config(data)
     edges = [tuple(e) for e in cfg.graph.edges]
 
     async def main():
@@ -46,8 +50,16 @@ def _fly(speedup: float):
 
 
 def test_the_stock_path_converges_alike_at_two_speedups():
-    slow_at, slow_gaps = _fly(2.0)
-    fast_at, fast_gaps = _fly(4.0)
+    """Real time and 2x. The clock bug's share grows as v 2 L (speedup): 0.4 m more on the
+    first edge at 2x than at 1x here (three times that down the chain). Faster pairs (2x and
+    4x, 1.5x and 3x) were tried and dropped: on a machine whose two cores are busy, the
+    command latency that nothing can stamp (the agent's loop waiting for a core) grows with
+    the speedup in the drone's clock as well, and moved the 4x and 3x steady gaps by 0.3-0.5 m
+    (as it would a SITL's), while 1x and 2x agreed to 0.08 m. The steady part is the last
+    50 s, a full swing of the formation's slow limit cycle (+-0.8 m over ~20 s): 30 s from
+    5 s after converging caught it mid-swing and differed by 0.3 m unloaded."""
+    slow_at, slow_gaps = _fly(1.0)
+    fast_at, fast_gaps = _fly(2.0)
     assert slow_at is not None and fast_at is not None, (slow_at, fast_at)
     assert abs(fast_at - slow_at) <= 0.1 * slow_at, (slow_at, fast_at)
     assert np.all(np.abs(fast_gaps - slow_gaps) <= 0.2), (slow_gaps, fast_gaps)
