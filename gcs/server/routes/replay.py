@@ -77,12 +77,16 @@ def status(request: Request, _: Reader) -> dict:
 
 @router.get("/sources")
 def sources(station: Store, _: Reader) -> dict:
-    """What can be replayed: sessions with tlogs on disk, and uploaded tlogs."""
+    """What can be replayed: sessions with tlogs on disk, and uploaded tlogs. The session
+    being recorded now is not one: its tlogs are still being written (whether it was listed
+    depended on whether the store's writer thread had filed its links yet)."""
     from gcs.records import session_sources, sessions
 
     out = {"sessions": [], "uploads": []}
     if station.recorder is not None:
         for s in sessions(station.recorder.path):
+            if s["id"] == station.recorder.session_id:
+                continue
             tlogs, _ = session_sources(station.recorder.path, s["id"])
             if tlogs:
                 out["sessions"].append({"id": s["id"], "config": s["config"],
@@ -104,6 +108,9 @@ async def start(body: StartBody, request: Request, station: Store, _: Writer,
     if body.session_id is not None:
         if station.recorder is None:
             raise HTTPException(404, "the session store is off (no record folder)")
+        if body.session_id == station.recorder.session_id:
+            raise HTTPException(409, f"session {body.session_id} is the one being recorded "
+                                "now: it can be replayed once this station has stopped")
         try:
             tlogs, raw = session_sources(station.recorder.path, body.session_id)
         except NoSessionError as exc:

@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 from fastapi.testclient import TestClient
 
+from gcs.records import session_sources
 from gcs.replay import frame_length
 from gcs.server.app import create_app
 from gcs.server.settings import Settings
@@ -47,8 +48,14 @@ def test_a_session_replays_in_every_view_with_pause_seek_and_speed(recorded):
     d, live = recorded
     with TestClient(app_on(d)) as c:
         assert c.get("/api/replay", headers=R).json() == {"active": False}
+        # this app's own session (2) is being recorded: once its links are filed (the store's
+        # writer thread), its tlog is on disk, and still it is neither listed nor replayable
+        own = c.app.state.station.recorder
+        wait_for(lambda: session_sources(own.path, own.session_id)[0])
         src = c.get("/api/replay/sources", headers=R).json()
         assert [s["id"] for s in src["sessions"]] == [1] and src["sessions"][0]["tlogs"]
+        r = c.post("/api/replay", json={"session_id": own.session_id}, headers=W)
+        assert r.status_code == 409 and "being recorded" in r.json()["detail"], r.text
         assert c.post("/api/replay", json={"session_id": 1}, headers=R).status_code == 403
         r = c.post("/api/replay", json={"session_id": 1, "speed": 50}, headers=W)
         assert r.status_code == 201, r.text
