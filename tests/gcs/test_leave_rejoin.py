@@ -16,6 +16,7 @@ from gcs.protocol.messages import AGENT_COMPID
 from gcs.station import Station
 from sim.config import load_config
 from sim.swarm import Swarm, build_drones
+from tests.gcs.flights import MAX_LAG_WALL_S
 
 CFG = Path(__file__).resolve().parents[2] / "configs" / "default_8.yaml"
 SPEEDUP = 2.0
@@ -31,7 +32,8 @@ def test_a_hub_drone_disengaged_for_15_s_disturbs_nobody_and_is_alerted():
         stop = asyncio.Event()
         relay = asyncio.create_task(station.run(stop))
         swarm = Swarm(build_drones(cfg, 0), cfg.sim.dt_s)
-        flying = asyncio.create_task(swarm.run(addr, END_S, SPEEDUP))
+        flying = asyncio.create_task(swarm.run(addr, END_S, SPEEDUP,
+                                               max_lag_wall_s=MAX_LAG_WALL_S))
         agents = {d.sysid: d.agent for d in swarm.drones}
         samples = []  # (t, {sysid: A}, {sysid: x_bar})
 

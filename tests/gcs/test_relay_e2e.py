@@ -12,6 +12,7 @@ from gcs.station import Station
 from sim.config import load_config
 from sim.simulator import Simulation
 from sim.swarm import Swarm, build_drones
+from tests.gcs.flights import MAX_LAG_WALL_S as LAG
 from tests.gcs.flights import fly
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
@@ -116,9 +117,9 @@ def test_a_killed_drone_is_lost_then_rejoins_and_the_formation_reconverges():
         stop = asyncio.Event()
         relay = asyncio.create_task(station.run(stop))
         others = Swarm(build_drones(cfg, 0, set(cfg.ids) - {3}), cfg.sim.dt_s)
-        main = asyncio.create_task(others.run(addr, 110.0, speedup))
+        main = asyncio.create_task(others.run(addr, 110.0, speedup, max_lag_wall_s=LAG))
         first = Swarm(build_drones(cfg, 0, {3}), cfg.sim.dt_s)
-        await first.run(addr, 30.0, speedup)  # drone 3 dies at t = 30 s
+        await first.run(addr, 30.0, speedup, max_lag_wall_s=LAG)  # drone 3 dies at t = 30 s
         killed = asyncio.get_running_loop().time()
         while not station.vehicles[3].lost:
             await asyncio.sleep(0.02)
@@ -131,7 +132,7 @@ def test_a_killed_drone_is_lost_then_rejoins_and_the_formation_reconverges():
         again.plant = first.drones[0].plant
         second = Swarm([again], cfg.sim.dt_s)
         restart_t = station.gap_history[-1][0]
-        await second.run(addr, 70.0, speedup)
+        await second.run(addr, 70.0, speedup, max_lag_wall_s=LAG)
         v = station.vehicles[3]
         rejoined = (v.lost, v.rejoins, v.addr)  # as its second flight ends
         end_t = station.gap_history[-1][0]
