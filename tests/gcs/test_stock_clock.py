@@ -22,6 +22,7 @@ LATENCY_WALL_S = 0.010  # each way, autopilot <-> agent
 OUT_OF_STEP_M = 25.0  # the outer planes start this far ahead of and behind the middle one
 FLIGHT_S = 120.0  # after engaging: ~55 s to converge, ~15 s to settle, then the steady part
 STEADY_S = 50.0
+NEAR_M = 5.0  # the approach: every edge within this (from 25 m), the time compared
 
 
 def _fly(speedup: float):
@@ -43,10 +44,12 @@ def _fly(speedup: float):
             return f.samples, t0
 
     samples, t0 = asyncio.run(main())
-    at = converged_at(samples, edges, 2.0)
+    assert converged_at(samples, edges, 2.0) is not None  # within 2 m for good
+    near = next((t for t, xb, _ in samples
+                 if t >= t0 and max(abs(xb[a] - xb[b]) for a, b in edges) < NEAR_M), None)
     tail = np.array([[xb[a] - xb[b] for a, b in edges] for t, xb, _ in samples
                      if t > t0 + FLIGHT_S - STEADY_S])
-    return (None if at is None else at - t0), tail.mean(axis=0)
+    return (None if near is None else near - t0), tail.mean(axis=0)
 
 
 def test_the_stock_path_converges_alike_at_two_speedups():
@@ -57,7 +60,9 @@ def test_the_stock_path_converges_alike_at_two_speedups():
     the speedup in the drone's clock as well, and moved the 4x and 3x steady gaps by 0.3-0.5 m
     (as it would a SITL's), while 1x and 2x agreed to 0.08 m. The steady part is the last
     50 s, a full swing of the formation's slow limit cycle (+-0.8 m over ~20 s): 30 s from
-    5 s after converging caught it mid-swing and differed by 0.3 m unloaded."""
+    5 s after converging caught it mid-swing and differed by 0.3 m unloaded. The approach is
+    timed to 5 m: from 25 m out of step the last metre above 2 m is that swing too (one
+    loaded run left it at 56 s at 1x, at 68 s at 2x), while both must end within 2 m."""
     slow_at, slow_gaps = _fly(1.0)
     fast_at, fast_gaps = _fly(2.0)
     assert slow_at is not None and fast_at is not None, (slow_at, fast_at)
