@@ -25,7 +25,7 @@ of the drone's clock (SITL or a swarm on a loaded machine) cannot carry ahead. C
 ("where is each one at this instant", the station's gap measurement) asks for the *difference*
 between two drones' clocks: a stall that every drone of a swarm shares cancels there, and what
 does not cancel is each drone's arrival jitter, which a bound over a longer span filters
-(``compare_now_s``, ``COMPARE_SPAN_S``). Measured (default_8, 20 % loss, 200 ms delay, two CPU
+(``compare_clock``, ``COMPARE_SPAN_S``). Measured (default_8, 20 % loss, 200 ms delay, two CPU
 hogs, error of the measured max edge gap against the drones' own x_bar at one instant): with
 the 0.1 s span p95 0.10-0.32 m, worst 0.17-1.18 m, which read as "not converged" on a
 formation holding 0.4 m; with 1 s p95 0.03-0.15 m, worst 0.10-0.49 m.
@@ -107,20 +107,25 @@ class Vehicle:
     def held_ms(self, now_wall_s: float) -> int:
         """Age of the last status in this drone's clock, now: its clock estimated from the
         least delayed recent arrivals (``drone_now_s``) minus the status's time_boot_ms."""
-        if self.status is None:
-            return 0
-        return max(round((self.drone_now_s(now_wall_s) - self.status.time_boot_ms / 1000)
-                         * 1000), 0)
+        return round(self.status_age_s(now_wall_s) * 1000)
 
-    def drone_now_s(self, now_wall_s: float) -> float:
+    def status_age_s(self, now_wall_s: float, clock: PeerClock | None = None) -> float:
+        """Age of the last status [s of this drone's clock] on ``clock`` (the relay's
+        ``clock`` unless given; ``compare_clock`` to compare drones), never negative."""
+        if self.status is None:
+            return 0.0
+        return max(self.drone_now_s(now_wall_s, clock) - self.status.time_boot_ms / 1000, 0.0)
+
+    def drone_now_s(self, now_wall_s: float, clock: PeerClock | None = None) -> float:
         """This drone's clock now [s], from its recent FORMATION_STATUS stamps
-        (``PeerClock``): the tightest of the bounds each arrival sets, advanced at the
-        clock rate, so a burst of queued statuses processed late does not make them look
-        young (which, taken from the arrival time, biased gaps by v x queueing: 1-2 m under
-        load)."""
-        if not self.clock.known:
+        (``PeerClock``, ``self.clock`` unless given): the tightest of the bounds each arrival
+        sets, advanced at the clock rate, so a burst of queued statuses processed late does
+        not make them look young (which, taken from the arrival time, biased gaps by
+        v x queueing: 1-2 m under load)."""
+        clock = self.clock if clock is None else clock
+        if not clock.known:
             return self.status.time_boot_ms / 1000 if self.status else 0.0
-        return self.clock.now(now_wall_s)
+        return clock.now(now_wall_s)
 
     @property
     def clock_rate(self) -> float:
@@ -150,13 +155,6 @@ class Vehicle:
     def observe_clock(self, time_boot_ms: int, now_s: float) -> None:
         self.clock.stamped(time_boot_ms / 1000.0, now_s)
         self.compare_clock.stamped(time_boot_ms / 1000.0, now_s)
-
-    def compare_now_s(self, now_wall_s: float) -> float:
-        """This drone's clock now [s], for comparing it with other drones' (see the module
-        docstring): bounded by the arrivals of the last ``COMPARE_SPAN_S``."""
-        if not self.compare_clock.known:
-            return self.status.time_boot_ms / 1000 if self.status else 0.0
-        return self.compare_clock.now(now_wall_s)
 
 
 STATUS_SPEED_FACTOR = 3.0  # x-bar may move at most this many times v ...

@@ -293,7 +293,7 @@ class Station:
 
     def _record_gap(self, now_s: float) -> None:
         """Largest edge gap from the drones' own x_bar reports, each extrapolated to now: over
-        its age in that drone's clock as drones are compared (``Vehicle.compare_now_s``: the
+        its age in that drone's clock as drones are compared (``Vehicle.compare_clock``: the
         stamps' bound, which misses the uplink) plus its uplink transit; each edge's gap the
         median of its last ``GAP_MEDIAN_OF`` rounds.
 
@@ -309,8 +309,7 @@ class Station:
             return
         x, t = {}, []
         for i, v in vs.items():
-            age_s = max(v.compare_now_s(now_s) - v.status.time_boot_ms / 1000, 0.0) \
-                + v.one_way_drone_ms / 1000
+            age_s = v.status_age_s(now_s, v.compare_clock) + v.one_way_drone_ms / 1000
             x[i] = v.status.x_bar_m + v.status.x_bar_dot_mps * age_s
             t.append(v.status.time_boot_ms / 1000.0 + age_s)
         if not t:

@@ -53,9 +53,8 @@ class StockFlight:
 
     def __init__(self, cfg, speedup: float = 5.0, seed: int = 0, mapping=None,
                  duration_s: float = 1e6, autopilot_latency_wall_s: float = 0.0,
-                 tcp: bool = False, max_lag_wall_s: float | None = None) -> None:
+                 tcp: bool = False) -> None:
         self.cfg, self.speedup, self.seed, self.mapping = cfg, speedup, seed, mapping
-        self.max_lag_wall_s = max_lag_wall_s  # see Swarm.run: slow down rather than burst
         self.duration_s = duration_s
         self.latency_s = autopilot_latency_wall_s
         self.tcp = tcp  # each plane listens on TCP, as SITL does, and its agent connects
@@ -87,7 +86,7 @@ class StockFlight:
                            autopilot_latency_wall_s=self.latency_s)
         self.planes = {d.sysid: d for d in self.swarm.drones}
         self.fly = asyncio.create_task(self.swarm.run(addr, self.duration_s, self.speedup,
-                                                      self.stop, self.max_lag_wall_s))
+                                                      self.stop))
         return self
 
     async def __aexit__(self, *exc) -> None:
