@@ -24,8 +24,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from formation.config import load_config, parse_config  # noqa: E402
 from sim.bounds import convergence_bound  # noqa: E402
-from sim.config import load_config, parse_config  # noqa: E402
 from sim.simulator import Simulation  # noqa: E402
 
 CONFIGS = ROOT / "configs"

@@ -19,8 +19,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from gcs.replay import Replay, replay_station, tlog_span_s  # noqa: E402
-from sim.config import load_config  # noqa: E402
+from formation.config import load_config  # noqa: E402
+from gcs.records.replay import Replay, replay_station, tlog_span_s  # noqa: E402
 from tests.gcs.flights import fly  # noqa: E402
 
 

@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from formation.config import load_config, parse_config
 from guidance.pathset import LineSpec
-from sim.config import load_config, parse_config
 from sim.simulator import Simulation
 
 ROOT = Path(__file__).resolve().parent.parent

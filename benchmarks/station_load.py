@@ -35,12 +35,12 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from gcs.linkstats import SeqTracker
-from gcs.protocol.codec import Codec
-from gcs.protocol.messages import AGENT_COMPID
-from sim.config import parse_config
+from formation.config import parse_config
 from sim.swarm import build_drones
 from sim.vehicle import AUTOPILOT_COMPID
+from wire.codec import Codec
+from wire.linkstats import SeqTracker
+from wire.messages import AGENT_COMPID
 
 ROOT = Path(__file__).resolve().parent.parent
 FGCS = str(Path(sys.executable).with_name("fgcs"))

@@ -41,7 +41,7 @@ def free_port(kind=socket.SOCK_STREAM) -> int:
 def _drones(cfg_dict: dict, port: int, seconds: float) -> None:
     import asyncio
 
-    from sim.config import parse_config
+    from formation.config import parse_config
     from sim.swarm import Swarm, build_drones
 
     cfg = parse_config(cfg_dict)

@@ -22,7 +22,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from sim.config import load_config  # noqa: E402
+from formation.config import load_config  # noqa: E402
 from tests.gcs.flights import StockFlight, converged_at  # noqa: E402
 
 

@@ -14,9 +14,9 @@ import sys
 import warnings
 from pathlib import Path
 
+from formation.config import ConfigError, FormationConfig, load_config
 from gcs.cli_records import _export, _replay, _report, _sessions
-from gcs.records import StoreError, probe_store
-from sim.config import ConfigError, FormationConfig, load_config
+from gcs.records.store import StoreError, probe_store
 
 
 def _simulate(args: argparse.Namespace) -> int:
@@ -52,8 +52,8 @@ def _reproduce(args: argparse.Namespace) -> int:
 def _agent(args: argparse.Namespace) -> int:
     import asyncio
 
-    from gcs.stock.agent import serve_agent
-    from gcs.urls import parse_link
+    from airborne.stock.agent import serve_agent
+    from wire.urls import parse_link
 
     cfg = load_config(args.config)
     for flag, url in (("--autopilot", args.autopilot), ("--station", args.station)):
@@ -72,8 +72,8 @@ def _agent(args: argparse.Namespace) -> int:
 def _station(args: argparse.Namespace) -> int:
     import asyncio
 
-    from gcs.headless import serve
-    from gcs.urls import parse_link
+    from gcs.core.headless import serve
+    from wire.urls import parse_link
 
     cfg = load_config(args.config)
     st = cfg.station
@@ -109,8 +109,8 @@ def _station(args: argparse.Namespace) -> int:
 
 
 def _swarm(args: argparse.Namespace) -> int:
-    from gcs.urls import parse_drones, parse_link
     from sim.swarm import run_swarm
+    from wire.urls import parse_drones, parse_link
 
     cfg = load_config(args.config)
     try:
@@ -123,7 +123,7 @@ def _swarm(args: argparse.Namespace) -> int:
     duration = args.duration if args.duration is not None else cfg.sim.duration_s
     key = None
     if args.signing:
-        from gcs.protocol.codec import signing_key
+        from wire.codec import signing_key
 
         try:
             key = signing_key(Path(args.signing).read_text().strip())
@@ -143,7 +143,7 @@ def _serve(args: argparse.Namespace, demo: bool = False) -> int:
 
     from gcs.server.app import create_app
     from gcs.server.settings import DEFAULT_CONFIG, Settings
-    from gcs.urls import parse_link
+    from wire.urls import parse_link
 
     config = Path(args.config) if getattr(args, "config", None) else DEFAULT_CONFIG
     load_config(config)  # a bad config exits 2 here, before the server starts

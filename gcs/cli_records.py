@@ -6,12 +6,12 @@ import argparse
 import sqlite3
 from pathlib import Path
 
-from gcs.records import StoreError, check_store, unusable
-from sim.config import ConfigError, load_config
+from formation.config import ConfigError, load_config
+from gcs.records.store import StoreError, check_store, unusable
 
 
 def _replay(args: argparse.Namespace) -> int:
-    from gcs.replay import Replay, replay_station
+    from gcs.records.replay import Replay, replay_station
     from gcs.server.settings import DEFAULT_CONFIG
 
     cfg = load_config(args.config or DEFAULT_CONFIG)
@@ -61,7 +61,7 @@ def _serve_replay(args: argparse.Namespace) -> int:
 
 
 def _export(args: argparse.Namespace) -> int:
-    from gcs.records import export_status
+    from gcs.records.store import export_status
 
     db = Path(args.db)
     if not db.is_file():
@@ -82,7 +82,7 @@ def _export(args: argparse.Namespace) -> int:
 def _sessions(args: argparse.Namespace) -> int:
     from datetime import UTC, datetime
 
-    from gcs.records import sessions
+    from gcs.records.store import sessions
 
     if not Path(args.db).is_file():
         raise ConfigError("--db", [("--db", f"{args.db}: no such session database")])
@@ -103,7 +103,7 @@ def _sessions(args: argparse.Namespace) -> int:
 
 
 def _report(args: argparse.Namespace) -> int:
-    from gcs import report
+    from gcs.records import report
     from gcs.server.settings import DEFAULT_CONFIG
 
     cfg = load_config(args.config) if args.config else None

@@ -1,5 +1,5 @@
 r"""A simulated stock ArduPlane: no formation code, only what ArduPlane documents and does over
-MAVLink, so the stock-autopilot agent (``gcs.stock``) is tested against its behaviour.
+MAVLink, so the stock-autopilot agent (``airborne.stock``) is tested against its behaviour.
 
 Plant (ENU, heading psi [rad] from east CCW, bank phi [rad], right wing down positive):
 
@@ -50,10 +50,10 @@ import math
 import numpy as np
 import pymap3d
 
-from gcs.protocol import formation_dialect as mavlink
-from sim.config import ArduPlaneSim
+from formation.config import ArduPlaneSim
 from sim.dynamics import Wind
 from sim.vehicle import due, timesync_reply
+from wire import formation_dialect as mavlink
 
 G = 9.80665
 COMPID = 1

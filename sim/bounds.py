@@ -22,8 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from formation.config import FormationConfig
 from guidance.graph import EdgeLayout
-from sim.config import FormationConfig
 from sim.simulator import Simulation
 
 CALIBRATION_S = 80.0  # each drone alone; speeds averaged over the last half

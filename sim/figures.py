@@ -10,8 +10,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from formation.config import load_config
 from guidance import amplitude as amp
-from sim.config import load_config
 from sim.simulator import Result, Simulation
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"

@@ -12,11 +12,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from formation.config import FormationConfig
 from guidance.consensus import NeighbourValues, advance_estimate
 from guidance.formation import FormationGuidance
 from guidance.graph import EdgeLayout
 from guidance.pathset import PathSet, PathSpec
-from sim.config import FormationConfig
 from sim.dynamics import Unicycles, Wind
 
 LOG_FIELDS = ("x_m", "y_m", "heading_rad", "x", "x_bar", "phi", "gamma", "amplitude", "e",

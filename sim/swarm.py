@@ -15,15 +15,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from gcs.protocol import formation_dialect as mavlink
-from gcs.protocol.codec import Codec
-from gcs.protocol.messages import AGENT_COMPID
-from sim.agent import FormationAgent
+from airborne.agent import FormationAgent
+from formation.config import FormationConfig
 from sim.arduplane import ArduPlane
-from sim.config import FormationConfig
 from sim.dynamics import Unicycles, Wind
 from sim.simulator import Simulation
 from sim.vehicle import AUTOPILOT_COMPID, SimulatedDrone
+from wire import formation_dialect as mavlink
+from wire.codec import Codec
+from wire.messages import AGENT_COMPID
 
 
 def _fly_group(cfg: FormationConfig, seed, only, station, duration_s, speedup,

@@ -19,11 +19,11 @@ import math
 import numpy as np
 import pymap3d
 
-from gcs.protocol import formation_dialect as mavlink
-from gcs.protocol.messages import AGENT_COMPID
-from sim.agent import FormationAgent
-from sim.component import AgentComponent, for_agent, statustext  # noqa: F401 (re-export)
+from airborne.agent import FormationAgent
+from airborne.component import AgentComponent, for_agent, statustext  # noqa: F401 (re-export)
 from sim.dynamics import Unicycles
+from wire import formation_dialect as mavlink
+from wire.messages import AGENT_COMPID
 
 AUTOPILOT_COMPID = 1
 DEFAULT_INTERVALS_S = {

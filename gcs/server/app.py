@@ -26,15 +26,15 @@ from fastapi.middleware.cors import CORSMiddleware
 from fastapi.responses import FileResponse, JSONResponse
 from fastapi.staticfiles import StaticFiles
 
-from gcs.formation_ops import FormationManager
+from formation.config import load_config
+from gcs.core.formation_ops import FormationManager
+from gcs.core.station import Station
 from gcs.server import viser_proxy
 from gcs.server.auth import websocket_role
 from gcs.server.live import LiveHub
 from gcs.server.routes import commands, events, formation, links, replay, sessions, swarm, vehicles
 from gcs.server.routes.swarm import stop_process
 from gcs.server.settings import Settings
-from gcs.station import Station
-from sim.config import load_config
 
 
 def _swarm_process(settings: Settings, port: int) -> subprocess.Popen:
@@ -78,7 +78,7 @@ async def lifespan(app: FastAPI):
         player.set_speed(s.replay_speed)
         await replay.start_player(app.state, player, "start")
     if s.viser:
-        from gcs.scene import Scene, run_scene
+        from gcs.server.scene import Scene, run_scene
 
         app.state.scene = scene = Scene(app.state, asyncio.get_running_loop())
     try:
@@ -86,7 +86,7 @@ async def lifespan(app: FastAPI):
             tg.create_task(station.run(stop))
             tg.create_task(hub.run(app.state, s.live_hz, stop))
             tg.create_task(_pending_loop(app.state.manager, stop))
-            from gcs.stock.agent import hosted
+            from airborne.stock.agent import hosted
 
             app.state.agents = hosted(cfg, bound) if bound[1] else []
             for agent in app.state.agents:  # stock autopilots of the config with a url

@@ -13,9 +13,9 @@ from typing import Annotated
 
 from fastapi import Depends, HTTPException, Request
 
-from gcs.formation_ops import FormationManager
+from gcs.core.formation_ops import FormationManager
+from gcs.core.station import Station as StationCore
 from gcs.server.auth import require_write
-from gcs.station import Station as StationCore
 
 
 def view(app_state) -> StationCore:

@@ -15,7 +15,7 @@ import time
 
 from fastapi import WebSocket, WebSocketDisconnect
 
-from gcs.alerts import alerts
+from gcs.core.alerts import alerts
 
 
 class Client:

@@ -1,13 +1,13 @@
 """Replay in the web app: a recorded flight shown by the dashboard, the plots and the viser
 scene exactly as a live one, with pause, seek and speed (1x-50x).
 
-A ``Player`` owns its own ``Station`` (no link, no recorder, nothing sent: ``gcs.replay``) fed
-from the tlogs on a virtual clock. While a replay is shown every view reads the player's
-station (``deps.view``); routes that would act on the fleet answer 409, and the live
-station keeps running and recording underneath. Seeking forward feeds frames as fast as
-possible; seeking back rebuilds the station from the first frame (the pipeline has no undo),
-in slices that yield to the event loop so the server stays responsive. ``epoch`` changes on
-every seek, telling the dashboard to clear its plots.
+A ``Player`` owns its own ``Station`` (no link, no recorder, nothing sent:
+``gcs.records.replay``) fed from the tlogs on a virtual clock. While a replay is shown every
+view reads the player's station (``deps.view``); routes that would act on the fleet answer 409,
+and the live station keeps running and recording underneath. Seeking forward feeds frames as
+fast as possible; seeking back rebuilds the station from the first frame (the pipeline has no
+undo), in slices that yield to the event loop so the server stays responsive. ``epoch`` changes
+on every seek, telling the dashboard to clear its plots.
 """
 
 from __future__ import annotations
@@ -16,8 +16,8 @@ import asyncio
 import contextlib
 from pathlib import Path
 
-from gcs.replay import Replay, replay_station, tlog_span_s
-from sim.config import FormationConfig
+from formation.config import FormationConfig
+from gcs.records.replay import Replay, replay_station, tlog_span_s
 
 SPEEDS = (1.0, 50.0)  # allowed range, x real time
 SLICE_FRAMES = 2000  # frames fed between yields to the event loop

@@ -3,7 +3,7 @@
 import asyncio
 import time
 
-from gcs.station import Station
+from gcs.core.station import Station
 from sim.swarm import Swarm, build_drones
 
 MAX_LAG_WALL_S = 0.25  # a flight that falls further behind the wall clock slows down
@@ -61,8 +61,8 @@ class StockFlight:
         self.samples: list[tuple] = []  # (t_s, {sysid: x_bar at t_s}, {sysid: (east, north)})
 
     async def __aenter__(self):
-        from gcs.stock.agent import StockAgent
-        from sim.config import parse_config
+        from airborne.stock.agent import StockAgent
+        from formation.config import parse_config
 
         cfg = self.cfg
         self.station = Station(cfg, ["udpin:127.0.0.1:0"])
@@ -127,14 +127,14 @@ class StockFlight:
                                       for i in ids))
 
     async def set_mode(self, mode: int, only=None):
-        from gcs.protocol import formation_dialect as mavlink
+        from wire import formation_dialect as mavlink
 
         return await self.command(mavlink.MAV_CMD_DO_SET_MODE, (1, mode), only=only)
 
     async def engage(self, on: bool = True, only=None, guided: bool = True):
         """As an operator: GUIDED (optional), wait for the HEARTBEAT saying so, engage."""
-        from gcs.protocol import formation_dialect as mavlink
-        from gcs.protocol.messages import AGENT_COMPID
+        from wire import formation_dialect as mavlink
+        from wire.messages import AGENT_COMPID
 
         if guided:
             results = await self.set_mode(mavlink.PLANE_MODE_GUIDED, only)

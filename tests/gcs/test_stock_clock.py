@@ -13,9 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
-from gcs.protocol.clock import PeerClock
-from sim.config import load_config, parse_config
+from formation.config import load_config, parse_config
 from tests.gcs.flights import StockFlight, converged_at
+from wire.clock import PeerClock
 
 CFG = Path(__file__).resolve().parents[2] / "configs" / "arduplane_3.yaml"
 LATENCY_WALL_S = 0.010  # each way, autopilot <-> agent

@@ -6,7 +6,7 @@ engaging, tracks inside the geofence."""
 import asyncio
 from pathlib import Path
 
-from sim.config import load_config
+from formation.config import load_config
 from tests.gcs.flights import StockFlight, converged_at
 
 CFG = Path(__file__).resolve().parents[2] / "configs" / "arduplane_3.yaml"

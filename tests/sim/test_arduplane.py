@@ -7,12 +7,12 @@ import math
 
 import pytest
 
-from gcs.protocol import formation_dialect as mavlink
-from gcs.protocol.codec import Codec
+from formation.config import ArduPlaneSim
 from sim.arduplane import ArduPlane
-from sim.config import ArduPlaneSim
 from sim.dynamics import Wind
 from sim.swarm import Swarm
+from wire import formation_dialect as mavlink
+from wire.codec import Codec
 
 HOME = (37.0, -3.5, 700.0)
 M = mavlink
@@ -94,7 +94,7 @@ async def fly_for(swarm, seconds):
 
 
 def roll_target(roll_deg: float, mask: int = 0b11000110):
-    from gcs.stock.mapping import quaternion
+    from airborne.stock.mapping import quaternion
 
     return M.MAVLink_set_attitude_target_message(0, 1, 1, mask, quaternion(math.radians(roll_deg)),
                                                  0, 0, 0, 0)

@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from formation.config import load_config, parse_config
 from sim.bounds import convergence_bound
-from sim.config import load_config, parse_config
 from sim.simulator import Simulation
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"

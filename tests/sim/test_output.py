@@ -5,7 +5,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sim.config import load_config
+from formation.config import load_config
 from sim.output import CSV_COLUMNS, read_csv, write_csv
 from sim.simulator import Simulation
 

@@ -6,8 +6,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from formation.config import load_config
 from guidance import amplitude as amp
-from sim.config import load_config
 from sim.simulator import Simulation
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"

@@ -6,12 +6,12 @@ from pathlib import Path
 import pymap3d
 import pytest
 
-from gcs.protocol import formation_dialect as mavlink
-from gcs.protocol.codec import Codec
-from gcs.protocol.messages import AGENT_COMPID, Assignment
+from formation.config import load_config
 from guidance.pathset import LineSpec
-from sim.config import load_config
 from sim.swarm import build_drones
+from wire import formation_dialect as mavlink
+from wire.codec import Codec
+from wire.messages import AGENT_COMPID, Assignment
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from sim.config import load_config
+from formation.config import load_config
 from tests.gcs.flights import fly
 from tests.web.browser import (
     ARTIFACTS,

@@ -7,11 +7,11 @@ import asyncio
 from fastapi import APIRouter, HTTPException
 from pydantic import BaseModel
 
-from gcs.protocol import formation_dialect as mavlink
-from gcs.protocol.messages import AGENT_COMPID
+from airborne.stock.mapping import ARDUPLANE_MODES
 from gcs.server.auth import Writer
 from gcs.server.deps import Live, Who
-from gcs.stock.mapping import ARDUPLANE_MODES
+from wire import formation_dialect as mavlink
+from wire.messages import AGENT_COMPID
 
 router = APIRouter(prefix="/api/commands", tags=["commands"])
 

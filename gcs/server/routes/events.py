@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from fastapi import APIRouter, Request
 
-from gcs.alerts import alerts
+from gcs.core.alerts import alerts
 from gcs.server.auth import Reader
 from gcs.server.deps import Station
 

@@ -4,7 +4,7 @@
 Invalid input is 422 with each bad field's path and message (``{"problems": [{"loc", "msg"}]}``)
 and nothing is sent; a refused apply (drones not connected, home moved, no valid parameter
 order) is 409 with the reason; an apply that fails on a drone is rolled back (see
-``gcs.formation_ops``) and reported with every drone's outcome.
+``gcs.core.formation_ops``) and reported with every drone's outcome.
 """
 
 from __future__ import annotations
@@ -16,10 +16,10 @@ import yaml
 from fastapi import APIRouter, HTTPException, Request
 from pydantic import BaseModel
 
-from gcs.formation_ops import ApplyRefusedError, diff
+from formation.config import ConfigError, FormationConfig, parse_config
+from gcs.core.formation_ops import ApplyRefusedError, diff
 from gcs.server.auth import Reader, Writer
 from gcs.server.deps import Live, LiveManager, Manager, Station, Who
-from sim.config import ConfigError, FormationConfig, parse_config
 
 router = APIRouter(prefix="/api/formation", tags=["formation"])
 # A config for 250 drones is ~50 kB of YAML. Larger bodies are refused from their

@@ -5,10 +5,10 @@ from __future__ import annotations
 from fastapi import APIRouter, HTTPException
 from pydantic import BaseModel, ConfigDict, Field
 
-from gcs.faults import MAX_DELAY_S, Faults
 from gcs.server.auth import Reader, Writer
 from gcs.server.deps import Live, Station, Who
 from gcs.server.live import clean
+from wire.faults import MAX_DELAY_S, Faults
 
 router = APIRouter(prefix="/api/links", tags=["links"])
 

@@ -16,12 +16,12 @@ from pathlib import Path
 from fastapi import APIRouter, HTTPException, Request
 from pydantic import BaseModel, Field
 
-from gcs.records import NoSessionError
-from gcs.replay import check_tlog
+from formation.config import ConfigError, parse_config
+from gcs.records.replay import check_tlog
+from gcs.records.store import NoSessionError
 from gcs.server.auth import Reader, Writer
 from gcs.server.deps import Store, Who
 from gcs.server.replayer import SPEEDS, Player
-from sim.config import ConfigError, parse_config
 
 router = APIRouter(prefix="/api/replay", tags=["replay"])
 MAX_TLOG_BYTES = 1 << 30
@@ -80,7 +80,7 @@ def sources(station: Store, _: Reader) -> dict:
     """What can be replayed: sessions with tlogs on disk, and uploaded tlogs. The session
     being recorded now is not one: its tlogs are still being written (whether it was listed
     depended on whether the store's writer thread had filed its links yet)."""
-    from gcs.records import session_sources, sessions
+    from gcs.records.store import session_sources, sessions
 
     out = {"sessions": [], "uploads": []}
     if station.recorder is not None:
@@ -100,7 +100,7 @@ def sources(station: Store, _: Reader) -> dict:
 @router.post("", status_code=201)
 async def start(body: StartBody, request: Request, station: Store, _: Writer,
                 who: Who) -> dict:
-    from gcs.records import session_sources
+    from gcs.records.store import session_sources
 
     if (body.session_id is None) == (body.upload is None):
         raise HTTPException(422, "give exactly one of session_id or upload")

@@ -10,7 +10,7 @@ from fastapi import APIRouter, HTTPException
 from fastapi.responses import FileResponse, HTMLResponse
 from starlette.background import BackgroundTask
 
-from gcs.records import NoSessionError
+from gcs.records.store import NoSessionError
 from gcs.server.auth import Reader
 from gcs.server.deps import Store
 
@@ -25,7 +25,7 @@ def _db(station) -> Path:
 
 @router.get("")
 def list_sessions(station: Store, _: Reader) -> list[dict]:
-    from gcs.records import sessions
+    from gcs.records.store import sessions
 
     current = station.recorder.session_id if station.recorder else None
     return [{**s, "current": s["id"] == current} for s in sessions(_db(station))]
@@ -33,7 +33,7 @@ def list_sessions(station: Store, _: Reader) -> list[dict]:
 
 @router.get("/{session_id}/report", response_class=HTMLResponse)
 def session_report(session_id: int, station: Store, _: Reader) -> HTMLResponse:
-    from gcs import report
+    from gcs.records import report
 
     try:
         rows, events, cfg = report.rows_from_session(_db(station), session_id)
@@ -51,7 +51,7 @@ def session_report(session_id: int, station: Store, _: Reader) -> HTMLResponse:
 @router.get("/{session_id}/export")
 def session_export(session_id: int, station: Store, _: Reader,
                    format: str = "csv") -> FileResponse:
-    from gcs.records import export_status
+    from gcs.records.store import export_status
 
     if format not in ("csv", "parquet"):
         raise HTTPException(422, f"format {format!r}: expected csv or parquet")

@@ -13,12 +13,12 @@ import pytest
 import yaml
 from fastapi.testclient import TestClient
 
-from gcs.protocol import formation_dialect as mavlink
-from gcs.protocol.codec import Codec
+from formation.config import load_config
 from gcs.server.app import create_app
 from gcs.server.settings import Settings
-from sim.config import load_config
 from sim.swarm import Swarm, build_drones
+from wire import formation_dialect as mavlink
+from wire.codec import Codec
 
 CONFIGS = Path(__file__).resolve().parents[3] / "configs"
 DELTA = CONFIGS / "delta_3.yaml"

@@ -9,11 +9,11 @@ from pathlib import Path
 import pytest
 from fastapi.testclient import TestClient
 
-from gcs.records import session_sources
-from gcs.replay import frame_length
+from formation.config import load_config
+from gcs.records.replay import frame_length
+from gcs.records.store import session_sources
 from gcs.server.app import create_app
 from gcs.server.settings import Settings
-from sim.config import load_config
 from tests.gcs.flights import fly
 
 DELTA = Path(__file__).resolve().parents[3] / "configs" / "delta_3.yaml"

@@ -1,0 +1,398 @@
+"""Formation config: drones, paths, graph, gains, simulation settings (YAML or JSON).
+
+Every model forbids unknown fields and carries units in its field names. ``load_config`` raises
+``ConfigError`` whose message lists each problem as ``field.path: message``; nothing partial is
+ever returned. The JSON Schema (``fgcs schema``) is ``FormationConfig.model_json_schema()``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+import warnings
+from pathlib import Path
+from typing import Annotated, Literal
+
+import yaml
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    model_validator,
+)
+
+from guidance.formation import Gains
+from guidance.graph import components, has_cycle
+from guidance.pathset import EllipseSpec, LineSpec, PathSpec
+
+# Every number is finite (``allow_inf_nan=False``) and within a physical range, so a typo, a
+# degree given as radians or an outsider's 1e308 is refused by its field's name, never flown.
+Metres = Annotated[float, Field(ge=-1e6, le=1e6)]  # a position: within 1 000 km of the origin
+Size = Annotated[float, Field(gt=0, le=1e5)]  # a radius, semi-axis or distance [m]
+Angle = Annotated[float, Field(ge=-2 * math.pi, le=2 * math.pi)]  # [rad]
+Speed = Annotated[float, Field(gt=0, le=100)]  # an airspeed [m/s]
+SpeedDelta = Annotated[float, Field(ge=-30, le=30)]  # an airspeed offset or wind [m/s]
+Gain = Annotated[float, Field(gt=0, le=100)]  # a rate or gain [1/s, rad/s]
+Altitude = Annotated[float, Field(ge=-1000, le=20000)]  # [m]
+Seconds = Annotated[float, Field(gt=0, le=3600)]
+XY = tuple[Metres, Metres]
+
+
+def _utf8(text: str) -> str:
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        raise ValueError("not text: a lone surrogate (e.g. \\ud800) cannot be stored or "
+                         "shown") from None
+    return text
+
+
+Text = Annotated[str, AfterValidator(_utf8), Field(max_length=10_000)]
+Name = Annotated[str, AfterValidator(_utf8), Field(max_length=200)]
+
+
+class Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+class LinePath(Strict):
+    """Straight line through ``origin_m`` [east, north] with ``heading_rad`` from east, CCW."""
+
+    type: Literal["line"]
+    origin_m: XY = (0.0, 0.0)
+    heading_rad: Angle = 0.0
+
+    def spec(self) -> PathSpec:
+        return LineSpec(self.origin_m[0], self.origin_m[1], self.heading_rad)
+
+
+class EllipsePath(Strict):
+    """Ellipse: ``semi_x_m`` along its rotated x axis, ``semi_y_m`` along y; travel ccw or cw."""
+
+    type: Literal["ellipse"]
+    center_m: XY = (0.0, 0.0)
+    semi_x_m: Size
+    semi_y_m: Size
+    rotation_rad: Angle = 0.0
+    direction: Literal["ccw", "cw"] = "ccw"
+
+    def spec(self) -> PathSpec:
+        return EllipseSpec(self.center_m[0], self.center_m[1], self.semi_x_m, self.semi_y_m,
+                           self.rotation_rad, 1 if self.direction == "ccw" else -1)
+
+
+class CirclePath(Strict):
+    type: Literal["circle"]
+    center_m: XY = (0.0, 0.0)
+    radius_m: Size
+    direction: Literal["ccw", "cw"] = "ccw"
+
+    def spec(self) -> PathSpec:
+        return EllipseSpec(self.center_m[0], self.center_m[1], self.radius_m, self.radius_m,
+                           0.0, 1 if self.direction == "ccw" else -1)
+
+
+Path_ = Annotated[LinePath | EllipsePath | CirclePath, Field(discriminator="type")]
+
+
+class Pose(Strict):
+    """Initial pose in local ENU: position [m] and heading [rad] from east, CCW."""
+
+    x_m: Metres
+    y_m: Metres
+    heading_rad: Angle = 0.0
+
+
+class Autopilot(Strict):
+    """A stock autopilot (no formation code) flown by the formation agent (``airborne.stock``)."""
+
+    kind: Literal["arduplane", "px4"] = "arduplane"
+    url: Name | None = Field(None, description="where the agent reaches it: udpin:127.0.0.1:14600"
+                            " (what SITL's --out sends to), tcp:127.0.0.1:5760, serial:/dev/"
+                            "ttyACM0:115200; the simulated ArduPlane sends to a udpin's port or "
+                            "listens on a tcp one, as SITL does")
+
+
+class Drone(Strict):
+    id: Annotated[int, Field(ge=1, le=250, description="MAVLink sysid")]
+    path: Path_
+    initial: Pose | None = None
+    airspeed_offset_mps: SpeedDelta = 0.0
+    autopilot: Autopilot | None = Field(None, description="a stock autopilot flown by the "
+                                        "agent; None: the formation agent runs on board")
+
+
+class Graph(Strict):
+    edges: list[tuple[int, int]] = Field(default_factory=list, description="undirected, by id")
+
+
+class AmplitudeGains(Strict):
+    law: Literal["k_a", "exact"] = "k_a"
+    k_a: Annotated[float, Field(gt=1, le=100, description="paper A_i gain (> 1)")] = 1.35
+    a_max_m: Size | None = Field(None, description="amplitude cap (<= v/w); default 0.97 v/w")
+    filter_radps: Gain = Field(2.0, description="amplitude filter natural frequency")
+
+
+class ConsensusGains(Strict):
+    law: Literal["paper", "rearmost"] = "paper"
+    slope_mps_per_m: Gain = Field(0.07, description="d x_bar_dot_d / d e")
+    k_i_mps_per_m_s: float = Field(0.0, ge=0, le=100,
+        description="integral gain (rearmost law)")
+    max_age_s: Seconds = Field(5.0, description="oldest rearmost estimate accepted (rearmost law)")
+    window_periods: Annotated[float, Field(gt=0, le=2)] = 1.0
+    speed_adapt_s: float = Field(
+        0.0, ge=0, le=600,
+        description="rearmost law: time constant of each drone's speed factor (achieved "
+        "over model average speed), which removes the gap airspeed offsets and wind leave; 0 off")
+    damping_s: float = Field(
+        0.0, ge=0, le=30,
+        description="with speed adaptation: the gap's rate (own x_bar_dot minus the "
+        "reference) times this is added to the gap, which damps the approach")
+
+
+class GainsConfig(Strict):
+    v_mps: Speed
+    w_radps: Gain = 0.6
+    k_e_per_s: Gain = 0.18
+    k_n_radps: Gain = 1.0
+    omega_max_radps: Gain | None = None
+    amplitude: AmplitudeGains = AmplitudeGains()
+    consensus: ConsensusGains = ConsensusGains()
+
+    @model_validator(mode="after")
+    def _cap(self) -> GainsConfig:
+        limit = self.v_mps / self.w_radps
+        a = self.amplitude.a_max_m
+        if a is not None and a > limit:
+            raise ValueError(f"amplitude.a_max_m: {a} m exceeds v/w = {limit:.3f} m, an "
+                             "oscillation no drone at this speed can fly")
+        return self
+
+    def gains(self) -> Gains:
+        a, c = self.amplitude, self.consensus
+        return Gains(v=self.v_mps, w=self.w_radps, k_e=self.k_e_per_s, k_n=self.k_n_radps,
+                     amplitude_law=a.law, k_a=a.k_a, a_max=a.a_max_m, w_f=a.filter_radps,
+                     consensus_law=c.law, slope=c.slope_mps_per_m, k_i=c.k_i_mps_per_m_s,
+                     max_age_s=c.max_age_s, window_periods=c.window_periods,
+                     omega_max=self.omega_max_radps, speed_adapt_s=c.speed_adapt_s,
+                     damping_s=c.damping_s)
+
+
+class Wind(Strict):
+    east_mps: SpeedDelta = 0.0
+    north_mps: SpeedDelta = 0.0
+    gust_std_mps: Annotated[float, Field(ge=0, le=30)] = 0.0
+    gust_tau_s: Seconds = 3.0
+    gust_per_drone: bool = Field(False, description="independent gusts per drone (else shared)")
+
+
+class InitialSpread(Strict):
+    """Random initial poses in each path's frame, for drones without ``initial`` (seeded)."""
+
+    along_m: XY = (0.0, 100.0)
+    left_m: XY = (0.0, 20.0)
+    heading_rad: tuple[Angle, Angle] = (-math.pi / 2, math.pi / 2)
+
+
+class ArduPlaneSim(Strict):
+    """The simulated ArduPlane (``sim.arduplane``): what differs from the ideal unicycle."""
+
+    turn_efficiency: float = Field(
+        0.7, gt=0, le=1.5,
+        description="course rate / (g tan(bank) / V): 0.7 was measured on a real plane")
+    roll_tau_s: float = Field(0.4, gt=0, le=10,
+        description="first-order bank response")
+    roll_limit_deg: Annotated[float, Field(gt=0, le=80)] = 45.0
+    alt_m: Altitude = Field(100.0, description="cruise altitude above home")
+    airspeed_min_mps: Speed = 12.0
+    airspeed_max_mps: Speed = 32.0
+    boot_arming_delay_s: float = Field(15.0, ge=0, le=3600,
+        description="arming refused this long after boot")
+    start_mode: Literal["FLY_BY_WIRE_A", "LOITER", "GUIDED", "AUTO"] = Field(
+        "FLY_BY_WIRE_A", description="flying when the simulation starts (FBWA: wings level)")
+    gps_hz: float = Field(
+        5.0, gt=0, le=50,
+        description="GPS fixes per second (a u-blox M8/M9 in a plane: 5-10)")
+    gps_latency_s: float = Field(
+        0.15, ge=0, le=1,
+        description="a fix reaches the EKF this late (100-200 ms)")
+    gps_jitter_s: float = Field(
+        0.05, ge=0, le=0.5,
+        description="plus up to this much, uniform")
+
+
+class SimConfig(Strict):
+    dt_s: Annotated[float, Field(gt=0, le=1)] = 0.01
+    duration_s: Annotated[float, Field(gt=0, le=1e6)] = 120.0
+    seed: int = 0
+    integrator: Literal["euler", "rk4"] = "euler"
+    omega_limit_radps: Gain | None = Field(None, description="plant turn-rate limit")
+    wind: Wind = Wind()
+    airspeed_offset_std_mps: Annotated[float, Field(ge=0, le=10)] = 0.0
+    initial: InitialSpread = InitialSpread()
+    arduplane: ArduPlaneSim = ArduPlaneSim()
+
+
+class Home(Strict):
+    lat_deg: Annotated[float, Field(ge=-90, le=90)] = 37.1773
+    lon_deg: Annotated[float, Field(ge=-180, le=180)] = -3.5986
+    alt_m: Altitude = 720.0
+
+
+class StationConfig(Strict):
+    """How ``fgcs station`` runs this formation (command-line flags override it). Link URLs
+    are checked by the station when it starts (``wire.urls``), with these field paths."""
+
+    links: list[Name] = Field(["udpin:127.0.0.1:14550"],
+                             description="link URLs with options, e.g. udpin:127.0.0.1:14550"
+                             "?loss=0.1&delay_ms=200 or serial:/dev/ttyUSB0:57600")
+    forwards: list[Name] = Field([], description="watch-only copies, e.g. udpout:127.0.0.1:14551")
+    relay_hz: float = Field(5.0, gt=0, le=100,
+        description="relay rate of each edge, in the drones' clock")
+    lost_after_s: Seconds = Field(3.0, description="silence after which a drone is lost")
+    sysid: Annotated[int, Field(ge=250, le=255)] = 255
+
+
+class StockConfig(Strict):
+    """How the agent flies stock autopilots (``airborne.stock``): command mapping and safety."""
+
+    mapping: Literal["attitude", "heading", "heading_field"] = Field(
+        "attitude", description="attitude: roll targets (SET_ATTITUDE_TARGET); heading: lead "
+        "course targets (MAV_CMD_GUIDED_CHANGE_HEADING); heading_field: the field's course as "
+        "the target (lags ~3 s: kept to measure against)")
+    position_hz: float = Field(
+        20.0, ge=10, le=50,
+        description="GLOBAL_POSITION_INT rate asked for; a command follows each fix")
+    max_bank_deg: Annotated[float, Field(gt=0, le=70)] = 45.0
+    alt_floor_m: Altitude = Field(40.0, description="below this (above home) the agent disengages")
+    alt_ceiling_m: Altitude = Field(400.0, description="above this (above home) it disengages")
+    fence_margin_m: Size = Field(150.0, description="farthest a drone may be from its own path")
+    fence_radius_m: float = Field(5000.0, gt=0, le=1e6,
+        description="farthest a drone may be from home")
+    cruise_mps: Speed | None = Field(None, description="GUIDED_CHANGE_SPEED sent on engage "
+                                   "(None: the autopilot keeps its own cruise)")
+    telemetry_timeout_s: float = Field(1.0, gt=0, le=60,
+        description="no position for this long: stop")
+    fallback_mode: Literal["LOITER", "RTL", "CIRCLE"] | None = Field(
+        "LOITER", description="set when the agent disengages while still in GUIDED (breach, "
+        "lost telemetry, operator): clears GUIDED's targets; None leaves the mode")
+
+    @model_validator(mode="after")
+    def _alts(self) -> StockConfig:
+        if not self.alt_floor_m < self.alt_ceiling_m:
+            raise ValueError(f"alt_floor_m {self.alt_floor_m} must be below alt_ceiling_m "
+                             f"{self.alt_ceiling_m}")
+        return self
+
+
+class FormationConfig(Strict):
+    name: Name = "formation"
+    description: Text = ""
+    home: Home = Home()
+    drones: Annotated[list[Drone], Field(min_length=1)]
+    graph: Graph = Graph()
+    gains: GainsConfig
+    sim: SimConfig = SimConfig()
+    station: StationConfig = StationConfig()
+    stock: StockConfig = StockConfig()
+
+    @model_validator(mode="after")
+    def _topology(self) -> FormationConfig:
+        ids = [d.id for d in self.drones]
+        seen: set[int] = set()
+        for k, i in enumerate(ids):
+            if i in seen:
+                raise ValueError(f"drones[{k}].id: duplicate drone id {i}")
+            seen.add(i)
+        index = {i: k for k, i in enumerate(ids)}
+        pairs = set()
+        for k, (a, b) in enumerate(self.graph.edges):
+            for end in (a, b):
+                if end not in index:
+                    raise ValueError(f"graph.edges[{k}]: drone {end} is not in drones "
+                                     f"(ids {sorted(ids)})")
+            if a == b:
+                raise ValueError(f"graph.edges[{k}]: self-loop on drone {a}")
+            key = (min(a, b), max(a, b))
+            if key in pairs:
+                raise ValueError(f"graph.edges[{k}]: duplicate edge {a}-{b}")
+            pairs.add(key)
+        edges = self.edge_indices()
+        labels = components(len(ids), edges)
+        if len(set(labels.tolist())) > 1:
+            groups: dict[int, list[int]] = {}
+            for i, lab in zip(ids, labels.tolist(), strict=True):
+                groups.setdefault(lab, []).append(i)
+            parts = "; ".join(str(sorted(g)) for g in groups.values())
+            raise ValueError(f"graph.edges: graph is disconnected into {parts}")
+        if has_cycle(len(ids), edges):
+            warnings.warn("graph.edges: the graph has cycles; the paper's proof assumes a tree "
+                          "(Assumption 1), convergence is not guaranteed on closed paths",
+                          stacklevel=2)
+        return self
+
+    def edge_indices(self) -> list[tuple[int, int]]:
+        index = {d.id: k for k, d in enumerate(self.drones)}
+        return [(index[a], index[b]) for a, b in self.graph.edges]
+
+    @property
+    def ids(self) -> list[int]:
+        return [d.id for d in self.drones]
+
+
+class ConfigError(ValueError):
+    """An invalid formation config; ``problems`` is a list of (field path, message)."""
+
+    def __init__(self, source: str, problems: list[tuple[str, str]]) -> None:
+        self.source, self.problems = source, problems
+        lines = "\n".join(f"  {p}: {m}" if p else f"  {m}" for p, m in problems)
+        super().__init__(f"invalid formation config {source}:\n{lines}")
+
+
+_FIELD = re.compile(r"[a-z_][a-z0-9_]*(\[\d+\])?(\.[a-z_][a-z0-9_]*(\[\d+\])?)*")
+
+
+def _loc(loc: tuple) -> str:
+    out = ""
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        elif part in ("line", "ellipse", "circle", "function-after"):
+            continue  # discriminated-union tags are not fields
+        else:
+            out += ("." if out else "") + str(part)
+    return out
+
+
+def parse_config(data: object, source: str = "<data>") -> FormationConfig:
+    """Validate already-parsed data; raises ``ConfigError`` naming each bad field."""
+    try:
+        return FormationConfig.model_validate(data)
+    except ValidationError as exc:
+        problems = []
+        for err in exc.errors():
+            msg = err["msg"].removeprefix("Value error, ")
+            path = _loc(err["loc"])
+            head, sep, rest = msg.partition(": ")
+            if sep and _FIELD.fullmatch(head):  # model-level checks name their own field
+                path, msg = (f"{path}.{head}" if path else head), rest
+            problems.append((path, msg))
+        raise ConfigError(source, problems) from None
+
+
+def load_config(path: str | Path) -> FormationConfig:
+    """Read a YAML (.yaml/.yml) or JSON (.json) formation config file."""
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except OSError as exc:
+        raise ConfigError(str(p), [("", f"cannot read file: {exc.strerror}")]) from None
+    try:
+        data = json.loads(text) if p.suffix.lower() == ".json" else yaml.safe_load(text)
+    except (json.JSONDecodeError, yaml.YAMLError) as exc:
+        raise ConfigError(str(p), [("", f"not valid {p.suffix.lstrip('.') or 'YAML'}: {exc}")]) \
+            from None
+    return parse_config(data, str(p))

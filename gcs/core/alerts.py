@@ -1,0 +1,109 @@
+"""Current alerts, derived from the station's state each time they are asked for.
+
+Kinds: ``link_down`` (a stream link that cannot open), ``lost`` (a drone silent past the lost
+timeout), ``conflict`` (two vehicles claim one sysid), ``unknown_drone`` (a sysid not in the
+config), ``stale_neighbour``, ``outside_omega_b``, ``amplitude_cap`` (from each drone's
+FORMATION_STATUS flags), ``out_of_formation`` (a drone whose agent is disengaged: not relayed,
+so its neighbours neither wait for nor chase it), ``graph_split``: with lost, absent or
+disengaged drones removed, the graph falls apart, and the alert names the parts (in a tree one
+drone out splits it; each part converges on its own), and ``diverging``: an edge between two
+drones in the formation that had been within ``DIVERGING_M`` of each other (in the station's
+recent history: the alert is about drifting apart, not the convergence from the start) and
+whose gap grew by more than ``DIVERGING_GROWTH_M`` over the last ``DIVERGING_WINDOW_S`` of the
+drones' time to above ``DIVERGING_M``.
+"""
+
+from __future__ import annotations
+
+import time
+
+from guidance.graph import components
+from wire.messages import Flags
+
+IMPLAUSIBLE_S = 10.0  # station s an implausible status keeps its alert up
+DIVERGING_M = 3.0
+DIVERGING_GROWTH_M = 2.0
+DIVERGING_WINDOW_S = 5.0
+
+
+def diverging(history) -> list[tuple[tuple[int, int], float, float]]:
+    """Edges whose gap grew past the thresholds: ((i, j), gap then, gap now); ``history`` is
+    the station's deque of (drone time s, {edge: gap m}) rounds."""
+    if len(history) < 2:
+        return []
+    t_now, now = history[-1]
+    then = next((g for t, g in history if t >= t_now - DIVERGING_WINDOW_S), None)
+    if then is None or history[0][0] > t_now - DIVERGING_WINDOW_S * 0.9:
+        return []  # not a whole window of history yet
+    grew = [(e, then[e], gap) for e, gap in now.items()
+            if e in then and gap > DIVERGING_M and gap - then[e] > DIVERGING_GROWTH_M]
+    return [g for g in grew if any(h.get(g[0], DIVERGING_M) < DIVERGING_M for _, h in history)]
+
+
+def graph_split(ids: list[int], edges: list[tuple[int, int]], down: set[int]) -> list[list[int]]:
+    """Connected groups of the drones still up (largest first), if there is more than one."""
+    up = [i for i in ids if i not in down]
+    index = {i: k for k, i in enumerate(up)}
+    kept = [(index[a], index[b]) for a, b in edges if a in index and b in index]
+    if len(up) < 2:
+        return []
+    labels = components(len(up), kept).tolist()
+    groups: dict[int, list[int]] = {}
+    for i, lab in zip(up, labels, strict=True):
+        groups.setdefault(lab, []).append(i)
+    parts = sorted(groups.values(), key=lambda g: (-len(g), g))
+    return parts if len(parts) > 1 else []
+
+
+def alerts(station) -> list[dict]:
+    out: list[dict] = []
+    station_now = time.monotonic()
+
+    def add(kind: str, severity: str, text: str, sysid: int | None = None) -> None:
+        out.append({"kind": kind, "severity": severity, "sysid": sysid, "text": text})
+
+    for link in station.links:
+        if not link.up and link.error:
+            add("link_down", "error", f"link {link.name} down: {link.error}")
+    vs = station.vehicles
+    ids = station.cfg.ids
+    down = {i for i in ids if i not in vs or vs[i].lost or vs[i].conflict}
+    out_of = {i for i in ids if i in vs and not vs[i].lost and vs[i].status is not None
+              and not vs[i].status.flags & Flags.ENGAGED}
+    for v in sorted(vs.values(), key=lambda v: v.sysid):
+        if v.lost:
+            add("lost", "error", f"drone {v.sysid} lost: nothing heard for "
+                f"{station.fleet.lost_after_s:g} s", v.sysid)
+        if v.conflict:
+            add("conflict", "error", f"two vehicles claim sysid {v.sysid} ({v.conflict})",
+                v.sysid)
+        if not v.in_config:
+            add("unknown_drone", "warning", f"sysid {v.sysid} is not in the config", v.sysid)
+        if v.implausible is not None and station_now - v.implausible[0] < IMPLAUSIBLE_S:
+            add("implausible", "error", f"drone {v.sysid}: {v.refused_status} FORMATION_STATUS "
+                f"refused ({v.implausible[1]}): a faulty or spoofed sender; only MAVLink "
+                "signing stops a determined spoofer", v.sysid)
+        if v.status is None or v.lost:
+            continue
+        f = v.status.flags
+        if v.sysid in out_of:
+            add("out_of_formation", "info", f"drone {v.sysid} is out of the formation "
+                "(disengaged): not relayed, its neighbours neither wait for nor chase it",
+                v.sysid)
+        if f & Flags.STALE_NEIGHBOUR:
+            add("stale_neighbour", "warning", f"drone {v.sysid}: a neighbour is stale", v.sysid)
+        if f & Flags.OUTSIDE_OMEGA_B:
+            add("outside_omega_b", "warning", f"drone {v.sysid} is outside Omega_b (far from "
+                "its path)", v.sysid)
+        if f & Flags.AMPLITUDE_CAPPED:
+            add("amplitude_cap", "info", f"drone {v.sysid}: amplitude at its cap", v.sysid)
+    for (i, j), then, now in diverging(station.edge_gaps):
+        add("diverging", "error", f"formation diverging: gap {i}-{j} grew from {then:.1f} to "
+            f"{now:.1f} m in {DIVERGING_WINDOW_S:g} s", i)
+    parts = graph_split(ids, station.edges, down | out_of)
+    if parts:
+        cut = ", ".join(str(p) for p in parts[1:])
+        why = sorted(down | out_of)
+        add("graph_split", "error", f"graph disconnected by {why}: drones {cut} cut off from "
+            f"{parts[0]}")
+    return out

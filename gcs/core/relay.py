@@ -1,0 +1,68 @@
+"""The paper's ground relay: for every graph edge (i, j), j's state to i alone.
+
+Each FORMATION_NEIGHBOR carries j's last FORMATION_STATUS, how long the station held it
+(``held_ms``: its age now in j's clock, estimated from j's least delayed recent arrivals,
+so time a datagram waited in the station's socket counts) and the station's estimate
+of its time on the wire (``transit_ms``): j -> station plus station -> i, each half that
+drone's median TIMESYNC round trip. Half a round trip is exact for symmetric links; for
+asymmetric ones the *sum* is still exact when all links share the same split (the usual case:
+one radio type), and off by half the difference in asymmetry otherwise.
+
+It goes out on i's primary route, within that link's byte budget; edges are served starting at
+a rotating offset, so a budget-limited radio thins every edge alike instead of starving the
+last ones. Lost, conflicting and unknown drones are neither relayed nor relayed to; a
+disengaged drone is not relayed (``in_formation``), so in a tree the graph splits and each part
+converges on its own.
+"""
+
+from __future__ import annotations
+
+import time
+
+from gcs.core.fleet import Fleet, Vehicle
+from wire.messages import Flags, NeighbourState
+
+
+class Relay:
+    def __init__(self, fleet: Fleet, edges: list[tuple[int, int]], sent: int = 0,
+                 skipped: int = 0) -> None:
+        self.fleet = fleet
+        self.pairs = [p for a, b in edges for p in ((a, b), (b, a))]  # (user i, source j)
+        self.sent = sent
+        self.skipped = skipped  # over a link's budget
+        self._offset = 0
+
+    @staticmethod
+    def in_formation(v: Vehicle) -> bool:
+        """Its agent says it is engaged: a disengaged drone (operator, another mode, a stock
+        autopilot not in GUIDED) leaves the consensus, so its neighbours neither wait for it
+        nor chase it; it still hears them, so its return is bumpless."""
+        return v.status is not None and bool(v.status.flags & Flags.ENGAGED)
+
+    @staticmethod
+    def usable(v: Vehicle | None) -> bool:
+        return (v is not None and v.in_config and not v.lost and v.conflict is None
+                and v.routes != {})
+
+    def once(self, now_s: float) -> int:
+        """Send every edge's neighbour state once; returns how many went out."""
+        vs = self.fleet.vehicles
+        n = len(self.pairs)
+        sent = 0
+        for k in range(n):
+            i, j = self.pairs[(self._offset + k) % n]
+            vi, vj = vs.get(i), vs.get(j)
+            if not (self.usable(vi) and self.usable(vj)) or not self.in_formation(vj):
+                continue
+            route = vi.primary(now_s)
+            transit_ms = round(vj.one_way_drone_ms + vi.one_way_drone_ms)
+            ns = NeighbourState.relaying(vj.status, i, j, vj.held_ms(now_s), transit_ms,
+                                         int(time.time() * 1e6))
+            if route.link.send(ns.to_message(), route.key, budgeted=True, now_s=now_s):
+                sent += 1
+                vi.messages_out += 1
+            else:
+                self.skipped += 1
+        self._offset = (self._offset + 1) % max(n, 1)
+        self.sent += sent
+        return sent

@@ -1,0 +1,185 @@
+"""End to end on loopback UDP: simulated drones, each a MAVLink vehicle, through the relay."""
+
+import asyncio
+import json
+import statistics
+from pathlib import Path
+
+import pytest
+
+from formation.config import load_config
+from gcs.core.station import Station
+from sim.simulator import Simulation
+from sim.swarm import Swarm, build_drones
+from tests.gcs.flights import MAX_LAG_WALL_S as LAG
+from tests.gcs.flights import fly
+from wire.faults import Faults
+
+CONFIGS = Path(__file__).resolve().parents[3] / "configs"
+# Drone time per wall second. Kept low for slack: a process that cannot keep up with its
+# speedup slows the flight down (``fly``), but the station's TIMESYNC round trips then include
+# its own queueing and overstate the relay's transit (the open latency item); at 4-5x this
+# flaked on a loaded machine.
+SPEEDUP = 2.0
+
+
+def _fly(cfg, seed, duration_s, speedup, options=""):
+    return fly(cfg, duration_s, speedup, seed, f"udpin:127.0.0.1:0{options}")
+
+
+def _converged(history, gap_m=1.0):
+    bad = [t for t, g in history if g >= gap_m]
+    return None if bad and bad[-1] == history[-1][0] else (bad[-1] if bad else history[0][0])
+
+
+@pytest.fixture(scope="module")
+def flight():
+    cfg = load_config(CONFIGS / "default_8.yaml")
+    return cfg, *asyncio.run(_fly(cfg, 0, 80.0, speedup=SPEEDUP))
+
+
+def test_distributed_swarm_converges_like_the_batch_simulator(flight):
+    cfg, station, _ = flight
+    batch = Simulation(cfg, 0).run(80.0, log_every=10).converged_at()
+    conv = _converged(station.gap_history)
+    assert conv is not None
+    assert conv == pytest.approx(batch, rel=0.15)
+    assert station.max_gap_m() < 1.0
+
+
+def test_the_paper_law_flown_through_the_relay_converges_like_the_batch_simulator():
+    # The published law (paper_sim_8, seed 0: 150 s in the batch run) approaches slowly, so
+    # its convergence time is a sensitive check of the relay's timing. At 3x the one process
+    # flying 8 drones and the station fell behind the wall clock on this 2-core machine (it
+    # failed on the landed code too): at SPEEDUP, as the other relay tests, 93 s wall.
+    cfg = load_config(CONFIGS / "paper_sim_8.yaml")
+    station, swarm = asyncio.run(_fly(cfg, 0, 185.0, SPEEDUP))
+    batch = Simulation(cfg, 0).run(185.0, log_every=10).converged_at()
+    conv = _converged(station.gap_history)
+    assert conv is not None and conv == pytest.approx(batch, rel=0.15)
+    assert all(d.agent.guidance.law.name == "paper" for d in swarm.drones)
+
+
+def test_station_sees_every_drone_on_its_own_address(flight):
+    cfg, station, swarm = flight
+    assert sorted(station.vehicles) == cfg.ids
+    assert len({v.addr for v in station.vehicles.values()}) == len(cfg.ids)
+    assert all(len(v.routes) == 1 and not v.redundant and v.conflict is None
+               for v in station.vehicles.values())
+    assert all(len(v.rtt_s) > 0 for v in station.vehicles.values())  # TIMESYNC answered
+    assert station.links[0].stats.loss_pct() == 0.0  # no sequence gaps on loopback
+    snap = json.loads(json.dumps(station.snapshot(station.ended_s)))  # plain data, all of it
+    assert [v["sysid"] for v in snap["vehicles"]] == cfg.ids
+    assert all(v["rate_hz"] > 25 and v["heartbeat_age_s"] < 2.0 for v in snap["vehicles"])
+    assert snap["state"] == "converged" and len(snap["edges"]) == len(cfg.graph.edges)
+    assert all(v.heartbeat_wall_s is not None for v in station.vehicles.values())
+    flown = swarm.t_s / (station.ended_s - swarm.started_wall_s)  # SPEEDUP, or less if loaded
+    assert station.fleet_clock_rate() == pytest.approx(flown, rel=0.05)  # drone clocks
+    assert swarm.errors == 0
+
+
+def test_the_ground_monitor_sees_the_same_formation_from_telemetry_alone(flight):
+    _, station, swarm = flight
+    mon = station.monitor
+    states = [s for _, s in mon.transitions]
+    assert states[0] == "capturing" and states[-1] == "converged"
+    assert "stalled" not in states
+    # x_bar recomputed on the ground from GLOBAL_POSITION_INT vs each drone's own report
+    # at the same drone time: the station's last fix may be older than the swarm's last tick
+    # (the flight ends with position reports still queued on a loaded machine)
+    own = {d.sysid: d.agent.guidance for d in swarm.drones}
+    for sysid, tr in mon.tracks.items():
+        g = own[sysid]
+        assert swarm.t_s - tr.t_s < 2.0  # the track is current
+        own_then = g.x_bar[0] - g.x_bar_dot[0] * (swarm.t_s - tr.t_s)
+        assert abs(tr.x_bar_m - own_then) < 8.0 * 0.2  # < 0.2 s of flight at v apart
+    assert all(abs(err) < 1.0 for err in mon.edge_error_m.values())
+    converged_at = next(t for t, s in mon.transitions if s == "converged")
+    assert converged_at == pytest.approx(_converged(station.gap_history), abs=5.0)
+
+
+def test_each_drone_hears_only_its_neighbours(flight):
+    _, station, swarm = flight
+    for drone in swarm.drones:
+        assert set(drone.agent.heard) == set(drone.agent.neighbours)
+        assert not drone.agent.stale
+    # 5 Hz of drone time for 80 s over 7 edges, both directions
+    assert station.relayed == pytest.approx(5 * 80 * 14, rel=0.1)
+
+
+def test_a_killed_drone_is_lost_then_rejoins_and_the_formation_reconverges():
+    cfg = load_config(CONFIGS / "default_8.yaml")
+    speedup = SPEEDUP
+
+    async def scenario():
+        station = Station(cfg, ["udpin:127.0.0.1:0"])
+        addr = await station.start()
+        stop = asyncio.Event()
+        relay = asyncio.create_task(station.run(stop))
+        others = Swarm(build_drones(cfg, 0, set(cfg.ids) - {3}), cfg.sim.dt_s)
+        main = asyncio.create_task(others.run(addr, 110.0, speedup, max_lag_wall_s=LAG))
+        first = Swarm(build_drones(cfg, 0, {3}), cfg.sim.dt_s)
+        await first.run(addr, 30.0, speedup, max_lag_wall_s=LAG)  # drone 3 dies at t = 30 s
+        killed = asyncio.get_running_loop().time()
+        while not station.vehicles[3].lost:
+            await asyncio.sleep(0.02)
+        lost_after_s = (asyncio.get_running_loop().time() - killed) * speedup
+        await asyncio.sleep(2.0 / speedup)  # past its neighbours' 1.5 s stale limit
+        stale = {d.sysid: d.agent.stale for d in others.drones}
+        # restart: same airframe state, fresh agent (its clock starts again at 0), new socket
+        old_addr = station.vehicles[3].addr
+        again = build_drones(cfg, 0, {3})[0]
+        again.plant = first.drones[0].plant
+        second = Swarm([again], cfg.sim.dt_s)
+        restart_t = station.gap_history[-1][0]
+        await second.run(addr, 70.0, speedup, max_lag_wall_s=LAG)
+        v = station.vehicles[3]
+        rejoined = (v.lost, v.rejoins, v.addr)  # as its second flight ends
+        end_t = station.gap_history[-1][0]
+        await main
+        stop.set()
+        await relay
+        station.close()
+        return station, lost_after_s, stale, old_addr, (restart_t, end_t), rejoined
+
+    station, lost_after_s, stale, old_addr, (restart_t, end_t), rejoined = asyncio.run(scenario())
+    assert lost_after_s <= 3.0 + 1.0  # 3 s of drone time, plus one relay period of slack
+    for nbr in (2, 4, 5):  # drone 3's neighbours in the tree
+        assert 3 in stale[nbr]
+    assert stale[1] == ()  # not a neighbour of 3: nothing to flag
+    lost, rejoins, new_addr = rejoined
+    assert not lost and rejoins == 1 and new_addr != old_addr  # followed to its new socket
+    # re-converges while the restarted drone flies (it came back ~35 m behind), and stays so
+    # apart from brief spikes: before transit was stamped, some runs drifted apart again by
+    # several metres ~10 s later; now 95 % of the last 30 s is under 1 m and none beyond 3 m
+    # (one loaded run showed 1.95 m, before the station's own measurement was fixed: README).
+    flying = [g for t, g in station.gap_history if restart_t < t < end_t]
+    assert max(flying[:25]) > 10.0  # the rejoin really disturbed the formation
+    assert min(flying) < 1.0
+    settled = [g for t, g in station.gap_history if end_t - 30.0 < t < end_t - 1.0]
+    assert len(settled) > 100
+    assert statistics.quantiles(settled, n=20)[-1] < 1.0 and max(settled) < 3.0
+
+
+def test_relay_with_20_percent_loss_and_200_ms_delay_still_converges():
+    # The delay is on everything the station sends, relay and TIMESYNC replies alike: the
+    # round trips see it, and the relay stamps it as transit (up + down = 200 ms here).
+    cfg = load_config(CONFIGS / "default_8.yaml")
+    station, swarm = asyncio.run(_fly(cfg, 0, 100.0, SPEEDUP,
+                                      "?loss=0.2&delay_ms=200&fault_seed=1"))
+    faults = station.links[0].faults
+    assert faults.dropped > 0.15 * station.relayed
+    rtts = [statistics.median(v.rtt_s) * v.clock_rate for v in station.vehicles.values()]
+    assert min(rtts) > 0.19 and max(rtts) < 0.3  # drone seconds
+    conv = _converged(station.gap_history)
+    batch = Simulation(cfg, 0).run(100.0, log_every=10).converged_at()
+    assert conv is not None and conv == pytest.approx(batch, rel=0.15)
+    assert all(not d.agent.stale for d in swarm.drones)  # loss thins, never silences
+
+
+def test_fault_settings_are_validated():
+    with pytest.raises(ValueError, match=r"faults\.loss: 1\.5 is not a probability"):
+        Faults(loss=1.5)
+    for bad in (-1, float("nan"), float("inf"), 1e308):
+        with pytest.raises(ValueError, match=r"faults\.delay_s: .* must be >= 0 s and <= 60 s"):
+            Faults(delay_s=bad)

@@ -1,0 +1,107 @@
+"""Flight reports: metrics that agree with `fgcs simulate`, and reports of a recorded session
+and of its tlog."""
+
+import asyncio
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from gcs.records import report
+from sim.output import read_csv
+from formation.config import load_config
+from tests.gcs.flights import fly
+
+ROOT = Path(__file__).resolve().parents[3]
+DELTA = ROOT / "configs" / "delta_3.yaml"
+FGCS = str(Path(sys.executable).with_name("fgcs"))
+
+
+def test_report_metrics_agree_with_the_simulators_summary(tmp_path):
+    csv = tmp_path / "run.csv"
+    r = subprocess.run([FGCS, "simulate", str(DELTA), "--duration", "60", "--output", str(csv),
+                        "--log-every", "50", "--json"], capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 0, r.stderr
+    summary = json.loads(r.stdout[r.stdout.index("{"):])  # after "wrote N rows to ..."
+    cfg = load_config(DELTA)
+    rows = report.rows_from_simulation(read_csv(csv), cfg)
+    m = report.metrics(report.from_rows(rows), [tuple(e) for e in cfg.graph.edges],
+                       cfg.gains.gains().amplitude_cap)
+    assert summary["converged_below_1m_at_s"] is not None
+    assert m["converged_below_1m_at_s"] == pytest.approx(summary["converged_below_1m_at_s"])
+    for edge, gap in summary["final_gaps_m"].items():
+        assert m["final_gaps_m"][edge] == pytest.approx(gap, abs=1e-6)
+    assert m["residual_max_m"] < 1.0 and 0 < m["amplitude_max_m"] <= cfg.gains.gains().amplitude_cap
+
+
+def test_reports_of_a_recorded_session_and_of_its_tlog(tmp_path):
+    cfg = load_config(DELTA)
+
+    station, _ = asyncio.run(fly(cfg, 40.0, 5.0, record_dir=tmp_path,
+                                 db_path=tmp_path / "sessions.sqlite"))
+    sid, tlog = station.recorder.session_id, station.links[0].tlog.path
+    for source, out in ((str(sid), tmp_path / "session.html"), (str(tlog), tmp_path / "t.html")):
+        r = subprocess.run([FGCS, "report", source, "--db", str(tmp_path / "sessions.sqlite"),
+                            "--config", str(DELTA), "--out", str(out), "--png",
+                            str(tmp_path / f"png_{out.stem}")], capture_output=True, text=True,
+                           timeout=180)
+        assert r.returncode == 0, r.stderr
+        assert "converged at" in r.stdout
+        page = out.read_text()
+        assert "time to converge" in page and page.count("data:image/png;base64,") == 5
+        assert "http" not in page.replace("charset", "")  # self-contained: no external asset
+        assert len(list((tmp_path / f"png_{out.stem}").glob("*.png"))) == 5
+    r = subprocess.run([FGCS, "report", "99", "--db", str(tmp_path / "sessions.sqlite")],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "no session 99" in r.stderr
+
+
+def doctored_tlog(src: Path, out: Path, drop_every: int, drop_sysid: int, silent_sysid: int,
+                  silent_s: tuple[float, float]) -> None:
+    """A copy of ``src`` with every ``drop_every``-th frame of one drone removed (sequence
+    gaps: link loss) and another drone silent for a while (lost, then back)."""
+    from gcs.records.replay import read_tlog
+
+    t0, n, kept = None, 0, bytearray()
+    for us, frame in read_tlog(src):
+        t0 = us if t0 is None else t0
+        sysid = frame[5] if frame[0] == 0xFD else frame[3]
+        if sysid == drop_sysid:
+            n += 1
+            if n % drop_every == 0:
+                continue
+        if sysid == silent_sysid and silent_s[0] <= (us - t0) / 1e6 < silent_s[1]:
+            continue
+        kept += us.to_bytes(8, "big") + frame
+    out.write_bytes(bytes(kept))
+
+
+def test_the_report_gives_link_loss_per_drone_and_alerts_with_their_times(tmp_path):
+    cfg = load_config(DELTA)
+    station, _ = asyncio.run(fly(cfg, 40.0, 5.0, record_dir=tmp_path,
+                                 db_path=tmp_path / "sessions.sqlite"))
+    # live, on loopback: every drone's loss is recorded, and it is ~0
+    rows, events, _ = report.rows_from_session(tmp_path / "sessions.sqlite",
+                                               station.recorder.session_id)
+    m = report.metrics(report.from_rows(rows), [tuple(e) for e in cfg.graph.edges], 10.0)
+    assert set(m["loss_pct"]) == {"1", "2", "3"} and all(v < 1.0 for v in m["loss_pct"].values())
+
+    bad = tmp_path / "doctored.tlog"
+    doctored_tlog(station.links[0].tlog.path, bad, 5, 2, 3, (3.0, 5.0))  # 10 s of drone time
+    rows, events = report.rows_from_tlog(bad, cfg)
+    m = report.metrics(report.from_rows(rows), [tuple(e) for e in cfg.graph.edges], 10.0)
+    assert m["loss_pct"]["2"] == pytest.approx(20.0, abs=1.0)
+    assert m["loss_pct"]["1"] < 0.5
+    spans = report.alert_spans(events)
+    lost = [a for a in spans if a["text"].startswith("drone 3 lost")]
+    assert len(lost) == 1 and lost[0]["sysid"] == 3
+    assert 3.0 < lost[0]["raised_s"] < 4.5 and 5.0 <= lost[0]["cleared_s"] < 5.5
+    out = tmp_path / "r.html"
+    report.write_report(rows, events, cfg, "doctored", out)
+    page = out.read_text()
+    assert "link loss per drone" in page
+    assert f"2: {m['loss_pct']['2']:.2f} %" in page
+    assert "drone 3 lost" in page[page.index("id='alerts'"):page.index("<figure>")]

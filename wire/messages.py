@@ -1,0 +1,217 @@
+"""The formation dialect's messages as typed values with units, and their wire conversion.
+
+Both the station and the simulated drones (``sim/``) import this module; it is the one piece of
+``gcs`` that ``sim`` may use. Ids: vehicles are sysid = drone id (1..250), the formation agent
+is component ``AGENT_COMPID``; the station is sysid ``STATION_SYSID`` by default.
+
+Path parameters travel as float32 (``FORMATION_ASSIGNMENT.param``): about 1 mm at 10 km from
+home, 1e-7 rad of heading. A received assignment is validated whole before anything is applied;
+``ValueError`` names the field at fault.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from guidance.pathset import EllipseSpec, LineSpec, PathSpec
+from wire import formation_dialect as mavlink
+
+STATION_SYSID = 255
+STATION_COMPID = mavlink.MAV_COMP_ID_MISSIONPLANNER  # 190, a ground station component
+AGENT_COMPID = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER  # 191
+MAX_NEIGHBOURS = 32
+
+LAWS = {"paper": mavlink.FORMATION_LAW_PAPER, "rearmost": mavlink.FORMATION_LAW_REARMOST}
+LAW_NAMES = {v: k for k, v in LAWS.items()}
+RESULTS = {
+    "accepted": mavlink.FORMATION_ASSIGNMENT_RESULT_ACCEPTED,
+    "invalid": mavlink.FORMATION_ASSIGNMENT_RESULT_INVALID,
+    "old_revision": mavlink.FORMATION_ASSIGNMENT_RESULT_OLD_REVISION,
+}
+RESULT_NAMES = {v: k for k, v in RESULTS.items()}
+
+
+class Flags:
+    WINDOW_FULL = mavlink.FORMATION_STATUS_FLAGS_WINDOW_FULL
+    STALE_NEIGHBOUR = mavlink.FORMATION_STATUS_FLAGS_STALE_NEIGHBOR
+    AMPLITUDE_CAPPED = mavlink.FORMATION_STATUS_FLAGS_AMPLITUDE_CAPPED
+    OUTSIDE_OMEGA_B = mavlink.FORMATION_STATUS_FLAGS_OUTSIDE_OMEGA_B
+    ENGAGED = mavlink.FORMATION_STATUS_FLAGS_ENGAGED
+    ALL_STALE = mavlink.FORMATION_STATUS_FLAGS_ALL_STALE
+    STOCK_AUTOPILOT = mavlink.FORMATION_STATUS_FLAGS_STOCK_AUTOPILOT
+    IN_CONTROL = mavlink.FORMATION_STATUS_FLAGS_IN_CONTROL
+
+
+@dataclass(frozen=True)
+class FormationStatus:
+    """FORMATION_STATUS: one drone's guidance state (drone to station)."""
+
+    time_boot_ms: int
+    revision: int
+    x_m: float
+    x_bar_m: float
+    x_bar_dot_mps: float
+    phi_m: float
+    gamma_m: float
+    amplitude_m: float
+    e_m: float
+    x_bar_dot_d_mps: float
+    rear_m: float = math.nan
+    rear_rate_mps: float = 0.0
+    rear_age_s: float = 0.0
+    rear_via: int = 0  # sysid the estimate was taken from, 0 = own x_bar
+    law: str = "paper"
+    flags: int = 0
+
+    def to_message(self) -> mavlink.MAVLink_formation_status_message:
+        return mavlink.MAVLink_formation_status_message(
+            self.time_boot_ms, self.revision, self.x_m, self.x_bar_m, self.x_bar_dot_mps,
+            self.phi_m, self.gamma_m, self.amplitude_m, self.e_m, self.x_bar_dot_d_mps,
+            self.rear_m, self.rear_rate_mps, self.rear_age_s, self.rear_via, LAWS[self.law],
+            self.flags)
+
+    @classmethod
+    def from_message(cls, m) -> FormationStatus:
+        if m.law not in LAW_NAMES:
+            raise ValueError(f"FORMATION_STATUS.law: unknown law {m.law}")
+        return cls(m.time_boot_ms, m.revision, m.x, m.x_bar, m.x_bar_dot, m.phi, m.gamma,
+                   m.amplitude, m.e, m.x_bar_dot_d, m.rear, m.rear_rate, m.rear_age,
+                   m.rear_via, LAW_NAMES[m.law], m.flags)
+
+
+@dataclass(frozen=True)
+class NeighbourState:
+    """FORMATION_NEIGHBOR: neighbour ``neighbour_sysid``'s state for drone ``target_sysid``."""
+
+    target_sysid: int
+    neighbour_sysid: int
+    revision: int
+    measured_time_boot_ms: int
+    held_ms: int
+    x_bar_m: float
+    x_bar_dot_mps: float
+    rear_m: float = math.nan
+    rear_rate_mps: float = 0.0
+    rear_age_s: float = 0.0
+    rear_via: int = 0
+    target_compid: int = AGENT_COMPID
+    transit_ms: int = 0  # estimated time on the wire, neighbour -> station -> target
+    sent_time_us: int = 0  # station's Unix time at sending (0: unknown)
+
+    @classmethod
+    def relaying(cls, status: FormationStatus, target_sysid: int, neighbour_sysid: int,
+                 held_ms: int, transit_ms: int = 0, sent_time_us: int = 0) -> NeighbourState:
+        """What the station relays to ``target_sysid`` of ``neighbour_sysid``'s status."""
+        s = status
+        return cls(target_sysid, neighbour_sysid, s.revision, s.time_boot_ms, held_ms, s.x_bar_m,
+                   s.x_bar_dot_mps, s.rear_m, s.rear_rate_mps, s.rear_age_s, s.rear_via,
+                   transit_ms=transit_ms, sent_time_us=sent_time_us)
+
+    @property
+    def age_at_arrival_s(self) -> float:
+        """Age of the value when it reaches the target: held + transit [s of drone time]."""
+        return (self.held_ms + self.transit_ms) / 1000.0
+
+    def to_message(self) -> mavlink.MAVLink_formation_neighbor_message:
+        return mavlink.MAVLink_formation_neighbor_message(
+            self.target_sysid, self.target_compid, self.neighbour_sysid, self.revision,
+            self.measured_time_boot_ms, _u16(self.held_ms), _u16(self.transit_ms),
+            self.sent_time_us, self.x_bar_m, self.x_bar_dot_mps, self.rear_m, self.rear_rate_mps,
+            self.rear_age_s, self.rear_via)
+
+    @classmethod
+    def from_message(cls, m) -> NeighbourState:
+        return cls(m.target_system, m.neighbor_sysid, m.revision, m.measured_time_boot_ms,
+                   m.held_ms, m.x_bar, m.x_bar_dot, m.rear, m.rear_rate, m.rear_age,
+                   m.rear_via, m.target_component, m.transit_ms, m.sent_time_us)
+
+
+def _u16(ms: int) -> int:
+    return min(max(int(ms), 0), 65535)
+
+
+def encode_path(path: PathSpec) -> tuple[int, list[float]]:
+    """(FORMATION_PATH_TYPE, param[6]) of a path."""
+    if isinstance(path, LineSpec):
+        return mavlink.FORMATION_PATH_TYPE_LINE, [path.origin_x_m, path.origin_y_m,
+                                                  path.heading_rad, 0.0, 0.0, 0.0]
+    return mavlink.FORMATION_PATH_TYPE_ELLIPSE, [
+        path.center_x_m, path.center_y_m, path.semi_x_m, path.semi_y_m, path.rotation_rad,
+        float(path.direction)]
+
+
+def decode_path(path_type: int, param) -> PathSpec:
+    """The path of an assignment; ``ValueError`` names the bad field."""
+    p = [float(v) for v in param]
+    bad = [k for k, v in enumerate(p) if not math.isfinite(v)]
+    if bad:
+        raise ValueError(f"FORMATION_ASSIGNMENT.param[{bad[0]}]: not a finite number")
+    if path_type == mavlink.FORMATION_PATH_TYPE_LINE:
+        return LineSpec(p[0], p[1], p[2])
+    if path_type == mavlink.FORMATION_PATH_TYPE_ELLIPSE:
+        for k in (2, 3):
+            if not p[k] > 0:
+                raise ValueError(f"FORMATION_ASSIGNMENT.param[{k}]: semi-axis must be > 0 m,"
+                                 f" got {p[k]}")
+        if p[5] not in (1.0, -1.0):
+            raise ValueError(f"FORMATION_ASSIGNMENT.param[5]: direction must be +1 or -1, "
+                             f"got {p[5]}")
+        return EllipseSpec(p[0], p[1], p[2], p[3], p[4], int(p[5]))
+    raise ValueError(f"FORMATION_ASSIGNMENT.path_type: unknown path type {path_type}")
+
+
+@dataclass(frozen=True)
+class Assignment:
+    """FORMATION_ASSIGNMENT: a drone's path and neighbour set for one config revision."""
+
+    target_sysid: int
+    revision: int
+    path: PathSpec
+    neighbours: tuple[int, ...]
+    target_compid: int = AGENT_COMPID
+
+    def __post_init__(self) -> None:
+        if len(self.neighbours) > MAX_NEIGHBOURS:
+            raise ValueError(f"neighbours: {len(self.neighbours)} exceeds {MAX_NEIGHBOURS}")
+        for k, n in enumerate(self.neighbours):
+            if not 1 <= n <= 250 or n == self.target_sysid:
+                raise ValueError(f"neighbours[{k}]: {n} is not another drone's sysid (1..250)")
+        if len(set(self.neighbours)) != len(self.neighbours):
+            raise ValueError("neighbours: listed twice")
+
+    def to_message(self) -> mavlink.MAVLink_formation_assignment_message:
+        kind, param = encode_path(self.path)
+        ids = list(self.neighbours) + [0] * (MAX_NEIGHBOURS - len(self.neighbours))
+        return mavlink.MAVLink_formation_assignment_message(
+            self.target_sysid, self.target_compid, self.revision, kind, param,
+            len(self.neighbours), ids)
+
+    @classmethod
+    def from_message(cls, m) -> Assignment:
+        if m.neighbor_count > MAX_NEIGHBOURS:
+            raise ValueError(f"FORMATION_ASSIGNMENT.neighbor_count: {m.neighbor_count} exceeds "
+                             f"{MAX_NEIGHBOURS}")
+        path = decode_path(m.path_type, m.param)
+        return cls(m.target_system, m.revision, path, tuple(m.neighbors[: m.neighbor_count]),
+                   m.target_component)
+
+
+@dataclass(frozen=True)
+class AssignmentAck:
+    """FORMATION_ASSIGNMENT_ACK: a drone's answer for one revision."""
+
+    target_sysid: int
+    revision: int
+    result: str  # accepted | invalid | old_revision
+    target_compid: int = STATION_COMPID
+
+    def to_message(self) -> mavlink.MAVLink_formation_assignment_ack_message:
+        return mavlink.MAVLink_formation_assignment_ack_message(
+            self.target_sysid, self.target_compid, self.revision, RESULTS[self.result])
+
+    @classmethod
+    def from_message(cls, m) -> AssignmentAck:
+        if m.result not in RESULT_NAMES:
+            raise ValueError(f"FORMATION_ASSIGNMENT_ACK.result: unknown result {m.result}")
+        return cls(m.target_system, m.revision, RESULT_NAMES[m.result], m.target_component)
