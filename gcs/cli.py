@@ -3,7 +3,8 @@
 Subcommands: ``simulate`` (batch simulation of a config), ``reproduce`` (the paper's figures),
 ``station`` (headless station: registry and relay), ``sim swarm`` (simulated MAVLink drones),
 ``schema`` (JSON Schema of the formation config). Exit codes: 0 success, 2 invalid input
-(config, arguments), 1 anything else.
+(config, arguments), 1 anything else (a command of the ``station`` extra run from the light
+install says which extra to install).
 """
 
 from __future__ import annotations
@@ -17,6 +18,25 @@ from pathlib import Path
 from formation.config import ConfigError, FormationConfig, load_config
 from gcs.cli_records import _export, _replay, _report, _sessions
 from gcs.records.store import StoreError, probe_store
+
+
+class MissingExtraError(RuntimeError):
+    """A command of the station's web stack run from the light (companion-computer) install."""
+
+
+WEB = ("fastapi", "uvicorn", "viser")  # fgcs serve, demo, replay --serve
+FIGURES = ("matplotlib",)  # fgcs reproduce, report
+
+
+def needs_station(command: str, modules: tuple[str, ...]) -> None:
+    """Refuse ``command`` with the extra to install when one of ``modules`` is missing."""
+    import importlib.util
+
+    missing = [m for m in modules if importlib.util.find_spec(m) is None]
+    if missing:
+        raise MissingExtraError(
+            f"`fgcs {command}` needs the station's extra ({', '.join(missing)} not installed):"
+            " pip install 'formation-gcs[station]'")
 
 
 def _simulate(args: argparse.Namespace) -> int:
@@ -42,6 +62,7 @@ def _simulate(args: argparse.Namespace) -> int:
 
 
 def _reproduce(args: argparse.Namespace) -> int:
+    needs_station("reproduce", FIGURES)
     from sim.figures import reproduce
 
     for path in reproduce(Path(args.out), seed=args.seed):
@@ -139,6 +160,7 @@ def _swarm(args: argparse.Namespace) -> int:
 
 
 def _serve(args: argparse.Namespace, demo: bool = False) -> int:
+    needs_station("demo" if demo else "serve", WEB)
     import uvicorn
 
     from gcs.server.app import create_app
@@ -315,6 +337,9 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except MissingExtraError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

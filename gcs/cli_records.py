@@ -41,6 +41,9 @@ def _replay(args: argparse.Namespace) -> int:
 
 def _serve_replay(args: argparse.Namespace) -> int:
     """The dashboard on a replay: no live link at all, nothing recorded, nothing sent."""
+    from gcs.cli import WEB, needs_station
+
+    needs_station("replay --serve", WEB)
     import uvicorn
 
     from gcs.server.app import create_app
@@ -103,6 +106,9 @@ def _sessions(args: argparse.Namespace) -> int:
 
 
 def _report(args: argparse.Namespace) -> int:
+    from gcs.cli import FIGURES, needs_station
+
+    needs_station("report", FIGURES)
     from gcs.records import report
     from gcs.server.settings import DEFAULT_CONFIG
 
