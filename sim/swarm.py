@@ -5,6 +5,12 @@ ArduPlane's, ``sim.arduplane``, to its agent instead), and one codec per compone
 (autopilot 1, agent 191), so each sequence stream is its own. One ticker steps all drones in
 simulated time: tick k is due at wall ``start + k dt / speedup``; a late ticker catches up
 tick by tick, so the simulation stays exact whatever the wall clock does.
+
+Swarms in one process that fly one world (a drone restarted while the others fly on) share a
+``Pace``: one wall-clock origin of simulated time, so when a late swarm slows down
+(``max_lag_wall_s``) every swarm slows with it. Without it each swarm kept its own origin and,
+on a loaded machine, they slipped apart by up to seconds of drone time: a restarted drone flew
+at a different rate than its neighbours, as if its airspeed were off.
 """
 
 from __future__ import annotations
@@ -192,10 +198,55 @@ class _Connection(asyncio.Protocol):
 
 
 @dataclass
+class Pace:
+    """One time base for the swarms of one simulated world [wall s of ``time.monotonic``].
+
+    Simulated time t_s is due at wall ``origin_wall_s + t_s / speedup``; a swarm started later
+    joins at the simulated time of its start (its drones' own clocks still boot at 0). Members
+    keep in step: none runs a tick more than one tick ahead of the slowest, so a swarm that
+    cannot keep up holds the others back instead of falling behind their world."""
+    speedup: float
+    origin_wall_s: float | None = None
+    _next_s: dict[int, float] = field(default_factory=dict)  # member -> its next tick [sim s]
+
+    def world_s(self, now_wall_s: float) -> float:
+        if self.origin_wall_s is None:
+            self.origin_wall_s = now_wall_s
+        return (now_wall_s - self.origin_wall_s) * self.speedup
+
+    def delay_wall_s(self, world_s: float, now_wall_s: float) -> float:
+        """Wall seconds until ``world_s`` is due (negative: late)."""
+        return self.origin_wall_s + world_s / self.speedup - now_wall_s
+
+    def slow_down(self, late_wall_s: float) -> None:
+        """Move simulated time later by ``late_wall_s`` for every swarm on this pace."""
+        self.origin_wall_s += late_wall_s
+
+    def join(self, member: int, now_wall_s: float) -> float:
+        """Add ``member``; returns the world's simulated time now, which is the slowest
+        member's next tick when one is late (not the wall clock's, or it would start ahead)."""
+        world_s = min(self._next_s.values(), default=self.world_s(now_wall_s))
+        self._next_s[member] = world_s
+        return world_s
+
+    def at(self, member: int, next_s: float | None) -> None:
+        """``member``'s next tick is at ``next_s`` [sim s]; None: it has stopped."""
+        if next_s is None:
+            self._next_s.pop(member, None)
+        else:
+            self._next_s[member] = next_s
+
+    def ahead(self, member: int, world_s: float, dt_s: float) -> bool:
+        """Whether ticking at ``world_s`` would put ``member`` more than a tick ahead."""
+        return any(t < world_s - dt_s for m, t in self._next_s.items() if m != member)
+
+
+@dataclass
 class Swarm:
     drones: list[SimulatedDrone | ArduPlane]
     dt_s: float
-    t_s: float = 0.0
+    t_s: float = 0.0  # the drones' clock: simulated seconds since this swarm started
+    joined_s: float = 0.0  # when it started, in simulated seconds of its pace
     errors: int = 0
     radios: list[_Radio] = field(default_factory=list)
     signing_key: bytes | None = None  # MAVLink 2 signing of every drone's link
@@ -208,14 +259,20 @@ class Swarm:
         return self.autopilot_latency_wall_s if isinstance(drone, ArduPlane) else 0.0
 
     async def run(self, station: tuple[str, int], duration_s: float, speedup: float = 1.0,
-                  stop: asyncio.Event | None = None, max_lag_wall_s: float | None = None) -> None:
+                  stop: asyncio.Event | None = None, max_lag_wall_s: float | None = None,
+                  pace: Pace | None = None) -> None:
         """Fly for ``duration_s`` simulated seconds (or until ``stop``), ``speedup`` x real time.
 
         A late ticker runs the missed ticks back to back, so the drones' clocks keep to
         ``speedup`` x the wall clock (what keeps swarms in several processes in step). With
         ``max_lag_wall_s`` it never falls further behind than that: like SITL under
         ``--speedup`` on a loaded machine, simulated time slows down instead of running many
-        ticks while whatever shares this loop (agents, station) cannot answer."""
+        ticks while whatever shares this loop (agents, station) cannot answer. Swarms of one
+        world share ``pace`` (its speedup is theirs), so they slow down together."""
+        if pace is None:
+            pace = Pace(speedup)
+        elif pace.speedup != speedup:
+            raise ValueError(f"speedup {speedup} differs from the shared pace's {pace.speedup}")
         loop = asyncio.get_running_loop()
         servers = []
         for d in self.drones:
@@ -230,10 +287,12 @@ class Swarm:
                     remote_addr=getattr(d, "remote", None) or station)
             self.radios.append(radio)
         try:
-            start = time.monotonic()
+            self.joined_s = joined_s = pace.join(id(self), time.monotonic())  # its boot
             k = 0
             steps = round(duration_s / self.dt_s)
             while k <= steps and not (stop is not None and stop.is_set()):
+                while pace.ahead(id(self), joined_s + k * self.dt_s, self.dt_s):
+                    await asyncio.sleep(self.dt_s / speedup / 4)  # a slower member catches up
                 self.t_s = k * self.dt_s
                 sent = 0
                 for d, radio in zip(self.drones, self.radios, strict=True):
@@ -242,9 +301,10 @@ class Swarm:
                     radio.send(out)
                     sent += len(out)
                 k += 1
-                delay = start + k * self.dt_s / speedup - time.monotonic()
+                pace.at(id(self), joined_s + k * self.dt_s)
+                delay = pace.delay_wall_s(joined_s + k * self.dt_s, time.monotonic())
                 if max_lag_wall_s is not None and delay < -max_lag_wall_s:
-                    start -= delay + max_lag_wall_s  # slow down rather than burst
+                    pace.slow_down(-delay - max_lag_wall_s)  # slow down rather than burst
                     delay = -max_lag_wall_s
                 if delay > 0:
                     await asyncio.sleep(delay)  # the loop reads every socket meanwhile
@@ -254,6 +314,7 @@ class Swarm:
                     for _ in range(max(sent, 1)):
                         await asyncio.sleep(0)
         finally:
+            pace.at(id(self), None)
             for radio in self.radios:
                 if radio.transport is not None:
                     radio.transport.close()

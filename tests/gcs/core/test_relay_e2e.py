@@ -10,7 +10,7 @@ import pytest
 from formation.config import load_config
 from gcs.core.station import Station
 from sim.simulator import Simulation
-from sim.swarm import Swarm, build_drones
+from sim.swarm import Pace, Swarm, build_drones
 from tests.gcs.flights import MAX_LAG_WALL_S as LAG
 from tests.gcs.flights import fly
 from wire.faults import Faults
@@ -116,10 +116,12 @@ def test_a_killed_drone_is_lost_then_rejoins_and_the_formation_reconverges():
         addr = await station.start()
         stop = asyncio.Event()
         relay = asyncio.create_task(station.run(stop))
+        world = Pace(speedup)  # one world: the swarms slow down together, never slip apart
         others = Swarm(build_drones(cfg, 0, set(cfg.ids) - {3}), cfg.sim.dt_s)
-        main = asyncio.create_task(others.run(addr, 110.0, speedup, max_lag_wall_s=LAG))
+        main = asyncio.create_task(others.run(addr, 110.0, speedup, max_lag_wall_s=LAG,
+                                              pace=world))
         first = Swarm(build_drones(cfg, 0, {3}), cfg.sim.dt_s)
-        await first.run(addr, 30.0, speedup, max_lag_wall_s=LAG)  # drone 3 dies at t = 30 s
+        await first.run(addr, 30.0, speedup, max_lag_wall_s=LAG, pace=world)  # dies at 30 s
         killed = asyncio.get_running_loop().time()
         while not station.vehicles[3].lost:
             await asyncio.sleep(0.02)
@@ -132,7 +134,7 @@ def test_a_killed_drone_is_lost_then_rejoins_and_the_formation_reconverges():
         again.plant = first.drones[0].plant
         second = Swarm([again], cfg.sim.dt_s)
         restart_t = station.gap_history[-1][0]
-        await second.run(addr, 70.0, speedup, max_lag_wall_s=LAG)
+        await second.run(addr, 70.0, speedup, max_lag_wall_s=LAG, pace=world)
         v = station.vehicles[3]
         rejoined = (v.lost, v.rejoins, v.addr)  # as its second flight ends
         end_t = station.gap_history[-1][0]
