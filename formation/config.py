@@ -24,6 +24,7 @@ from pydantic import (
     model_validator,
 )
 
+from formation.gains import GAIN_TABLE, at_path
 from guidance.formation import Gains
 from guidance.graph import components, has_cycle
 from guidance.pathset import EllipseSpec, LineSpec, PathSpec
@@ -172,13 +173,8 @@ class GainsConfig(Strict):
         return self
 
     def gains(self) -> Gains:
-        a, c = self.amplitude, self.consensus
-        return Gains(v=self.v_mps, w=self.w_radps, k_e=self.k_e_per_s, k_n=self.k_n_radps,
-                     amplitude_law=a.law, k_a=a.k_a, a_max=a.a_max_m, w_f=a.filter_radps,
-                     consensus_law=c.law, slope=c.slope_mps_per_m, k_i=c.k_i_mps_per_m_s,
-                     max_age_s=c.max_age_s, window_periods=c.window_periods,
-                     omega_max=self.omega_max_radps, speed_adapt_s=c.speed_adapt_s,
-                     damping_s=c.damping_s)
+        """The guidance's gains, through the one gain table (``formation.gains``)."""
+        return Gains(**{s.attr: at_path(self, s.path) for s in GAIN_TABLE})
 
 
 class Wind(Strict):

@@ -18,44 +18,20 @@ import math
 from pydantic import ValidationError
 
 from formation.config import GainsConfig
+from formation.gains import GAIN_TABLE, nested
 from guidance.formation import Gains
 
-# name -> (Gains attribute, config path, units, description)
+# name -> (Gains attribute, config path, units, description), from the one gain table
 TABLE: dict[str, tuple[str, str, str, str]] = {
-    "FORM_V": ("v", "v_mps", "m/s", "nominal airspeed v"),
-    "FORM_W": ("w", "w_radps", "rad/s", "oscillation frequency w"),
-    "FORM_KE": ("k_e", "k_e_per_s", "1/s", "field gain k_e"),
-    "FORM_KN": ("k_n", "k_n_radps", "rad/s", "heading gain k_n"),
-    "FORM_OMAX": ("omega_max", "omega_max_radps", "rad/s", "turn-rate clip (0: none)"),
-    "FORM_AMPLAW": ("amplitude_law", "amplitude.law", "", "0 k_a law, 1 exact inverse"),
-    "FORM_KA": ("k_a", "amplitude.k_a", "", "amplitude gain k_A"),
-    "FORM_AMAX": ("a_max", "amplitude.a_max_m", "m", "amplitude cap (0: 0.97 v/w)"),
-    "FORM_WF": ("w_f", "amplitude.filter_radps", "rad/s", "amplitude filter frequency"),
-    "FORM_LAW": ("consensus_law", "consensus.law", "", "0 paper, 1 rearmost"),
-    "FORM_SLOPE": ("slope", "consensus.slope_mps_per_m", "1/s", "d x_bar_dot_d / d e"),
-    "FORM_KI": ("k_i", "consensus.k_i_mps_per_m_s", "1/s^2", "integral gain"),
-    "FORM_MAXAGE": ("max_age_s", "consensus.max_age_s", "s", "oldest rearmost estimate"),
-    "FORM_WINDOW": ("window_periods", "consensus.window_periods", "", "x_bar window [T]"),
-    "FORM_ADAPT": ("speed_adapt_s", "consensus.speed_adapt_s", "s",
-                   "speed adaptation time constant (0: off)"),
-    "FORM_DAMP": ("damping_s", "consensus.damping_s", "s", "gap-rate damping (adaptation)"),
-}
+    s.param: (s.attr, s.path, s.units, s.description) for s in GAIN_TABLE}
 STALE = "FORM_STALE"
 NAMES = (*TABLE, STALE)
-CHOICES = {"FORM_AMPLAW": ("k_a", "exact"), "FORM_LAW": ("paper", "rearmost")}
-OPTIONAL = {"FORM_OMAX", "FORM_AMAX"}  # 0 on the wire means None
+CHOICES = {s.param: s.choices for s in GAIN_TABLE if s.choices}
+OPTIONAL = {s.param for s in GAIN_TABLE if s.optional}  # 0 on the wire means None
 
 
 def to_config(g: Gains) -> GainsConfig:
-    return GainsConfig.model_validate({
-        "v_mps": g.v, "w_radps": g.w, "k_e_per_s": g.k_e, "k_n_radps": g.k_n,
-        "omega_max_radps": g.omega_max,
-        "amplitude": {"law": g.amplitude_law, "k_a": g.k_a, "a_max_m": g.a_max,
-                      "filter_radps": g.w_f},
-        "consensus": {"law": g.consensus_law, "slope_mps_per_m": g.slope,
-                      "k_i_mps_per_m_s": g.k_i, "max_age_s": g.max_age_s,
-                      "window_periods": g.window_periods,
-                      "speed_adapt_s": g.speed_adapt_s, "damping_s": g.damping_s}})
+    return GainsConfig.model_validate(nested({s.attr: getattr(g, s.attr) for s in GAIN_TABLE}))
 
 
 def values(g: Gains, stale_after_s: float) -> list[tuple[str, float]]:
