@@ -47,6 +47,8 @@ class _NoFile:
 
 @dataclass
 class CodecStats:
+    """What one codec saw; a link's ``LinkStats`` extends these counters with its own."""
+
     frames_in: int = 0
     bytes_in: int = 0
     frames_out: int = 0

@@ -108,7 +108,9 @@ class Link:
         msgs = p.rx.decode(data, datagram=not self.url.is_stream)
         st = self.stats
         st.bytes_in += len(data)
-        st.bad_frames += p.rx.stats.bad_frames - b_bad
+        if (new_bad := p.rx.stats.bad_frames - b_bad) > 0:
+            st.bad_frames += new_bad
+            st.errors = [*st.errors, *p.rx.stats.errors[-new_bad:]][-10:]  # newest last
         st.unknown_ids += p.rx.stats.unknown_ids - b_unk
         st.refused_signature += p.rx.stats.refused_signature - b_ref
         if msgs:

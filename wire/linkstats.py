@@ -11,6 +11,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from wire.codec import CodecStats
+
 
 @dataclass
 class SeqTracker:
@@ -41,14 +43,9 @@ class SeqTracker:
 
 
 @dataclass
-class LinkStats:
-    frames_in: int = 0
-    bytes_in: int = 0
-    frames_out: int = 0
-    bytes_out: int = 0
-    bad_frames: int = 0
-    unknown_ids: int = 0
-    refused_signature: int = 0
+class LinkStats(CodecStats):
+    """A link's counters: its codecs' (summed over peers) and the link's own below."""
+
     refused_peers: int = 0  # new sources past a listener's peer cap
     over_budget: int = 0  # relay messages skipped to stay within the link's budget
     send_errors: int = 0  # link down, buffer full, OS error

@@ -87,6 +87,27 @@ def test_udpin_has_a_peer_per_source_and_counts_sequence_loss():
     assert echo[0].get_srcSystem() == 255 and link.stats.frames_out == 1
 
 
+def test_a_link_keeps_its_codecs_reasons_for_damaged_frames():
+    async def run():
+        link = UdpLink(parse_link("udpin:127.0.0.1:0"), Sink(), 255, 190)
+        await link.open()
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        good = Codec(1, 1).encode(heartbeat())
+        s.sendto(good, link.bound)  # a valid frame first: the source becomes a peer
+        damaged = bytearray(Codec(1, 1).encode(heartbeat()))
+        damaged[-1] ^= 0xFF  # checksum
+        s.sendto(bytes(damaged), link.bound)
+        s.sendto(good[:7], link.bound)  # truncated
+        await until(lambda: link.stats.bad_frames >= 2)
+        s.close()
+        link.close()
+        return link.stats
+
+    stats = asyncio.run(run())
+    assert stats.bad_frames == 2 and len(stats.errors) == 2
+    assert "truncated" in stats.errors[-1]
+
+
 def test_udpout_sends_to_a_listener_and_hears_its_answers():
     async def run():
         listener = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
