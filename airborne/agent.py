@@ -29,7 +29,7 @@ from guidance.formation import FormationGuidance, Gains
 from guidance.graph import EdgeLayout
 from guidance.pathset import PathSet, PathSpec
 from wire import params
-from wire.messages import Assignment, AssignmentAck, Flags, FormationStatus, NeighbourState
+from wire.messages import Assignment, AssignmentAck, Flags, FormationStatus, NeighborState
 
 DEFAULT_STALE_AFTER_S = 1.5
 REORDER_WINDOW_MS = 2000  # an older measurement within this is reordering, beyond it a reboot
@@ -37,7 +37,7 @@ REORDER_WINDOW_MS = 2000  # an older measurement within this is reordering, beyo
 
 @dataclass
 class _Heard:
-    state: NeighbourState
+    state: NeighborState
     received_s: float  # own clock
 
 
@@ -63,17 +63,17 @@ class FormationAgent:
         self.heard = {k: v for k, v in self.heard.items() if k in neighbours}
 
     # -- from the station --------------------------------------------------------------------
-    def on_neighbour(self, ns: NeighbourState, now_s: float) -> bool:
+    def on_neighbour(self, ns: NeighborState, now_s: float) -> bool:
         """Store a relayed value; False if it is not for us, not a neighbour, or older."""
-        if ns.target_sysid != self.sysid or ns.neighbour_sysid not in self.neighbours:
+        if ns.target_system != self.sysid or ns.neighbor_sysid not in self.neighbours:
             return False
-        old = self.heard.get(ns.neighbour_sysid)
+        old = self.heard.get(ns.neighbor_sysid)
         if old is not None:
             back_ms = old.state.measured_time_boot_ms - ns.measured_time_boot_ms
             if 0 < back_ms <= REORDER_WINDOW_MS:
                 return False  # reordered on the way: keep the newer one
             # a jump further back than any reordering is the neighbour rebooting: accept
-        self.heard[ns.neighbour_sysid] = _Heard(ns, now_s)
+        self.heard[ns.neighbor_sysid] = _Heard(ns, now_s)
         return True
 
     def on_assignment(self, a: Assignment, station_sysid: int) -> AssignmentAck:

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from airborne.agent import FormationAgent
 from wire import formation_dialect as mavlink
-from wire.messages import AGENT_COMPID, Assignment, NeighbourState
+from wire.messages import AGENT_COMPID, Assignment, NeighborState
 
 
 def for_agent(msg) -> bool:
@@ -47,7 +47,7 @@ class AgentComponent:
             msg.command, ok, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()))]
 
     def _on_neighbour(self, msg, t_s):
-        self.agent.on_neighbour(NeighbourState.from_message(msg), t_s)
+        self.agent.on_neighbour(NeighborState.from_message(msg), t_s)
         return []
 
     def _on_assignment(self, msg, t_s):

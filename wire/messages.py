@@ -1,8 +1,12 @@
 """The formation dialect's messages as typed values with units, and their wire conversion.
 
-Both the station and the simulated drones (``sim/``) import this module; it is the one piece of
-``gcs`` that ``sim`` may use. Ids: vehicles are sysid = drone id (1..250), the formation agent
-is component ``AGENT_COMPID``; the station is sysid ``STATION_SYSID`` by default.
+The station, the airborne agents and the simulated drones all import this module. Ids:
+vehicles are sysid = drone id (1..250), the formation agent is component ``AGENT_COMPID``; the
+station is sysid ``STATION_SYSID`` by default.
+
+Messages are built and read by field name, one spelling: a typed field is the wire field's name
+(``target_system``, ``neighbor_sysid``), with its unit appended where the wire gives one as an
+attribute (``x_bar`` [m] is ``x_bar_m``); ``WIRE`` maps the two.
 
 Path parameters travel as float32 (``FORMATION_ASSIGNMENT.param``): about 1 mm at 10 km from
 home, 1e-7 rad of heading. A received assignment is validated whole before anything is applied;
@@ -13,6 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import ClassVar
 
 from guidance.pathset import EllipseSpec, LineSpec, PathSpec
 from wire import formation_dialect as mavlink
@@ -64,28 +69,32 @@ class FormationStatus:
     law: str = "paper"
     flags: int = 0
 
+    # field -> FORMATION_STATUS field (the wire names carry their units as attributes)
+    WIRE: ClassVar[dict[str, str]] = {
+        "time_boot_ms": "time_boot_ms", "revision": "revision", "x_m": "x", "x_bar_m": "x_bar",
+        "x_bar_dot_mps": "x_bar_dot", "phi_m": "phi", "gamma_m": "gamma",
+        "amplitude_m": "amplitude", "e_m": "e", "x_bar_dot_d_mps": "x_bar_dot_d",
+        "rear_m": "rear", "rear_rate_mps": "rear_rate", "rear_age_s": "rear_age",
+        "rear_via": "rear_via", "law": "law", "flags": "flags"}
+
     def to_message(self) -> mavlink.MAVLink_formation_status_message:
-        return mavlink.MAVLink_formation_status_message(
-            self.time_boot_ms, self.revision, self.x_m, self.x_bar_m, self.x_bar_dot_mps,
-            self.phi_m, self.gamma_m, self.amplitude_m, self.e_m, self.x_bar_dot_d_mps,
-            self.rear_m, self.rear_rate_mps, self.rear_age_s, self.rear_via, LAWS[self.law],
-            self.flags)
+        f = _wire(self)
+        f["law"] = LAWS[self.law]
+        return mavlink.MAVLink_formation_status_message(**f)
 
     @classmethod
     def from_message(cls, m) -> FormationStatus:
         if m.law not in LAW_NAMES:
             raise ValueError(f"FORMATION_STATUS.law: unknown law {m.law}")
-        return cls(m.time_boot_ms, m.revision, m.x, m.x_bar, m.x_bar_dot, m.phi, m.gamma,
-                   m.amplitude, m.e, m.x_bar_dot_d, m.rear, m.rear_rate, m.rear_age,
-                   m.rear_via, LAW_NAMES[m.law], m.flags)
+        return cls(**{**_fields(cls, m), "law": LAW_NAMES[m.law]})
 
 
 @dataclass(frozen=True)
-class NeighbourState:
-    """FORMATION_NEIGHBOR: neighbour ``neighbour_sysid``'s state for drone ``target_sysid``."""
+class NeighborState:
+    """FORMATION_NEIGHBOR: neighbour ``neighbor_sysid``'s state for drone ``target_system``."""
 
-    target_sysid: int
-    neighbour_sysid: int
+    target_system: int
+    neighbor_sysid: int
     revision: int
     measured_time_boot_ms: int
     held_ms: int
@@ -95,17 +104,27 @@ class NeighbourState:
     rear_rate_mps: float = 0.0
     rear_age_s: float = 0.0
     rear_via: int = 0
-    target_compid: int = AGENT_COMPID
+    target_component: int = AGENT_COMPID
     transit_ms: int = 0  # estimated time on the wire, neighbour -> station -> target
     sent_time_us: int = 0  # station's Unix time at sending (0: unknown)
 
+    WIRE: ClassVar[dict[str, str]] = {
+        "target_system": "target_system", "neighbor_sysid": "neighbor_sysid",
+        "revision": "revision", "measured_time_boot_ms": "measured_time_boot_ms",
+        "held_ms": "held_ms", "x_bar_m": "x_bar", "x_bar_dot_mps": "x_bar_dot",
+        "rear_m": "rear", "rear_rate_mps": "rear_rate", "rear_age_s": "rear_age",
+        "rear_via": "rear_via", "target_component": "target_component",
+        "transit_ms": "transit_ms", "sent_time_us": "sent_time_us"}
+
     @classmethod
-    def relaying(cls, status: FormationStatus, target_sysid: int, neighbour_sysid: int,
-                 held_ms: int, transit_ms: int = 0, sent_time_us: int = 0) -> NeighbourState:
-        """What the station relays to ``target_sysid`` of ``neighbour_sysid``'s status."""
+    def relaying(cls, status: FormationStatus, target_system: int, neighbor_sysid: int,
+                 held_ms: int, transit_ms: int = 0, sent_time_us: int = 0) -> NeighborState:
+        """What the station relays to ``target_system`` of ``neighbor_sysid``'s status."""
         s = status
-        return cls(target_sysid, neighbour_sysid, s.revision, s.time_boot_ms, held_ms, s.x_bar_m,
-                   s.x_bar_dot_mps, s.rear_m, s.rear_rate_mps, s.rear_age_s, s.rear_via,
+        return cls(target_system=target_system, neighbor_sysid=neighbor_sysid,
+                   revision=s.revision, measured_time_boot_ms=s.time_boot_ms, held_ms=held_ms,
+                   x_bar_m=s.x_bar_m, x_bar_dot_mps=s.x_bar_dot_mps, rear_m=s.rear_m,
+                   rear_rate_mps=s.rear_rate_mps, rear_age_s=s.rear_age_s, rear_via=s.rear_via,
                    transit_ms=transit_ms, sent_time_us=sent_time_us)
 
     @property
@@ -114,17 +133,23 @@ class NeighbourState:
         return (self.held_ms + self.transit_ms) / 1000.0
 
     def to_message(self) -> mavlink.MAVLink_formation_neighbor_message:
-        return mavlink.MAVLink_formation_neighbor_message(
-            self.target_sysid, self.target_compid, self.neighbour_sysid, self.revision,
-            self.measured_time_boot_ms, _u16(self.held_ms), _u16(self.transit_ms),
-            self.sent_time_us, self.x_bar_m, self.x_bar_dot_mps, self.rear_m, self.rear_rate_mps,
-            self.rear_age_s, self.rear_via)
+        f = _wire(self)
+        f["held_ms"], f["transit_ms"] = _u16(self.held_ms), _u16(self.transit_ms)
+        return mavlink.MAVLink_formation_neighbor_message(**f)
 
     @classmethod
-    def from_message(cls, m) -> NeighbourState:
-        return cls(m.target_system, m.neighbor_sysid, m.revision, m.measured_time_boot_ms,
-                   m.held_ms, m.x_bar, m.x_bar_dot, m.rear, m.rear_rate, m.rear_age,
-                   m.rear_via, m.target_component, m.transit_ms, m.sent_time_us)
+    def from_message(cls, m) -> NeighborState:
+        return cls(**_fields(cls, m))
+
+
+def _wire(msg) -> dict:
+    """A typed message's fields under their FORMATION_* names."""
+    return {w: getattr(msg, f) for f, w in msg.WIRE.items()}
+
+
+def _fields(cls, m) -> dict:
+    """A received FORMATION_* message's fields under the typed message's names."""
+    return {f: getattr(m, w) for f, w in cls.WIRE.items()}
 
 
 def _u16(ms: int) -> int:
@@ -165,17 +190,17 @@ def decode_path(path_type: int, param) -> PathSpec:
 class Assignment:
     """FORMATION_ASSIGNMENT: a drone's path and neighbour set for one config revision."""
 
-    target_sysid: int
+    target_system: int
     revision: int
     path: PathSpec
     neighbours: tuple[int, ...]
-    target_compid: int = AGENT_COMPID
+    target_component: int = AGENT_COMPID
 
     def __post_init__(self) -> None:
         if len(self.neighbours) > MAX_NEIGHBOURS:
             raise ValueError(f"neighbours: {len(self.neighbours)} exceeds {MAX_NEIGHBOURS}")
         for k, n in enumerate(self.neighbours):
-            if not 1 <= n <= 250 or n == self.target_sysid:
+            if not 1 <= n <= 250 or n == self.target_system:
                 raise ValueError(f"neighbours[{k}]: {n} is not another drone's sysid (1..250)")
         if len(set(self.neighbours)) != len(self.neighbours):
             raise ValueError("neighbours: listed twice")
@@ -184,8 +209,9 @@ class Assignment:
         kind, param = encode_path(self.path)
         ids = list(self.neighbours) + [0] * (MAX_NEIGHBOURS - len(self.neighbours))
         return mavlink.MAVLink_formation_assignment_message(
-            self.target_sysid, self.target_compid, self.revision, kind, param,
-            len(self.neighbours), ids)
+            target_system=self.target_system, target_component=self.target_component,
+            revision=self.revision, path_type=kind, param=param,
+            neighbor_count=len(self.neighbours), neighbors=ids)
 
     @classmethod
     def from_message(cls, m) -> Assignment:
@@ -193,25 +219,28 @@ class Assignment:
             raise ValueError(f"FORMATION_ASSIGNMENT.neighbor_count: {m.neighbor_count} exceeds "
                              f"{MAX_NEIGHBOURS}")
         path = decode_path(m.path_type, m.param)
-        return cls(m.target_system, m.revision, path, tuple(m.neighbors[: m.neighbor_count]),
-                   m.target_component)
+        return cls(target_system=m.target_system, revision=m.revision, path=path,
+                   neighbours=tuple(m.neighbors[: m.neighbor_count]),
+                   target_component=m.target_component)
 
 
 @dataclass(frozen=True)
 class AssignmentAck:
     """FORMATION_ASSIGNMENT_ACK: a drone's answer for one revision."""
 
-    target_sysid: int
+    target_system: int
     revision: int
     result: str  # accepted | invalid | old_revision
-    target_compid: int = STATION_COMPID
+    target_component: int = STATION_COMPID
 
     def to_message(self) -> mavlink.MAVLink_formation_assignment_ack_message:
         return mavlink.MAVLink_formation_assignment_ack_message(
-            self.target_sysid, self.target_compid, self.revision, RESULTS[self.result])
+            target_system=self.target_system, target_component=self.target_component,
+            revision=self.revision, result=RESULTS[self.result])
 
     @classmethod
     def from_message(cls, m) -> AssignmentAck:
         if m.result not in RESULT_NAMES:
             raise ValueError(f"FORMATION_ASSIGNMENT_ACK.result: unknown result {m.result}")
-        return cls(m.target_system, m.revision, RESULT_NAMES[m.result], m.target_component)
+        return cls(target_system=m.target_system, revision=m.revision,
+                   result=RESULT_NAMES[m.result], target_component=m.target_component)

@@ -20,7 +20,7 @@ from __future__ import annotations
 import time
 
 from gcs.core.fleet import Fleet, Vehicle
-from wire.messages import Flags, NeighbourState
+from wire.messages import Flags, NeighborState
 
 
 class Relay:
@@ -56,7 +56,7 @@ class Relay:
                 continue
             route = vi.primary(now_s)
             transit_ms = round(vj.one_way_drone_ms + vi.one_way_drone_ms)
-            ns = NeighbourState.relaying(vj.status, i, j, vj.held_ms(now_s), transit_ms,
+            ns = NeighborState.relaying(vj.status, i, j, vj.held_ms(now_s), transit_ms,
                                          int(time.time() * 1e6))
             if route.link.send(ns.to_message(), route.key, budgeted=True, now_s=now_s):
                 sent += 1

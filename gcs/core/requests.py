@@ -105,13 +105,13 @@ class Requests:
     async def push_assignment(self, a: Assignment, timeout_s: float = 1.0,
                               retries: int = 2) -> Result:
         what = f"assignment r{a.revision}"
-        got, state = await self._ask(a.target_sysid, a.to_message(),
-                                     ("assignment", a.target_sysid, a.revision), timeout_s,
+        got, state = await self._ask(a.target_system, a.to_message(),
+                                     ("assignment", a.target_system, a.revision), timeout_s,
                                      retries)
         if got is None:
-            return Result(a.target_sysid, what, state)
+            return Result(a.target_system, what, state)
         ack: AssignmentAck = got
-        return Result(a.target_sysid, what, "acked" if ack.result == "accepted" else "refused",
+        return Result(a.target_system, what, "acked" if ack.result == "accepted" else "refused",
                       "" if ack.result == "accepted" else ack.result)
 
     async def command(self, sysid: int, command: int, params: tuple[float, ...] = (),

@@ -9,13 +9,13 @@ from airborne.agent import FormationAgent
 from formation.config import load_config
 from guidance.pathset import LineSpec
 from sim.simulator import Simulation
-from wire.messages import Assignment, Flags, NeighbourState
+from wire.messages import Assignment, Flags, NeighborState
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 
 
 def _relay(status, ids, j, i, held_ms=0):
-    return NeighbourState.relaying(status[j], ids[i], ids[j], held_ms)
+    return NeighborState.relaying(status[j], ids[i], ids[j], held_ms)
 
 
 def fly_distributed(name, seed, duration_s, relay_every=1, delay_ticks=0, cut=None):
@@ -88,17 +88,17 @@ def _agent():
 
 def test_values_not_for_us_or_older_are_dropped():
     a = _agent()
-    ns = NeighbourState(2, 1, 4, 5000, 0, 10.0, 8.0)
+    ns = NeighborState(2, 1, 4, 5000, 0, 10.0, 8.0)
     assert a.on_neighbour(ns, 1.0)
-    assert not a.on_neighbour(NeighbourState(2, 1, 4, 4000, 0, 99.0, 8.0), 1.1)  # older
-    assert not a.on_neighbour(NeighbourState(5, 1, 4, 6000, 0, 10.0, 8.0), 1.1)  # not for us
-    assert not a.on_neighbour(NeighbourState(2, 7, 4, 6000, 0, 10.0, 8.0), 1.1)  # not a nbr
+    assert not a.on_neighbour(NeighborState(2, 1, 4, 4000, 0, 99.0, 8.0), 1.1)  # older
+    assert not a.on_neighbour(NeighborState(5, 1, 4, 6000, 0, 10.0, 8.0), 1.1)  # not for us
+    assert not a.on_neighbour(NeighborState(2, 7, 4, 6000, 0, 10.0, 8.0), 1.1)  # not a nbr
     assert a.heard[1].state.x_bar_m == 10.0
 
 
 def test_neighbour_values_are_extrapolated_by_hold_and_age():
     a = _agent()
-    a.on_neighbour(NeighbourState(2, 1, 4, 5000, 100, 10.0, 8.0), now_s=3.0)
+    a.on_neighbour(NeighborState(2, 1, 4, 5000, 100, 10.0, 8.0), now_s=3.0)
     nb, fresh = a._neighbour_values(now_s=3.2)
     assert fresh and nb.x_bar[0] == pytest.approx(10.0 + 8.0 * 0.3)
 

@@ -18,7 +18,7 @@ from wire.messages import (
     AssignmentAck,
     Flags,
     FormationStatus,
-    NeighbourState,
+    NeighborState,
 )
 
 STATUS = FormationStatus(123456, 7, 1234.5, 1200.25, 7.5, -1.5, 2.0, 3.25, 0.5, 7.75, 1100.0,
@@ -84,7 +84,7 @@ def test_assignment_round_trip(path):
     a = Assignment(4, 12, path, (2, 3, 9))
     (msg,) = Codec(4, AGENT_COMPID).decode(Codec(255, 190).encode(a.to_message()))
     back = Assignment.from_message(msg)
-    assert back.neighbours == (2, 3, 9) and back.revision == 12 and back.target_sysid == 4
+    assert back.neighbours == (2, 3, 9) and back.revision == 12 and back.target_system == 4
     assert type(back.path) is type(path)
     for f in path.__dataclass_fields__:
         assert getattr(back.path, f) == pytest.approx(getattr(path, f), rel=1e-7, abs=1e-6)
@@ -111,11 +111,11 @@ def test_invalid_assignment_names_the_field(change, words):
 
 
 def test_neighbour_and_ack_round_trip():
-    n = NeighbourState(3, 5, 2, 40000, 70000, 501.5, 7.9, 480.0, 8.0, 0.4, 3)
+    n = NeighborState(3, 5, 2, 40000, 70000, 501.5, 7.9, 480.0, 8.0, 0.4, 3)
     (m,) = Codec(3, AGENT_COMPID).decode(Codec(255, 190).encode(n.to_message()))
-    got = NeighbourState.from_message(m)
+    got = NeighborState.from_message(m)
     assert got.held_ms == 65535  # clamped to the field
-    assert (got.x_bar_m, got.rear_m, got.neighbour_sysid, got.rear_via) == (501.5, 480.0, 5, 3)
+    assert (got.x_bar_m, got.rear_m, got.neighbor_sysid, got.rear_via) == (501.5, 480.0, 5, 3)
     ack = AssignmentAck(255, 9, "old_revision")
     (m,) = Codec(255, 190).decode(Codec(3, AGENT_COMPID).encode(ack.to_message()))
     assert AssignmentAck.from_message(m) == ack
