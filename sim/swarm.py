@@ -29,20 +29,16 @@ from sim.simulator import Simulation
 from sim.vehicle import AUTOPILOT_COMPID, SimulatedDrone
 from wire import formation_dialect as mavlink
 from wire.codec import Codec
+from wire.loop import stop_on_signals
 from wire.messages import AGENT_COMPID
 
 
 def _fly_group(cfg: FormationConfig, seed, only, station, duration_s, speedup,
                key=None) -> None:
-    import signal
-
     async def main() -> None:
-        stop = asyncio.Event()
-        loop = asyncio.get_running_loop()
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            loop.add_signal_handler(sig, stop.set)
-        swarm = Swarm(build_drones(cfg, seed, only), cfg.sim.dt_s, signing_key=key)
-        await swarm.run(station, duration_s, speedup, stop)
+        with stop_on_signals(asyncio.Event()) as stop:
+            swarm = Swarm(build_drones(cfg, seed, only), cfg.sim.dt_s, signing_key=key)
+            await swarm.run(station, duration_s, speedup, stop)
     asyncio.run(main())
 
 

@@ -50,6 +50,7 @@ from formation.config import FormationConfig
 from wire import formation_dialect as mavlink
 from wire.clock import PeerClock
 from wire.links import REMOTE, Link, make_link
+from wire.loop import stop_on_signals
 from wire.messages import AGENT_COMPID, Flags
 from wire.urls import parse_link
 
@@ -403,35 +404,29 @@ async def serve_agent(cfg: FormationConfig, sysid: int, autopilot_url: str, stat
                       mapping_name: str | None = None, duration_s: float | None = None,
                       out=print) -> StockAgent:
     """``fgcs agent``: one agent until SIGINT/SIGTERM (or ``duration_s``), a line a second."""
-    import signal
-
     agent = StockAgent(cfg, sysid, autopilot_url, station_url, mapping_name)
     stop = asyncio.Event()
-    loop = asyncio.get_running_loop()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        loop.add_signal_handler(sig, stop.set)
-    task = asyncio.create_task(agent.run(stop))
-    out(f"agent for drone {sysid}: autopilot {agent.ap.describe()}, station "
-        f"{agent.station.describe()}, {agent.mapping} mapping")
-    start, said = time.monotonic(), 0
-    try:
-        while not stop.is_set():
-            with contextlib.suppress(TimeoutError):
-                await asyncio.wait_for(stop.wait(), 1.0)
-            for text in agent.reports[said:]:
-                out(f"report: {text}")
-            said = len(agent.reports)
-            hb = agent.heartbeat
-            state = ("in control" if agent.in_control else "engaged" if agent.formation.engaged
-                     else "standing by")
-            out(f"autopilot {'-' if hb is None else agent.mode}"
-                f"{'' if hb is None or hb['armed'] else ' disarmed'}, {state}, "
-                f"{agent.commands_sent} commands")
-            if duration_s is not None and time.monotonic() - start >= duration_s:
-                stop.set()
-    finally:
-        stop.set()
-        await task
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            loop.remove_signal_handler(sig)
+    with stop_on_signals(stop):
+        task = asyncio.create_task(agent.run(stop))
+        out(f"agent for drone {sysid}: autopilot {agent.ap.describe()}, station "
+            f"{agent.station.describe()}, {agent.mapping} mapping")
+        start, said = time.monotonic(), 0
+        try:
+            while not stop.is_set():
+                with contextlib.suppress(TimeoutError):
+                    await asyncio.wait_for(stop.wait(), 1.0)
+                for text in agent.reports[said:]:
+                    out(f"report: {text}")
+                said = len(agent.reports)
+                hb = agent.heartbeat
+                state = ("in control" if agent.in_control else "engaged" if agent.formation.engaged
+                         else "standing by")
+                out(f"autopilot {'-' if hb is None else agent.mode}"
+                    f"{'' if hb is None or hb['armed'] else ' disarmed'}, {state}, "
+                    f"{agent.commands_sent} commands")
+                if duration_s is not None and time.monotonic() - start >= duration_s:
+                    stop.set()
+        finally:
+            stop.set()
+            await task
     return agent

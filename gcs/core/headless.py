@@ -7,12 +7,12 @@ flushes the tlogs and persists the signing timestamps.
 from __future__ import annotations
 
 import asyncio
-import signal
 import time
 from pathlib import Path
 
 from formation.config import FormationConfig
 from gcs.core.station import Station
+from wire.loop import stop_on_signals
 
 
 async def serve(cfg: FormationConfig, links: list[str], relay_hz: float = 5.0,
@@ -39,40 +39,36 @@ async def serve(cfg: FormationConfig, links: list[str], relay_hz: float = 5.0,
         ended = f", ended {len(r.unclean)} unclean session(s) {r.unclean}" if r.unclean else ""
         out(f"session {r.session_id} in {r.path}{ended}")
     stop = asyncio.Event()
-    loop = asyncio.get_running_loop()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        loop.add_signal_handler(sig, stop.set)
-    task = asyncio.create_task(station.run(stop))
-    agent_tasks = [asyncio.create_task(a.run(stop)) for a in agents]
-    for a in agents:
-        out(f"agent for drone {a.sysid}: autopilot {a.ap.describe()}, {a.mapping} mapping")
-    start = time.monotonic()
-    seen_events = 0
-    try:
-        while not stop.is_set():
-            try:
-                await asyncio.wait_for(stop.wait(), 1.0)
-            except TimeoutError:
-                pass
-            fleet = station.fleet
-            new = min(fleet.events_total - seen_events, len(fleet.events))
-            for kind, _sysid, text in fleet.events[len(fleet.events) - new:]:
-                out(f"event {kind}: {text}")
-            seen_events = fleet.events_total
-            elapsed = time.monotonic() - start
-            out(station.status_line(elapsed))
-            for link in station.links:
-                if link.error and not link.up:
-                    out(f"link {link.name} down: {link.error}")
-            if duration_s is not None and elapsed >= duration_s:
-                stop.set()
-    finally:
-        stop.set()
-        await task
-        for t in agent_tasks:
-            await t
-        station.close()
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            loop.remove_signal_handler(sig)
+    with stop_on_signals(stop):
+        task = asyncio.create_task(station.run(stop))
+        agent_tasks = [asyncio.create_task(a.run(stop)) for a in agents]
+        for a in agents:
+            out(f"agent for drone {a.sysid}: autopilot {a.ap.describe()}, {a.mapping} mapping")
+        start = time.monotonic()
+        seen_events = 0
+        try:
+            while not stop.is_set():
+                try:
+                    await asyncio.wait_for(stop.wait(), 1.0)
+                except TimeoutError:
+                    pass
+                fleet = station.fleet
+                new = min(fleet.events_total - seen_events, len(fleet.events))
+                for kind, _sysid, text in fleet.events[len(fleet.events) - new:]:
+                    out(f"event {kind}: {text}")
+                seen_events = fleet.events_total
+                elapsed = time.monotonic() - start
+                out(station.status_line(elapsed))
+                for link in station.links:
+                    if link.error and not link.up:
+                        out(f"link {link.name} down: {link.error}")
+                if duration_s is not None and elapsed >= duration_s:
+                    stop.set()
+        finally:
+            stop.set()
+            await task
+            for t in agent_tasks:
+                await t
+            station.close()
     out("station stopped")
     return station

@@ -16,6 +16,7 @@ import time
 from fastapi import WebSocket, WebSocketDisconnect
 
 from gcs.core.alerts import alerts
+from wire.loop import ticks
 
 
 class Client:
@@ -63,18 +64,9 @@ class LiveHub:
     async def run(self, app_state, hz: float, stop: asyncio.Event) -> None:
         """Publish on a fixed schedule (tick k at start + k / hz): building the state takes
         time, and sleeping a whole period after it would run slower than ``hz``."""
-        loop = asyncio.get_running_loop()
-        start, k = loop.time(), 0
-        while not stop.is_set():
+        async for _ in ticks(hz, stop):
             if self.clients:
                 self.publish(self.state(app_state))
-            k += 1
-            delay = start + k / hz - loop.time()
-            if delay < 0:  # fell behind by more than a tick: skip, never burst
-                k = int((loop.time() - start) * hz) + 1
-                delay = start + k / hz - loop.time()
-            with contextlib.suppress(TimeoutError):
-                await asyncio.wait_for(stop.wait(), delay)
 
     async def serve(self, ws: WebSocket) -> None:
         client = Client()

@@ -31,6 +31,7 @@ import numpy as np
 from gcs.core.geometry import path_points
 from gcs.server.deps import view
 from guidance.pathset import LineSpec
+from wire.loop import ticks
 
 TRAIL_EVERY_S = 2.0
 ENVELOPE_STEP_M = 0.25  # re-send a drone's envelope when its amplitude moved this much
@@ -313,13 +314,6 @@ class Scene:
 
 
 async def run_scene(scene: Scene, hz: float, stop: asyncio.Event) -> None:
-    import contextlib
-
-    loop = asyncio.get_running_loop()
-    start, k = loop.time(), 0
-    while not stop.is_set():
+    async for _ in ticks(hz, stop):
         scene.update()
-        k = max(k + 1, int((loop.time() - start) * hz))  # fixed schedule, no bursts
-        with contextlib.suppress(TimeoutError):
-            await asyncio.wait_for(stop.wait(), max(start + k / hz - loop.time(), 0.0))
 
