@@ -51,7 +51,7 @@ function modeOf(v) {
   if (v.lost) return "lost";
   if (v.conflict) return "conflict";
   if (!v.status) return "no status";
-  return (v.status.flags & 16) ? "formation" : "path only";
+  return (v.status.flags & FLAGS.ENGAGED) ? "formation" : "path only";
 }
 
 function renderFleet(s) {
@@ -60,7 +60,7 @@ function renderFleet(s) {
     const st = v.status || {};
     const tel = v.telemetry || {};
     const hb = v.heartbeat || {};
-    const cls = v.lost || v.conflict ? "bad" : (st.flags & 2) ? "warn" : "ok";
+    const cls = v.lost || v.conflict ? "bad" : (st.flags & FLAGS.STALE_NEIGHBOUR) ? "warn" : "ok";
     return `<tr data-sysid="${v.sysid}" class="${cls}${selected.has(v.sysid) ? " sel" : ""}">
       <td><input type="checkbox" data-select="${v.sysid}" ${selected.has(v.sysid) ? "checked" : ""}></td>
       <td>${v.sysid}</td><td title="${esc(v.link || "")}">${esc(v.link || "-")}</td><td>${fmt(v.heartbeat_age_s)}</td>

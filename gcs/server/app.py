@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import json
 import subprocess
 import sys
 from contextlib import asynccontextmanager
@@ -23,7 +24,7 @@ from pathlib import Path
 from fastapi import FastAPI, WebSocket
 from fastapi.exceptions import RequestValidationError
 from fastapi.middleware.cors import CORSMiddleware
-from fastapi.responses import FileResponse, JSONResponse
+from fastapi.responses import FileResponse, JSONResponse, Response
 from fastapi.staticfiles import StaticFiles
 
 from formation.config import load_config
@@ -35,6 +36,7 @@ from gcs.server.live import LiveHub
 from gcs.server.routes import commands, events, formation, links, replay, sessions, swarm, vehicles
 from gcs.server.routes.swarm import stop_process
 from gcs.server.settings import Settings
+from wire.messages import Flags
 
 
 def _swarm_process(settings: Settings, port: int) -> subprocess.Popen:
@@ -143,5 +145,14 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     def index() -> FileResponse:
         return FileResponse(web / "index.html")
 
+    @app.get("/flags.js", include_in_schema=False)
+    def flags_js() -> Response:
+        """FORMATION_STATUS flag bits for the dashboard, from the dialect (one source)."""
+        return Response(FLAGS_JS, media_type="text/javascript")
+
     app.mount("/static", StaticFiles(directory=web), name="static")
     return app
+
+
+FLAGS_JS = ("// FORMATION_STATUS.flags bits, from wire.messages.Flags\nconst FLAGS = Object.freeze("
+            + json.dumps({k: v for k, v in vars(Flags).items() if k.isupper()}) + ");\n")

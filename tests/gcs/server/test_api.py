@@ -3,6 +3,7 @@ simulated drones (a real swarm on loopback UDP, in a thread) where drones must a
 
 import asyncio
 import json
+import re
 import socket
 import tempfile
 import threading
@@ -19,6 +20,7 @@ from gcs.server.settings import Settings
 from sim.swarm import Swarm, build_drones
 from wire import formation_dialect as mavlink
 from wire.codec import Codec
+from wire.messages import Flags
 
 CONFIGS = Path(__file__).resolve().parents[3] / "configs"
 DELTA = CONFIGS / "delta_3.yaml"
@@ -79,6 +81,16 @@ def test_every_route_but_health_needs_a_token(client):
     assert client.post("/api/links", json={"url": "udpin:127.0.0.1:0"}).status_code == 401
     with pytest.raises(Exception), client.websocket_connect("/ws") as ws:  # noqa: B017
         ws.receive_text()
+
+
+def test_the_dashboard_reads_its_flag_bits_from_the_dialect(client):
+    r = client.get("/flags.js")  # a static asset: no token, says nothing about the fleet
+    assert r.status_code == 200 and r.headers["content-type"].startswith("text/javascript")
+    flags = json.loads(r.text[r.text.index("(") + 1:r.text.rindex(")")])
+    assert flags == {k: v for k, v in vars(Flags).items() if k.isupper()}
+    assert flags["ENGAGED"] == mavlink.FORMATION_STATUS_FLAGS_ENGAGED
+    app_js = (CONFIGS.parent / "web" / "app.js").read_text()
+    assert "FLAGS.ENGAGED" in app_js and not re.search(r"flags\s*&\s*\d", app_js)
 
 
 def test_a_broken_config_is_refused_with_field_paths_and_changes_nothing(client):
