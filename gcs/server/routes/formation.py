@@ -154,13 +154,34 @@ def current(station: Station, manager: Manager, _: Reader) -> dict:
             "config": station.cfg.model_dump(mode="json")}
 
 
-@router.post("/validate")
+# The request body of validate and apply, read by hand (limits above) but described in the
+# OpenAPI schema as what it is: a config file uploaded as multipart, or the config as JSON or
+# YAML text. FormationConfig's schema is added to the components by ``config_schemas``.
+CONFIG_BODY = {"requestBody": {"required": True, "content": {
+    "multipart/form-data": {"schema": {
+        "type": "object", "required": ["file"],
+        "properties": {"file": {"type": "string", "format": "binary",
+                                "description": "a formation config, YAML or JSON"}}}},
+    "application/json": {"schema": {"$ref": "#/components/schemas/FormationConfig"}},
+    "application/yaml": {"schema": {"type": "string",
+                                    "description": "a formation config as YAML text"}},
+}}}
+
+
+def config_schemas() -> dict[str, dict]:
+    """FormationConfig and the models it uses, as OpenAPI components."""
+    schema = FormationConfig.model_json_schema(ref_template="#/components/schemas/{model}")
+    defs = schema.pop("$defs", {})
+    return {**defs, "FormationConfig": schema}
+
+
+@router.post("/validate", openapi_extra=CONFIG_BODY)
 async def validate(request: Request, station: Station, _: Reader) -> dict:
     cfg = await config_from_request(request)
     return {"valid": True, "name": cfg.name, "diff": diff(station.cfg, cfg).as_dict()}
 
 
-@router.post("/apply")
+@router.post("/apply", openapi_extra=CONFIG_BODY)
 async def apply(request: Request, manager: LiveManager, _: Writer, who: Who,
                 force: bool = False) -> dict:
     return await _apply(manager, await config_from_request(request), who, force)

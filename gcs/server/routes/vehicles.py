@@ -1,4 +1,5 @@
-"""Vehicles: list and detail (telemetry, formation status, link stats, last-seen age)."""
+"""Vehicles: list and detail (telemetry, formation status, link stats, last-seen age), in the
+typed contract of ``gcs.server.schemas``."""
 
 from __future__ import annotations
 
@@ -6,20 +7,21 @@ from fastapi import APIRouter, HTTPException
 
 from gcs.server.auth import Reader
 from gcs.server.deps import Station
-from gcs.server.live import clean
+from gcs.server.schemas import VehicleDetail, VehicleState, vehicle_state
 
 router = APIRouter(prefix="/api/vehicles", tags=["vehicles"])
 
 
-@router.get("")
-def list_vehicles(station: Station, _: Reader) -> list[dict]:
-    return clean(station.snapshot()["vehicles"])
+@router.get("", response_model=list[VehicleState])
+def list_vehicles(station: Station, _: Reader) -> list[VehicleState]:
+    return [vehicle_state(v) for v in station.snapshot()["vehicles"]]
 
 
-@router.get("/{sysid}")
-def vehicle(sysid: int, station: Station, _: Reader) -> dict:
+@router.get("/{sysid}", response_model=VehicleDetail)
+def vehicle(sysid: int, station: Station, _: Reader) -> VehicleDetail:
     for v in station.snapshot()["vehicles"]:
         if v["sysid"] == sysid:
-            v["params"] = dict(station.vehicles[sysid].params)
-            return clean(v)
+            base = vehicle_state(v).model_dump()
+            return VehicleDetail.model_validate(
+                {**base, "params": dict(station.vehicles[sysid].params)})
     raise HTTPException(404, f"unknown drone {sysid}: heard {sorted(station.vehicles)}")

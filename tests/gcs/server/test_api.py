@@ -406,3 +406,17 @@ def test_events_keep_counting_past_the_thousand_kept(client):
     fleet.event("test", 0, "one more")  # new events are served after the thousandth
     r = client.get(f"/api/events?since={r['next']}", headers=R).json()
     assert [e["text"] for e in r["events"]] == ["one more"] and r["next"] == total + 1
+
+
+def test_the_api_describes_its_state_and_its_config_bodies(client):
+    spec = client.get("/openapi.json").json()
+    schemas = spec["components"]["schemas"]
+    ok = spec["paths"]["/api/vehicles"]["get"]["responses"]["200"]["content"]
+    assert ok["application/json"]["schema"]["items"]["$ref"].endswith("/VehicleState")
+    assert {"VehicleState", "StatusState", "Telemetry", "FormationConfig", "GainsConfig"} \
+        <= set(schemas)
+    body = spec["paths"]["/api/formation/apply"]["post"]["requestBody"]["content"]
+    assert body["multipart/form-data"]["schema"]["properties"]["file"]["format"] == "binary"
+    assert body["application/json"]["schema"]["$ref"] == "#/components/schemas/FormationConfig"
+    refs = re.findall(r'"\$ref": "#/components/schemas/(\w+)"', json.dumps(spec))
+    assert set(refs) <= set(schemas)  # every reference resolves
