@@ -19,6 +19,7 @@ Statistics and the relay's byte budget are in ``wire.linkstats``.
 from __future__ import annotations
 
 import asyncio
+import logging
 import os
 import socket
 import time
@@ -31,6 +32,8 @@ from wire.faults import Faults
 from wire.linkstats import Budget, LinkStats
 from wire.tlog import TlogWriter, tlog_name
 from wire.urls import LinkUrl
+
+log = logging.getLogger(__name__)
 
 REMOTE = "remote"
 REOPEN_S = 1.0
@@ -72,6 +75,7 @@ class Link:
         self.tlog: TlogWriter | None = None  # opened with the link, named by what it bound
         self.up = False
         self.error: str | None = None  # why the link is down, if it is
+        self._logged_error: str | None = None  # the last reason logged (once per reason)
 
     @property
     def signed(self) -> bool:
@@ -275,6 +279,9 @@ class StreamLink(Link):
                 self.error = "closed by the far end"
             except (OSError, ValueError) as exc:  # refused, unplugged, no such device
                 self.error = f"{type(exc).__name__}: {exc}"
+            if self.up or self.error != self._logged_error:
+                log.warning("link %s down: %s", self.describe(), self.error)
+                self._logged_error = self.error
             self.up, self._writer = False, None
             # a new connection restarts the far end's parser: so must ours
             self.peers.pop(REMOTE, None)

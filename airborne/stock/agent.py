@@ -38,6 +38,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import dataclasses
+import logging
 import math
 import time
 
@@ -53,6 +54,8 @@ from wire.links import REMOTE, Link, make_link
 from wire.loop import stop_on_signals
 from wire.messages import AGENT_COMPID, Flags
 from wire.urls import parse_link
+
+log = logging.getLogger(__name__)
 
 WATCHDOG_S = 0.1  # agent monotonic s between housekeeping ticks (the telemetry watchdog)
 AP_COMPID = 1
@@ -170,6 +173,8 @@ class StockAgent:
         self.ap.send(msg, self.ap_key)
 
     def report(self, text: str, severity: int = mavlink.MAV_SEVERITY_WARNING) -> None:
+        log.log(logging.WARNING if severity <= mavlink.MAV_SEVERITY_WARNING else logging.INFO,
+                "drone %d: %s", self.sysid, text)
         self.reports.append(text)
         for _, m in statustext(severity, text, self.component.text_id()):
             self.station.send(m)

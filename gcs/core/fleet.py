@@ -33,6 +33,7 @@ formation holding 0.4 m; with 1 s p95 0.03-0.15 m, worst 0.10-0.49 m.
 
 from __future__ import annotations
 
+import logging
 import math
 import statistics
 from collections import deque
@@ -41,6 +42,12 @@ from dataclasses import dataclass, field
 from wire.clock import PeerClock
 from wire.links import Link
 from wire.messages import FormationStatus
+
+log = logging.getLogger(__name__)
+# events that mean something is wrong are warnings; the rest (joins, routes, edits) info
+EVENT_LEVELS = {k: logging.WARNING for k in (
+    "lost", "conflict", "implausible", "unknown_drone", "bad_value", "statustext_dropped",
+    "alert")}
 
 DEDUP_WINDOW_S = 2.0
 ROUTE_ACTIVE_S = 2.0
@@ -198,6 +205,7 @@ class Fleet:
         self.listeners: list = []  # called with each new event (the session recorder)
 
     def event(self, kind: str, sysid: int, text: str) -> None:
+        log.log(EVENT_LEVELS.get(kind, logging.INFO), "%s: %s", kind, text)
         self.events.append((kind, sysid, text))
         self.events_total += 1
         del self.events[:-1000]

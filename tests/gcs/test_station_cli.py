@@ -81,3 +81,32 @@ def test_bad_links_in_the_config_are_named_by_their_field(tmp_path):
     assert "station.links[1]: link 'tcp:nowhere': expected tcp:HOST:PORT" in r.stderr
     assert "station.forwards[0]: link udpout:127.0.0.1:1: option jitter_ms='-5' must be >= 0" \
         in r.stderr
+
+
+def test_events_and_errors_are_logged_to_stderr_at_the_level_asked(tmp_path):
+    from wire import formation_dialect as mavlink
+    from wire.codec import Codec
+
+    port = free_udp_port()
+    station = subprocess.Popen([FGCS, "--log-level", "info", "station", "--config",
+                                str(ROOT / "configs" / "delta_3.yaml"), "--link",
+                                f"udpin:127.0.0.1:{port}", "--record-dir", "none"],
+                               cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                               text=True)
+    try:
+        hb = mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_FIXED_WING,
+                                               mavlink.MAV_AUTOPILOT_GENERIC, 0, 0, 4, 3)
+        first = station.stdout.readline()  # the link is open once it says so
+        assert "station listening on" in first, first
+        tx = Codec(42, 1)  # not a drone of delta_3
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            for _ in range(5):
+                s.sendto(tx.encode(hb), ("127.0.0.1", port))
+                time.sleep(0.2)
+        time.sleep(0.5)
+    finally:
+        station.send_signal(signal.SIGINT)
+        out, err = station.communicate(timeout=20)
+    assert station.returncode == 0, err
+    assert "WARNING gcs.core.fleet: unknown_drone: sysid 42" in err
+    assert "WARNING" not in out  # stdout keeps its status lines only
