@@ -31,6 +31,7 @@ from wire import formation_dialect as mavlink
 from wire.codec import Codec
 from wire.loop import stop_on_signals
 from wire.messages import AGENT_COMPID
+from wire.signing import SigningState
 
 
 def _fly_group(cfg: FormationConfig, seed, only, station, duration_s, speedup,
@@ -129,8 +130,9 @@ class _Radio(asyncio.DatagramProtocol):
         self.tx = {AUTOPILOT_COMPID: Codec(drone.sysid, AUTOPILOT_COMPID),
                    AGENT_COMPID: Codec(drone.sysid, AGENT_COMPID)}
         if swarm.signing_key is not None:  # sign what we send, refuse what is not signed
+            radio = SigningState(swarm.signing_key, time.time)  # stamps on the wall clock
             for c in (self.rx, *self.tx.values()):
-                c.enable_signing(swarm.signing_key, time.time())
+                c.enable_signing(radio, time.time())
         self.transport: asyncio.DatagramTransport | None = None
 
     def connection_made(self, transport) -> None:

@@ -7,7 +7,8 @@ Nothing here reads a clock: signing timestamps come from the caller (``unix_s``)
 Signing (MAVLink 2): the 32-byte secret is sha256 of a passphrase, or 64 hex digits given as
 such. With a key set, frames without a valid signature are refused, except message ids listed
 in ``allow_unsigned`` (e.g. RADIO_STATUS from a modem that cannot sign); replayed or older
-timestamps are refused per (link, system, component) stream by pymavlink.
+timestamps are refused per (link id, system, component) stream by ``wire.signing`` (one table
+per link and key, the signature checked before anything is recorded), not pymavlink's own.
 """
 
 from __future__ import annotations
@@ -18,9 +19,8 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 from wire import formation_dialect as mavlink
+from wire.signing import SigningState, signing_timestamp
 
-# MAVLink signing timestamps count 10 us units since 2015-01-01T00:00:00Z.
-SIGNING_EPOCH_UNIX_S = 1420070400
 _HEX_KEY = re.compile(r"[0-9a-fA-F]{64}")
 
 
@@ -31,11 +31,6 @@ def signing_key(secret: str) -> bytes:
     if not secret:
         raise ValueError("signing passphrase is empty")
     return hashlib.sha256(secret.encode()).digest()
-
-
-def signing_timestamp(unix_s: float) -> int:
-    """MAVLink signing timestamp (10 us since 2015-01-01) for a Unix time."""
-    return int((unix_s - SIGNING_EPOCH_UNIX_S) * 1e5)
 
 
 class _NoFile:
@@ -66,19 +61,25 @@ class Codec:
         self.mav = mavlink.MAVLink(_NoFile(), srcSystem=src_system, srcComponent=src_component)
         self.mav.robust_parsing = True
         self.stats = CodecStats()
+        self.signing: SigningState | None = None
         self._allow_unsigned: frozenset[int] = frozenset()
 
     # -- signing -----------------------------------------------------------------------------
-    def enable_signing(self, key: bytes, unix_s: float, link_id: int = 0,
+    def enable_signing(self, key: bytes | SigningState, unix_s: float, link_id: int = 0,
                        sign_outgoing: bool = True, allow_unsigned: Iterable[int] = ()) -> None:
-        """Sign outgoing frames and refuse incoming ones without a valid signature."""
-        if len(key) != 32:
-            raise ValueError(f"signing key must be 32 bytes, got {len(key)}")
+        """Sign outgoing frames and refuse incoming ones without a valid signature.
+
+        ``key`` is a 32-byte key (this codec alone, its clock fixed at ``unix_s``) or the
+        link's ``SigningState``, shared by its codecs: one replay table whatever address a
+        frame comes from, outgoing stamps from its clock (``wire.signing``)."""
+        state = key if isinstance(key, SigningState) else SigningState(key, lambda: unix_s)
         s = self.mav.signing
-        s.secret_key = key
+        s.secret_key = state.key
         s.link_id = link_id
         s.sign_outgoing = sign_outgoing
         s.timestamp = max(s.timestamp, signing_timestamp(unix_s))
+        self.signing = state
+        self.mav.check_signature = state.verify  # signature first, then the shared table
         self._allow_unsigned = frozenset(allow_unsigned)
         s.allow_unsigned_callback = lambda _mav, msg_id: msg_id in self._allow_unsigned
 
@@ -90,6 +91,8 @@ class Codec:
     # -- encode / decode --------------------------------------------------------------------
     def encode(self, msg: mavlink.MAVLink_message) -> bytes:
         """One MAVLink 2 frame, with this peer's next sequence number (and signature)."""
+        if self.signing is not None:  # max(last + 1, now): stamps never fall behind
+            self.mav.signing.timestamp = self.signing.stamp_from(self.mav.signing.timestamp)
         buf = msg.pack(self.mav)
         self.mav.seq = (self.mav.seq + 1) % 256
         self.stats.frames_out += 1

@@ -30,6 +30,7 @@ from pathlib import Path
 from wire.codec import Codec, signing_key
 from wire.faults import Faults
 from wire.linkstats import Budget, LinkStats
+from wire.signing import SigningState
 from wire.tlog import TlogWriter, tlog_name
 from wire.urls import LinkUrl
 
@@ -60,7 +61,7 @@ class Link:
 
     def __init__(self, url: LinkUrl, sink: Sink, sysid: int, compid: int,
                  record_dir: Path | None = None, time_scale: Callable[[], float] = lambda: 1.0,
-                 signing_timestamps: dict[str, int] | None = None) -> None:
+                 signing_timestamps: dict[str, dict | int] | None = None) -> None:
         self.url, self.name, self.sink = url, str(url), sink
         self.sysid, self.compid = sysid, compid
         self.faults = Faults(**url.fault_settings())
@@ -68,7 +69,11 @@ class Link:
         self.time_scale = time_scale  # drone s per wall s, for fault delays
         self.key = (signing_key(url.signing_file.read_text().strip())
                     if url.signing_file is not None else None)
-        self._min_signing_ts = (signing_timestamps or {}).get(self.name, 0)
+        self.signing: SigningState | None = None  # one replay table for every peer
+        if self.key is not None:
+            newest, streams = SigningState.from_json((signing_timestamps or {}).get(self.name, 0))
+            self.signing = SigningState(self.key, time.time, streams)
+            self.signing.newest = newest
         self.stats = LinkStats()
         self.peers: dict[object, Peer] = {}
         self.record_dir = record_dir
@@ -76,27 +81,31 @@ class Link:
         self.up = False
         self.error: str | None = None  # why the link is down, if it is
         self._logged_error: str | None = None  # the last reason logged (once per reason)
+        self.last_refused: tuple[object, float] | None = None  # (source, monotonic s)
 
     @property
     def signed(self) -> bool:
         return self.key is not None
 
-    def signing_timestamp(self) -> int:
-        """The newest signing timestamp any codec of this link used (persist it)."""
-        return max([self._min_signing_ts] + [max(p.tx.signing_timestamp, p.rx.signing_timestamp)
-                                             for p in self.peers.values()])
+    def signing_state(self) -> dict | None:
+        """What to persist: the newest timestamp used or verified, and the replay table."""
+        if self.signing is None:
+            return None
+        s = self.signing
+        s.newest = max([s.newest] + [p.tx.signing_timestamp for p in self.peers.values()])
+        return s.as_json()
 
     def peer(self, key, addr=None) -> Peer:
         p = self.peers.get(key)
         if p is None:
             p = self.peers[key] = Peer(Codec(self.sysid, self.compid),
                                        Codec(self.sysid, self.compid), addr if addr else key)
-            if self.key is not None:
+            if self.signing is not None:
                 for c in (p.rx, p.tx):
-                    c.enable_signing(self.key, time.time(),
+                    c.enable_signing(self.signing, time.time(),
                                      allow_unsigned=self.url.allow_unsigned)
                     c.mav.signing.timestamp = max(c.mav.signing.timestamp,
-                                                  self._min_signing_ts + 1)
+                                                  self.signing.newest + 1)
         return p
 
     # -- in ----------------------------------------------------------------------------------
@@ -116,7 +125,9 @@ class Link:
             st.bad_frames += new_bad
             st.errors = [*st.errors, *p.rx.stats.errors[-new_bad:]][-10:]  # newest last
         st.unknown_ids += p.rx.stats.unknown_ids - b_unk
-        st.refused_signature += p.rx.stats.refused_signature - b_ref
+        if (refused := p.rx.stats.refused_signature - b_ref) > 0:
+            st.refused_signature += refused
+            self.last_refused = (p.addr, now_s)  # for the alert: who, and when (monotonic s)
         if msgs:
             p.valid = True
         elif listener and not p.valid:

@@ -3,7 +3,9 @@
 Kinds: ``link_down`` (a stream link that cannot open), ``lost`` (a drone silent past the lost
 timeout), ``conflict`` (two vehicles claim one sysid), ``unknown_drone`` (a sysid not in the
 config), ``stale_neighbour``, ``outside_omega_b``, ``amplitude_cap`` (from each drone's
-FORMATION_STATUS flags), ``out_of_formation`` (a drone whose agent is disengaged: not relayed,
+FORMATION_STATUS flags), ``refused_frames`` (a link refused frames as unsigned, forged or
+replayed in the last ``REFUSED_S``: the link, the source address and the count per cause),
+``out_of_formation`` (a drone whose agent is disengaged: not relayed,
 so its neighbours neither wait for nor chase it), ``graph_split``: with lost, absent or
 disengaged drones removed, the graph falls apart, and the alert names the parts (in a tree one
 drone out splits it; each part converges on its own), and ``diverging``: an edge between two
@@ -21,6 +23,7 @@ from guidance.graph import components
 from wire.messages import Flags
 
 IMPLAUSIBLE_S = 10.0  # station s an implausible status keeps its alert up
+REFUSED_S = 10.0  # station s a refused (unsigned, forged, replayed) frame keeps its alert up
 DIVERGING_M = 3.0
 DIVERGING_GROWTH_M = 2.0
 DIVERGING_WINDOW_S = 5.0
@@ -55,6 +58,10 @@ def graph_split(ids: list[int], edges: list[tuple[int, int]], down: set[int]) ->
     return parts if len(parts) > 1 else []
 
 
+def _source(addr) -> str:
+    return f"{addr[0]}:{addr[1]}" if isinstance(addr, tuple) and len(addr) == 2 else str(addr)
+
+
 def alerts(station) -> list[dict]:
     out: list[dict] = []
     station_now = time.monotonic()
@@ -62,6 +69,13 @@ def alerts(station) -> list[dict]:
     def add(kind: str, severity: str, text: str, sysid: int | None = None) -> None:
         out.append({"kind": kind, "severity": severity, "sysid": sysid, "text": text})
 
+    for link in station.links + station.forwards:
+        if link.last_refused is not None and station_now - link.last_refused[1] < REFUSED_S:
+            causes = ", ".join(f"{n} {k.replace('_', ' ')}" for k, n in
+                               (link.signing.refused.items() if link.signing else ()) if n)
+            add("refused_frames", "error", f"forged or replayed frames on link {link.name} "
+                f"from {_source(link.last_refused[0])}: {link.stats.refused_signature} refused"
+                + (f" ({causes})" if causes else " (unsigned)"))
     for link in station.links:
         if not link.up and link.error:
             add("link_down", "error", f"link {link.name} down: {link.error}")

@@ -16,6 +16,7 @@ def snapshot(station, now: float) -> dict:
         "loss_pct": link.stats.loss_pct(), "bad_frames": link.stats.bad_frames,
         "unknown_ids": link.stats.unknown_ids,
         "refused_signature": link.stats.refused_signature,
+        "refused_by_cause": dict(link.signing.refused) if link.signing else {},
         "over_budget": link.stats.over_budget, "send_errors": link.stats.send_errors,
         "rate_in_hz": link.stats.rate_in_hz, "rate_out_hz": link.stats.rate_out_hz,
         "budget_Bps": link.budget.rate, "faults_dropped": link.faults.dropped,

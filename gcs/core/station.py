@@ -42,6 +42,7 @@ from wire.messages import (
     Flags,
     FormationStatus,
 )
+from wire.signing import SigningState
 from wire.urls import LinkUrl, parse_link
 
 SIGNING_STATE = "signing_timestamps.json"
@@ -345,6 +346,8 @@ class Station:
         conflicts = sorted(v.sysid for v in vs.values() if v.conflict)
         extra += f"  sysid conflict {conflicts}" if conflicts else ""
         loss = max((link.stats.loss_pct() for link in self.links), default=0.0)
+        refused = sum(link.stats.refused_signature for link in self.links)
+        extra += f"  refused {refused}" if refused else ""
         return (f"t {elapsed_s:6.1f} s  drones {seen}/{len(self.cfg.ids)}  max gap {gap_txt}  "
                 f"{self.monitor.state}  relayed {self.relayed}  loss {loss:.1f}%  "
                 f"clock x{self.fleet_clock_rate():.2f}{extra}")
@@ -417,13 +420,15 @@ class Station:
             except TimeoutError:
                 pass
 
-    def _load_signing(self) -> dict[str, int]:
+    def _load_signing(self) -> dict[str, dict | int]:
         if self.state_dir is None or not (self.state_dir / SIGNING_STATE).is_file():
             return {}
         try:
             data = json.loads((self.state_dir / SIGNING_STATE).read_text())
-            return {str(k): int(v) for k, v in data.items()}
-        except (ValueError, TypeError, AttributeError) as exc:
+            for v in data.values():
+                SigningState.from_json(v)  # each entry must read back
+            return {str(k): v for k, v in data.items()}
+        except (ValueError, TypeError, AttributeError, KeyError) as exc:
             raise ValueError(f"{self.state_dir / SIGNING_STATE}: not a signing-timestamp file"
                              f" ({exc})") from None
 
@@ -432,8 +437,8 @@ class Station:
             link.close()
         if self.recorder is not None:
             self.recorder.close()
-        signed = {link.name: link.signing_timestamp() for link in self.links + self.forwards
-                  if link.signed}
+        signed = {link.name: link.signing_state() for link in self.links + self.forwards
+                  if link.signed}  # the newest stamp and the replay table, per link
         if signed and self.state_dir is not None:
             self.state_dir.mkdir(parents=True, exist_ok=True)
             old = self._load_signing()

@@ -32,7 +32,8 @@ class LinkState(Contract):
     loss_pct: float
     bad_frames: int
     unknown_ids: int
-    refused_signature: int
+    refused_signature: int  # unsigned, forged or replayed, in all
+    refused_by_cause: dict[str, int]  # bad_signature, replayed, too_old (signed links)
     over_budget: int
     send_errors: int
     rate_in_hz: float

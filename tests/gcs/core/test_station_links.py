@@ -93,10 +93,12 @@ def test_signed_link_accepts_only_valid_signatures_and_persists_timestamps(tmp_p
     verifier.enable_signing(key, time.time())
     assert [m.get_type() for r in replies for m in verifier.decode(r)][:1] == ["HEARTBEAT"]
     stamps = json.loads((tmp_path / SIGNING_STATE).read_text())
-    first = stamps[station.links[0].name]
+    first = stamps[station.links[0].name]["timestamp"]
     assert first > 0
+    assert "0,1,1" in stamps[station.links[0].name]["streams"]  # the replay table, per stream
     station2, _ = run_once()
-    assert json.loads((tmp_path / SIGNING_STATE).read_text())[station2.links[0].name] > first
+    again = json.loads((tmp_path / SIGNING_STATE).read_text())[station2.links[0].name]
+    assert again["timestamp"] > first
 
 
 def test_redundant_links_are_merged_and_copies_dropped():
