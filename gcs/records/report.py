@@ -199,8 +199,8 @@ def rows_from_session(db_path, session_id: int):
     import json
     import sqlite3
 
-    from gcs.records.store import require_session
     from formation.config import parse_config
+    from gcs.records.store import require_session
 
     db = sqlite3.connect(db_path)
     try:

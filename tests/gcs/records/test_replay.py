@@ -8,9 +8,9 @@ from pathlib import Path
 
 import pytest
 
-from gcs.records.replay import Replay, TlogEnd, read_tlog
-from gcs.core.station import Station
 from formation.config import load_config
+from gcs.core.station import Station
+from gcs.records.replay import Replay, TlogEnd, read_tlog
 from tests.gcs.flights import fly
 
 ROOT = Path(__file__).resolve().parents[3]

@@ -9,9 +9,9 @@ from pathlib import Path
 
 import pytest
 
+from formation.config import load_config
 from gcs.records import report
 from sim.output import read_csv
-from formation.config import load_config
 from tests.gcs.flights import fly
 
 ROOT = Path(__file__).resolve().parents[3]

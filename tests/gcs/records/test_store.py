@@ -11,7 +11,6 @@ from types import SimpleNamespace
 
 import pytest
 
-from wire.messages import FormationStatus
 from gcs.records.store import (
     MIGRATIONS,
     SCHEMA_VERSION,
@@ -20,6 +19,7 @@ from gcs.records.store import (
     migrate,
     schema_version,
 )
+from wire.messages import FormationStatus
 
 ROOT = Path(__file__).resolve().parents[3]
 FGCS = str(Path(sys.executable).with_name("fgcs"))
