@@ -39,6 +39,7 @@ import statistics
 from collections import deque
 from dataclasses import dataclass, field
 
+from wire import formation_dialect as mavlink
 from wire.clock import PeerClock
 from wire.links import Link
 from wire.messages import FormationStatus
@@ -50,9 +51,23 @@ EVENT_LEVELS = {k: logging.WARNING for k in (
     "alert")}
 
 DEDUP_WINDOW_S = 2.0
+UNKNOWN_AFTER_S = 2.0  # a sysid heard only from a GCS component is named unknown after this
 ROUTE_ACTIVE_S = 2.0
 COMPARE_SPAN_S = 1.0  # local s of arrivals bounding the clock used to compare drones
 BUSY_FRAMES = 5  # frames a route must carry in a second to judge redundancy / conflict
+
+
+@dataclass
+class GroundStation:
+    """A peer that said it is a ground station (HEARTBEAT type GCS: QGroundControl, MAVProxy):
+    listed on its link, never a vehicle (not "unknown", never lost, no TIMESYNC, no relay)."""
+
+    sysid: int
+    compid: int
+    link: str
+    addr: object
+    last_s: float  # station monotonic s of its last frame
+    frames: int = 0
 
 
 @dataclass
@@ -102,6 +117,8 @@ class Vehicle:
     conflict: str | None = None
     implausible: tuple[float, str] | None = None  # (station s, why) of the last refused status
     refused_status: int = 0  # FORMATION_STATUS refused as physically impossible
+    first_wall_s: float = 0.0
+    unknown_pending: str | None = None  # link of a not-yet-named sysid (see Fleet.on_frame)
     _conflict_streak: int = 0
     _recent: dict = field(default_factory=dict)  # frame key -> (route key, wall s)
 
@@ -203,6 +220,7 @@ class Fleet:
         self.events_total = 0  # every event ever: events[k] is number events_total - len + k
         self.sysid_zero = 0  # frames claiming sysid 0 (broadcast), dropped
         self.listeners: list = []  # called with each new event (the session recorder)
+        self.ground_stations: dict[tuple[int, int], GroundStation] = {}
 
     def event(self, kind: str, sysid: int, text: str) -> None:
         log.log(EVENT_LEVELS.get(kind, logging.INFO), "%s: %s", kind, text)
@@ -218,13 +236,17 @@ class Fleet:
         if sysid == 0:  # MAVLink's broadcast id: no vehicle has it, never registered
             self.sysid_zero += 1
             return None
+        if self._ground_station(msg, sysid, link, key, now_s):
+            return None
         v = self.vehicles.get(sysid)
         if v is None:
             v = self.vehicles[sysid] = Vehicle(sysid, sysid in self.config_ids)
+            v.first_wall_s = now_s
             if not v.in_config:
-                self.event("unknown_drone", sysid,
-                            f"sysid {sysid} on {link.name} is not in the config "
-                            f"({self.config_ids}): tracked, never relayed")
+                if msg.get_srcComponent() == mavlink.MAV_COMP_ID_MISSIONPLANNER:
+                    v.unknown_pending = link.name  # a ground station's component: wait for
+                else:  # its heartbeat to say what it is (evaluate names it after 2 s)
+                    self._unknown(v, link.name)
         rkey = (link.name, key)
         route = v.routes.get(rkey)
         if route is None:
@@ -253,6 +275,52 @@ class Fleet:
         v.bytes_in += len(msg.get_msgbuf())
         return v
 
+    def _unknown(self, v: Vehicle, link_name: str) -> None:
+        v.unknown_pending = None
+        self.event("unknown_drone", v.sysid, f"sysid {v.sysid} on {link_name} is not in the "
+                   f"config ({self.config_ids}): tracked, never relayed")
+
+    def _ground_station(self, msg, sysid: int, link: Link, key, now_s: float) -> bool:
+        """Book a ground station's frame; True if it is one (its frames are not a vehicle's)."""
+        gkey = (sysid, msg.get_srcComponent())
+        gs = self.ground_stations.get(gkey)
+        if gs is None:
+            if msg.get_type() != "HEARTBEAT" or msg.type != mavlink.MAV_TYPE_GCS:
+                return False
+            gs = self.ground_stations[gkey] = GroundStation(sysid, gkey[1], link.name, key,
+                                                            now_s)
+            v = self.vehicles.get(sysid)
+            if v is not None and not v.in_config and v.status is None:
+                del self.vehicles[sysid]  # heard before its heartbeat said what it is
+            self.event("ground_station", sysid, f"ground station {sysid}:{gkey[1]} on "
+                       f"{link.name}: a peer, not a drone")
+        gs.link, gs.addr, gs.last_s = link.name, key, now_s
+        gs.frames += 1
+        return True
+
+    def _unknown(self, v: Vehicle, link_name: str) -> None:
+        v.unknown_pending = None
+        self.event("unknown_drone", v.sysid, f"sysid {v.sysid} on {link_name} is not in the "
+                   f"config ({self.config_ids}): tracked, never relayed")
+
+    def _ground_station(self, msg, sysid: int, link: Link, key, now_s: float) -> bool:
+        """Book a ground station's frame; True if it is one (its frames are not a vehicle's)."""
+        gkey = (sysid, msg.get_srcComponent())
+        gs = self.ground_stations.get(gkey)
+        if gs is None:
+            if msg.get_type() != "HEARTBEAT" or msg.type != mavlink.MAV_TYPE_GCS:
+                return False
+            gs = self.ground_stations[gkey] = GroundStation(sysid, gkey[1], link.name, key,
+                                                            now_s)
+            v = self.vehicles.get(sysid)
+            if v is not None and not v.in_config and v.status is None:
+                del self.vehicles[sysid]  # heard before its heartbeat said what it is
+            self.event("ground_station", sysid, f"ground station {sysid}:{gkey[1]} on "
+                       f"{link.name}: a peer, not a drone")
+        gs.link, gs.addr, gs.last_s = link.name, key, now_s
+        gs.frames += 1
+        return True
+
     def clock_rate(self) -> float:
         rates = [v.clock_rate for v in self.vehicles.values() if v.status is not None]
         return statistics.median(rates) if rates else 1.0
@@ -273,6 +341,8 @@ class Fleet:
         """Once a second: lost vehicles, redundancy, conflicts. Returns sysids newly lost."""
         newly = self.check_lost(now_s)
         for v in self.vehicles.values():
+            if v.unknown_pending is not None and now_s - v.first_wall_s > UNKNOWN_AFTER_S:
+                self._unknown(v, v.unknown_pending)
             if v._rate_mark is not None and now_s > v._rate_mark[0]:
                 v.rate_hz = (v.messages_in - v._rate_mark[1]) / (now_s - v._rate_mark[0])
             v._rate_mark = (now_s, v.messages_in)

@@ -44,7 +44,12 @@ def snapshot(station, now: float) -> dict:
             "ground": None if tr is None else {"x_m": tr.x_m, "phi_m": tr.phi_m,
                                                "x_bar_m": tr.x_bar_m},
         })
-    return {"links": links, "vehicles": vehicles, "state": station.monitor.state,
+    ground = [{"sysid": g.sysid, "compid": g.compid, "link": g.link,
+               "last_seen_age_s": now - g.last_s, "frames": g.frames}
+              for g in sorted(station.fleet.ground_stations.values(),
+                              key=lambda g: (g.sysid, g.compid))]
+    return {"links": links, "vehicles": vehicles, "ground_stations": ground,
+            "state": station.monitor.state,
             "max_gap_m": station.max_gap_m(), "relayed": station.relayed,
             "edges": [{"a": a, "b": b, "error_m": station.monitor.edge_error_m.get((a, b))}
                       for a, b in station.edges]}

@@ -127,6 +127,16 @@ class VehicleDetail(VehicleState):
     params: dict[str, float]  # PARAM_VALUEs heard from the drone's agent
 
 
+class GroundStationState(Contract):
+    """A peer that identified as a ground station (QGroundControl, MAVProxy): not a drone."""
+
+    sysid: int
+    compid: int
+    link: str
+    last_seen_age_s: float
+    frames: int
+
+
 class EdgeState(Contract):
     a: int
     b: int
@@ -145,6 +155,7 @@ class LiveState(Contract):
 
     links: list[LinkState]
     vehicles: list[VehicleState]
+    ground_stations: list[GroundStationState]
     state: str
     max_gap_m: float | None
     relayed: int
