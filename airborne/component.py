@@ -19,6 +19,14 @@ def for_agent(msg) -> bool:
     return getattr(msg, "target_component", 0) in (0, AGENT_COMPID)
 
 
+def agent_heartbeat() -> mavlink.MAVLink_heartbeat_message:
+    """The formation component's own 1 Hz HEARTBEAT, so a stock GCS (QGroundControl,
+    MAVProxy, MAVSDK) lists component 191 and its FORM_* parameters without being told."""
+    return mavlink.MAVLink_heartbeat_message(
+        mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
+        mavlink.MAV_STATE_ACTIVE, 3)
+
+
 class AgentComponent:
     HANDLES = ("FORMATION_NEIGHBOR", "FORMATION_ASSIGNMENT", "PARAM_REQUEST_LIST",
                "PARAM_REQUEST_READ", "PARAM_SET", "COMMAND_LONG")

@@ -20,7 +20,12 @@ import numpy as np
 import pymap3d
 
 from airborne.agent import FormationAgent
-from airborne.component import AgentComponent, for_agent, statustext  # noqa: F401 (re-export)
+from airborne.component import (  # noqa: F401 (re-export)
+    AgentComponent,
+    agent_heartbeat,
+    for_agent,
+    statustext,
+)
 from sim.dynamics import Unicycles
 from wire import formation_dialect as mavlink
 from wire.messages import AGENT_COMPID
@@ -28,13 +33,16 @@ from wire.messages import AGENT_COMPID
 AUTOPILOT_COMPID = 1
 DEFAULT_INTERVALS_S = {
     "HEARTBEAT": 1.0,
+    "AGENT_HEARTBEAT": 1.0,  # the formation component's own (component 191)
     "GLOBAL_POSITION_INT": 0.1,
     "ATTITUDE": 0.1,
     "VFR_HUD": 0.25,
     "SYS_STATUS": 1.0,
     "FORMATION_STATUS": 0.1,
 }
-MSG_IDS = {name: getattr(mavlink, f"MAVLINK_MSG_ID_{name}") for name in DEFAULT_INTERVALS_S}
+MSG_IDS = {name: getattr(mavlink, f"MAVLINK_MSG_ID_{name}") for name in DEFAULT_INTERVALS_S
+           if name != "AGENT_HEARTBEAT"}
+AGENT_STREAMS = {"FORMATION_STATUS", "AGENT_HEARTBEAT"}
 
 
 class SimulatedDrone:
@@ -67,7 +75,7 @@ class SimulatedDrone:
     # -- telemetry ---------------------------------------------------------------------------
     def due(self, t_s: float) -> list[tuple[int, mavlink.MAVLink_message]]:
         """(component, message) pairs whose interval elapsed at ``t_s``."""
-        return [(AGENT_COMPID if name == "FORMATION_STATUS" else AUTOPILOT_COMPID,
+        return [(AGENT_COMPID if name in AGENT_STREAMS else AUTOPILOT_COMPID,
                  self.message(name, t_s)) for name in due(self.intervals_s, self._next_s, t_s)]
 
     def message(self, name: str, t_s: float) -> mavlink.MAVLink_message:
@@ -100,6 +108,8 @@ class SimulatedDrone:
                                                       0, 0)
         if name == "FORMATION_STATUS":
             return self.agent.status(ms).to_message()
+        if name == "AGENT_HEARTBEAT":
+            return agent_heartbeat()
         raise ValueError(f"no telemetry message {name!r}")
 
     # -- from the station --------------------------------------------------------------------

@@ -45,7 +45,7 @@ import time
 import pymap3d
 
 from airborne.agent import FormationAgent
-from airborne.component import AgentComponent, statustext
+from airborne.component import AgentComponent, agent_heartbeat, statustext
 from airborne.stock import mapping
 from formation.config import FormationConfig
 from wire import formation_dialect as mavlink
@@ -137,9 +137,7 @@ class StockAgent:
     def _housekeeping(self, now: float) -> None:
         if int(now) != int(self._hb_s):  # 1 Hz
             self._hb_s = now
-            self.station.send(mavlink.MAVLink_heartbeat_message(
-                mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
-                mavlink.MAV_STATE_ACTIVE, 3))
+            self.station.send(agent_heartbeat())
             if self.heartbeat is not None:  # the autopilot's clock, by a round trip
                 self._timesync = {k: s for k, s in self._timesync.items() if now - s < 5.0}
                 ts1 = time.monotonic_ns()

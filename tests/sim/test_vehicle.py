@@ -55,6 +55,18 @@ def test_heartbeat_says_fixed_wing(drone):
     assert m.type == mavlink.MAV_TYPE_FIXED_WING and m.get_srcSystem() == 2
 
 
+def test_the_formation_component_announces_itself_once_a_second(drone):
+    _, d = drone
+    ticks = [3.0 + k * 0.01 for k in range(400)]  # 3 s to 7 s of drone time
+    sent = [(t, comp, m.get_type()) for t in ticks for comp, m in d.due(t)]
+    agent_hbs = [t for t, comp, name in sent if (comp, name) == (AGENT_COMPID, "HEARTBEAT")
+                 and t >= 4.0]  # once caught up
+    assert len(agent_hbs) == 3  # 4, 5, 6 s: a stock GCS lists component 191
+    hb = _wire(d.message("AGENT_HEARTBEAT", 3.0), comp=AGENT_COMPID)
+    assert hb.type == mavlink.MAV_TYPE_ONBOARD_CONTROLLER
+    assert hb.autopilot == mavlink.MAV_AUTOPILOT_INVALID and hb.get_srcComponent() == 191
+
+
 def test_set_message_interval_is_acknowledged_and_applied(drone):
     _, d = drone
     cmd = mavlink.MAVLink_command_long_message(2, 1, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
