@@ -26,7 +26,8 @@ def test_station_and_swarm_processes_converge_and_stop_cleanly(tmp_path):
                                 str(tmp_path)], cwd=ROOT,
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        time.sleep(1.5)
+        first = station.stdout.readline()  # its link is open once it says so
+        assert first.startswith(f"station listening on udpin:127.0.0.1:{port} for default_8")
         swarm = subprocess.run([FGCS, "sim", "swarm", "configs/default_8.yaml", "--gcs",
                                 f"udp:127.0.0.1:{port}", "--speedup", "3", "--duration", "70",
                                 "--processes", "2"], cwd=ROOT, capture_output=True, text=True,
@@ -39,9 +40,8 @@ def test_station_and_swarm_processes_converge_and_stop_cleanly(tmp_path):
         out, err = station.communicate(timeout=20)
     assert station.returncode == 0, err
     lines = out.splitlines()
-    assert lines[0].startswith(f"station listening on udpin:127.0.0.1:{port} for default_8")
     (tlog,) = tmp_path.glob("*.tlog")
-    assert lines[1] == f"recording {tlog}" and tlog.stat().st_size > 100_000  # flushed on stop
+    assert lines[0] == f"recording {tlog}" and tlog.stat().st_size > 100_000  # flushed on stop
     assert lines[-1] == "station stopped"
     assert any("drones 8/8" in ln and "converged" in ln for ln in lines), out
     assert any("clock x3.0" in ln for ln in lines)  # follows the drones' clocks (at 6x the

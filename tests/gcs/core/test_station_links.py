@@ -260,7 +260,6 @@ def test_the_relay_keeps_to_a_link_budget_and_thins_every_edge_alike():
 
     async def body():
         addr = station.links[0].bound
-        t0 = time.monotonic()
         for k in range(150):  # 3 s when the machine keeps up
             for i in (1, 2, 3):
                 socks[i].sendto(codecs[i].encode(status(k * 20)), addr)
@@ -270,9 +269,10 @@ def test_the_relay_keeps_to_a_link_budget_and_thins_every_edge_alike():
                     except BlockingIOError:
                         break
             await asyncio.sleep(0.02)
-        elapsed["s"] = time.monotonic() - t0
 
-    asyncio.run(with_station(station, body))
+    t0 = time.monotonic()  # the budget's window is the station's whole run, from its start
+    asyncio.run(with_station(station, body))  # to its stop: it may relay before and after body
+    elapsed["s"] = time.monotonic() - t0
     for s in socks.values():
         s.close()
     pairs = {}
@@ -283,8 +283,9 @@ def test_the_relay_keeps_to_a_link_budget_and_thins_every_edge_alike():
     sent = sum(pairs.values())
     # 4 directed edges at 10 Hz for 3 s would be 120 messages of 64 B (~2.6 kB/s)
     assert station.relay.skipped > 0 and station.links[0].stats.over_budget > 0
-    # the budget is a rate over station monotonic time: the flight's length (3 s, longer on a
-    # loaded machine) plus one second of burst
+    # the budget is a rate over station monotonic time: the station's run (3 s, longer on a
+    # loaded machine) plus one second of burst. Measured over the body alone, under load the
+    # station's relay rounds before and after it read as 4 032 B against 4 000 (issue 14)
     assert sent * 64 <= budget * elapsed["s"] + budget
     assert len(pairs) == 2 * len(station.edges)
     assert max(pairs.values()) - min(pairs.values()) <= 3  # every edge thinned alike
