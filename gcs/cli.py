@@ -74,7 +74,7 @@ def _reproduce(args: argparse.Namespace) -> int:
 def _agent(args: argparse.Namespace) -> int:
     import asyncio
 
-    from airborne.stock.agent import serve_agent
+    from airborne.stock.serve import serve_agent
     from wire.urls import parse_link
 
     cfg = load_config(args.config)

@@ -22,7 +22,7 @@ async def serve(cfg: FormationConfig, links: list[str], relay_hz: float = 5.0,
     station = Station(cfg, links, relay_hz, sysid=st.sysid, lost_after_s=st.lost_after_s,
                       record_dir=record_dir, forwards=forwards, db_path=db_path)
     bound = await station.start()
-    from airborne.stock.agent import hosted
+    from airborne.stock.serve import hosted
 
     agents = hosted(cfg, bound) if bound[1] else []
     for link in station.links:

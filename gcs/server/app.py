@@ -89,7 +89,7 @@ async def lifespan(app: FastAPI):
             tg.create_task(station.run(stop))
             tg.create_task(hub.run(app.state, s.live_hz, stop))
             tg.create_task(_pending_loop(app.state.manager, stop))
-            from airborne.stock.agent import hosted
+            from airborne.stock.serve import hosted
 
             app.state.agents = hosted(cfg, bound) if bound[1] else []
             for agent in app.state.agents:  # stock autopilots of the config with a url
