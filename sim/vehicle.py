@@ -7,7 +7,10 @@ sends. The asyncio transport is elsewhere (``sim.swarm``). Its clock is simulate
 
 Telemetry, MAVLink units at the edge: GLOBAL_POSITION_INT (geodetic from local ENU around the
 config's home via pymap3d; hdg and velocities NED), ATTITUDE (yaw from north, clockwise),
-VFR_HUD, SYS_STATUS, HEARTBEAT (MAV_TYPE_FIXED_WING) at 1 Hz, FORMATION_STATUS from the agent.
+VFR_HUD, SYS_STATUS (the simulated sensors present, enabled and healthy), GPS_RAW_INT (3D fix),
+BATTERY_STATUS (a pack that drains in an hour), HEARTBEAT (MAV_TYPE_FIXED_WING, custom mode
+GUIDED as ArduPlane numbers it) at 1 Hz, FORMATION_STATUS and component 191's own HEARTBEAT
+from the agent.
 Rates follow MAV_CMD_SET_MESSAGE_INTERVAL (interval us; -1 stops, 0 restores the default),
 answered with COMMAND_ACK. TIMESYNC requests are answered (the station's transit estimates).
 """
@@ -38,8 +41,20 @@ DEFAULT_INTERVALS_S = {
     "ATTITUDE": 0.1,
     "VFR_HUD": 0.25,
     "SYS_STATUS": 1.0,
+    "GPS_RAW_INT": 1.0,
+    "BATTERY_STATUS": 1.0,
     "FORMATION_STATUS": 0.1,
 }
+GUIDED_MODE = 15  # custom_mode: flying its guidance (ArduPlane's GUIDED, as GCSs name it)
+S = mavlink
+SENSORS = (S.MAV_SYS_STATUS_SENSOR_3D_GYRO | S.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+           | S.MAV_SYS_STATUS_SENSOR_3D_MAG | S.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+           | S.MAV_SYS_STATUS_SENSOR_DIFFERENTIAL_PRESSURE | S.MAV_SYS_STATUS_SENSOR_GPS
+           | S.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
+           | S.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION | S.MAV_SYS_STATUS_SENSOR_YAW_POSITION
+           | S.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL | S.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+           | S.MAV_SYS_STATUS_SENSOR_BATTERY)  # no geofence, RC or terrain: none simulated
+BATTERY_DRAIN_PCT_PER_S = 100.0 / 3600.0  # an hour's flight
 MSG_IDS = {name: getattr(mavlink, f"MAVLINK_MSG_ID_{name}") for name in DEFAULT_INTERVALS_S
            if name != "AGENT_HEARTBEAT"}
 AGENT_STREAMS = {"FORMATION_STATUS", "AGENT_HEARTBEAT"}
@@ -83,11 +98,25 @@ class SimulatedDrone:
         ms = int(t_s * 1000) & 0xFFFFFFFF
         vx, vy = (float(v[0]) for v in p.velocity())
         yaw_rad = (math.pi / 2 - float(p.theta[0])) % (2 * math.pi)  # from north, clockwise
-        if name == "HEARTBEAT":
+        if name == "HEARTBEAT":  # flying its guidance: GUIDED (ArduPlane's number 15)
             return mavlink.MAVLink_heartbeat_message(
                 mavlink.MAV_TYPE_FIXED_WING, mavlink.MAV_AUTOPILOT_GENERIC,
                 mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_SAFETY_ARMED
-                | mavlink.MAV_MODE_FLAG_GUIDED_ENABLED, 0, mavlink.MAV_STATE_ACTIVE, 3)
+                | mavlink.MAV_MODE_FLAG_GUIDED_ENABLED, GUIDED_MODE, mavlink.MAV_STATE_ACTIVE,
+                3)
+        if name == "GPS_RAW_INT":
+            lat_deg, lon_deg, alt_m = pymap3d.enu2geodetic(float(p.px[0]), float(p.py[0]), 0.0,
+                                                           *self.home)
+            return mavlink.MAVLink_gps_raw_int_message(
+                int(t_s * 1e6), mavlink.GPS_FIX_TYPE_3D_FIX, round(float(lat_deg) * 1e7),
+                round(float(lon_deg) * 1e7), round(float(alt_m) * 1000), 120, 200,
+                round(math.hypot(vx, vy) * 100), round(math.degrees(math.atan2(vx, vy))
+                                                       % 360.0 * 100) % 36000, 14)
+        if name == "BATTERY_STATUS":
+            return mavlink.MAVLink_battery_status_message(
+                0, mavlink.MAV_BATTERY_FUNCTION_ALL, mavlink.MAV_BATTERY_TYPE_LIPO, 2500,
+                [round(self.battery_v(t_s) * 250)] * 4 + [65535] * 6, 1500, -1, -1,
+                self.battery_pct(t_s))
         if name == "GLOBAL_POSITION_INT":
             lat_deg, lon_deg, alt_m = pymap3d.enu2geodetic(float(p.px[0]), float(p.py[0]), 0.0,
                                                            *self.home)
@@ -103,14 +132,23 @@ class SimulatedDrone:
             return mavlink.MAVLink_vfr_hud_message(
                 float(p.airspeed[0]), ground, round(math.degrees(yaw_rad)) % 360, 50,
                 self.home[2], 0.0)
-        if name == "SYS_STATUS":
-            return mavlink.MAVLink_sys_status_message(0, 0, 0, 500, 12000, -1, -1, 0, 0, 0, 0,
-                                                      0, 0)
+        if name == "SYS_STATUS":  # what is simulated is present, enabled and healthy
+            return mavlink.MAVLink_sys_status_message(
+                SENSORS, SENSORS, SENSORS, 500, round(self.battery_v(t_s) * 1000), 1500,
+                self.battery_pct(t_s), 0, 0, 0, 0, 0, 0)
         if name == "FORMATION_STATUS":
             return self.agent.status(ms).to_message()
         if name == "AGENT_HEARTBEAT":
             return agent_heartbeat()
         raise ValueError(f"no telemetry message {name!r}")
+
+    def battery_pct(self, t_s: float) -> int:
+        """A simulated pack: full at boot, BATTERY_DRAIN_PCT_PER_S of it an hour [%]."""
+        return max(0, round(100.0 - BATTERY_DRAIN_PCT_PER_S * t_s))
+
+    def battery_v(self, t_s: float) -> float:
+        """4 LiPo cells from 16.8 V full to 14.0 V empty [V]."""
+        return 14.0 + 2.8 * self.battery_pct(t_s) / 100.0
 
     # -- from the station --------------------------------------------------------------------
     def handle(self, msg, t_s: float) -> list[tuple[int, mavlink.MAVLink_message]]:

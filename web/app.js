@@ -54,6 +54,13 @@ function modeOf(v) {
   return (v.status.flags & FLAGS.ENGAGED) ? "formation" : "path only";
 }
 
+const GPS_FIX = ["no GPS", "no fix", "2D", "3D", "DGPS", "RTK float", "RTK fixed", "static", "PPP"];
+const gpsText = tel => tel.gps_fix_type === null || tel.gps_fix_type === undefined ? "-"
+  : `${GPS_FIX[tel.gps_fix_type] || tel.gps_fix_type}${tel.satellites ? ` (${tel.satellites})` : ""}`;
+const batteryText = tel => tel.battery_pct === null || tel.battery_pct === undefined
+  ? (tel.battery_v ? `${fmt(tel.battery_v, 1)} V` : "-")
+  : `${tel.battery_pct}%${tel.battery_v ? ` ${fmt(tel.battery_v, 1)} V` : ""}`;
+
 function renderFleet(s) {
   const body = $("fleet").querySelector("tbody");
   const rows = s.vehicles.map(v => {
@@ -69,7 +76,10 @@ function renderFleet(s) {
       <td data-control="${v.in_control === null ? "" : v.in_control}">${v.in_control === null ? "on board" : v.in_control ? "agent" : "autopilot"}</td>
       <td>${modeOf(v)}</td><td>${fmt(st.x_bar_m)}</td>
       <td>${fmt(st.amplitude_m, 2)}</td><td>${fmt(st.phi_m, 2)}</td><td>${fmt(st.e_m, 2)}</td>
-      <td>${fmt(tel.groundspeed_mps, 2)}</td><td>${st.revision ?? "-"}</td></tr>`;
+      <td>${fmt(tel.groundspeed_mps, 2)}</td><td data-rev="${st.revision ?? ""}">${st.revision ?? "-"}</td>
+      <td data-gps="${tel.gps_fix_type ?? ""}">${gpsText(tel)}</td>
+      <td data-battery="${tel.battery_pct ?? ""}" class="${tel.sensors_unhealthy ? "warn" : ""}"
+        title="${tel.sensors_unhealthy ? "sensors enabled but unhealthy: 0x" + tel.sensors_unhealthy.toString(16) : ""}">${batteryText(tel)}</td></tr>`;
   });
   body.innerHTML = rows.join("");
   $("fleet-count").textContent = `${s.vehicles.filter(v => !v.lost).length} live / ${s.vehicles.length}`;

@@ -48,6 +48,9 @@ def mode_name(autopilot: int, custom_mode: int) -> str:
     if autopilot == mavlink.MAV_AUTOPILOT_PX4:
         main = (custom_mode >> 16) & 0xFF
         return PX4_MAIN_MODES.get(main, f"main mode {main}")
+    if autopilot == mavlink.MAV_AUTOPILOT_GENERIC:  # as pymavlink (MAVProxy) names a fixed
+        return next((n for n, m in ARDUPLANE_MODES.items() if m == custom_mode),  # wing's
+                    f"mode {custom_mode}")  # custom mode: ArduPlane's numbers
     return f"mode {custom_mode}"
 
 

@@ -64,7 +64,20 @@ class Handlers:
 
     def _on_sys_status(self, v: Vehicle, msg, now_s: float) -> None:
         v.telemetry.update(battery_v=msg.voltage_battery / 1000 if msg.voltage_battery != 65535
+                           else None,
+                           battery_pct=msg.battery_remaining if msg.battery_remaining >= 0
+                           else None,
+                           sensors_unhealthy=msg.onboard_control_sensors_enabled
+                           & ~msg.onboard_control_sensors_health)
+
+    def _on_gps_raw_int(self, v: Vehicle, msg, now_s: float) -> None:
+        v.telemetry.update(gps_fix_type=msg.fix_type,
+                           satellites=msg.satellites_visible if msg.satellites_visible != 255
                            else None)
+
+    def _on_battery_status(self, v: Vehicle, msg, now_s: float) -> None:
+        if msg.battery_remaining >= 0:
+            v.telemetry.update(battery_pct=msg.battery_remaining)
 
     def _on_timesync(self, v: Vehicle, msg, now_s: float) -> None:
         if msg.tc1 == 0:  # a request to us: answer in our clock

@@ -90,6 +90,8 @@ class Station(Handlers):
             "VFR_HUD": self._on_vfr_hud,
             "ATTITUDE": self._on_attitude,
             "SYS_STATUS": self._on_sys_status,
+            "GPS_RAW_INT": self._on_gps_raw_int,
+            "BATTERY_STATUS": self._on_battery_status,
             "TIMESYNC": self._on_timesync,
             "PARAM_VALUE": self._on_param_value,
             "FORMATION_ASSIGNMENT_ACK": self._on_assignment_ack,

@@ -95,6 +95,10 @@ class Telemetry(Contract):
     yaw_rad: float | None = None
     yawspeed_radps: float | None = None
     battery_v: float | None = None
+    battery_pct: int | None = None
+    sensors_unhealthy: int | None = None  # SYS_STATUS bits enabled but not healthy (0: none)
+    gps_fix_type: int | None = None  # GPS_FIX_TYPE (3: 3D)
+    satellites: int | None = None
 
 
 class VehicleState(Contract):

@@ -62,6 +62,13 @@ def test_the_dashboard_lists_8_vehicles_and_its_plots_move(page):
     page.wait_for_selector("#fleet tbody tr:nth-child(8)", timeout=20_000)
     assert page.locator("#fleet tbody tr").count() == 8
     assert page.locator("#conn").inner_text() == "live"
+    # the simulated drones' honest state: guided, a 3D fix, a battery (issue 14)
+    page.wait_for_function("""() => [...document.querySelectorAll('#fleet td[data-gps]')]
+        .every(td => td.dataset.gps === '3') && [...document.querySelectorAll(
+        '#fleet td[data-battery]')].every(td => Number(td.dataset.battery) > 90)""",
+                           timeout=10_000)
+    assert {m.get_attribute("data-mode") for m in page.locator("#fleet td[data-mode]").all()} \
+        == {"GUIDED"}
     points = page.locator("#plot-error").get_attribute("data-points")
     page.wait_for_timeout(1500)
     later = page.locator("#plot-error").get_attribute("data-points")
@@ -98,7 +105,7 @@ def test_a_good_config_shows_its_diff_and_the_drones_report_the_new_revision(pag
     assert "applied: revision 1" in page.locator("#apply-results").inner_text()
     assert page.locator("#apply-results tr.ok").count() == 8
     page.wait_for_function("""() => [...document.querySelectorAll('#fleet tbody tr')]
-        .every(tr => tr.lastElementChild.textContent === '1')""", timeout=10_000)
+        .every(tr => tr.querySelector('td[data-rev]').textContent === '1')""", timeout=10_000)
     assert page.locator("#revision").inner_text() == "1"
     shot(page, "4_applied")
 
