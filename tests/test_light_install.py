@@ -32,8 +32,12 @@ def _free_udp_port() -> int:
 def light(tmp_path_factory):
     base = tmp_path_factory.mktemp("light")
     src = base / "src"  # a copy: pip builds in the tree, and a stale build/ would be packaged
-    shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(
-        ".venv", ".git", "build", "*.egg-info", "__pycache__", "records", "test-artifacts"))
+    skip = shutil.ignore_patterns(".venv", ".git", "build", "*.egg-info", "__pycache__")
+    top = {"records", "test-artifacts", "figures"}  # output folders at the root only
+
+    def ignore(folder, names):
+        return set(skip(folder, names)) | (top & set(names) if Path(folder) == ROOT else set())
+    shutil.copytree(ROOT, src, ignore=ignore)
     venv = base / "venv"
     subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=120)
     r = subprocess.run([str(venv / "bin" / "python"), "-m", "pip", "install", "--quiet",
