@@ -298,29 +298,6 @@ class Fleet:
         gs.frames += 1
         return True
 
-    def _unknown(self, v: Vehicle, link_name: str) -> None:
-        v.unknown_pending = None
-        self.event("unknown_drone", v.sysid, f"sysid {v.sysid} on {link_name} is not in the "
-                   f"config ({self.config_ids}): tracked, never relayed")
-
-    def _ground_station(self, msg, sysid: int, link: Link, key, now_s: float) -> bool:
-        """Book a ground station's frame; True if it is one (its frames are not a vehicle's)."""
-        gkey = (sysid, msg.get_srcComponent())
-        gs = self.ground_stations.get(gkey)
-        if gs is None:
-            if msg.get_type() != "HEARTBEAT" or msg.type != mavlink.MAV_TYPE_GCS:
-                return False
-            gs = self.ground_stations[gkey] = GroundStation(sysid, gkey[1], link.name, key,
-                                                            now_s)
-            v = self.vehicles.get(sysid)
-            if v is not None and not v.in_config and v.status is None:
-                del self.vehicles[sysid]  # heard before its heartbeat said what it is
-            self.event("ground_station", sysid, f"ground station {sysid}:{gkey[1]} on "
-                       f"{link.name}: a peer, not a drone")
-        gs.link, gs.addr, gs.last_s = link.name, key, now_s
-        gs.frames += 1
-        return True
-
     def clock_rate(self) -> float:
         rates = [v.clock_rate for v in self.vehicles.values() if v.status is not None]
         return statistics.median(rates) if rates else 1.0

@@ -9,9 +9,13 @@ seconds since; ``t_unix_s``: Unix time; ``time_boot_ms``: the drone's boot clock
 
 from __future__ import annotations
 
+import dataclasses
+import typing
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict
+from pydantic import BaseModel, ConfigDict, create_model
+
+from wire.messages import FormationStatus
 
 
 class Contract(BaseModel):
@@ -42,25 +46,12 @@ class LinkState(Contract):
     faults_dropped: int
 
 
-class StatusState(Contract):
-    """The drone's last FORMATION_STATUS (``wire.messages.FormationStatus``)."""
-
-    time_boot_ms: int
-    revision: int
-    x_m: float
-    x_bar_m: float
-    x_bar_dot_mps: float
-    phi_m: float
-    gamma_m: float
-    amplitude_m: float
-    e_m: float
-    x_bar_dot_d_mps: float
-    rear_m: float | None
-    rear_rate_mps: float
-    rear_age_s: float
-    rear_via: int
-    law: Literal["paper", "rearmost"]
-    flags: int
+# The drone's last FORMATION_STATUS, field for field ``wire.messages.FormationStatus`` (one
+# source: the typed message; NaN, e.g. ``rear_m`` under the paper law, is written as null).
+_STATUS = typing.get_type_hints(FormationStatus)
+StatusState = create_model(
+    "StatusState", __base__=Contract, __doc__="The drone's last FORMATION_STATUS.",
+    **{f.name: (_STATUS[f.name], ...) for f in dataclasses.fields(FormationStatus)})
 
 
 class GroundTrack(Contract):
