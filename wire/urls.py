@@ -14,7 +14,9 @@ Options (none of them secret: a signing key is named by the file that holds it):
 - ``budget_Bps=N`` bytes per second the relay may send on this link (serial: half of baud / 10
   by default, so a 57 600-baud radio keeps room for telemetry and commands);
 - ``loss=P``, ``delay_ms=N``, ``jitter_ms=N``, ``duplicate=P``, ``fault_seed=N``: fault injection
-  on what the station sends on this link (``wire.faults``).
+  on what the station sends on this link (``wire.faults``);
+- ``control=1`` on a ``--forward`` output: a ground station there may command the vehicles
+  (commands, parameter sets, mode changes pass on; 0, the default: watch-only).
 
 Every problem is a ``ValueError`` naming the part at fault.
 """
@@ -30,7 +32,7 @@ from wire.faults import Faults
 SCHEMES = ("udpin", "udpout", "udp", "tcp", "serial")
 BAUDS = (9600, 19200, 38400, 57600, 115200, 230400, 460800, 500000, 921600, 1500000)
 OPTIONS = {"signing", "allow_unsigned", "budget_Bps", "loss", "delay_ms", "jitter_ms",
-           "duplicate", "fault_seed"}
+           "duplicate", "fault_seed", "control"}
 
 
 @dataclass(frozen=True)
@@ -61,6 +63,13 @@ class LinkUrl:
         if "budget_Bps" in self.options:
             return _number(self, "budget_Bps", float, lo=1.0)
         return self.port / 10 / 2 if self.scheme == "serial" else None
+
+    @property
+    def control(self) -> bool:
+        raw = self.options.get("control", "0")
+        if raw not in ("0", "1"):
+            raise ValueError(f"link {self}: option control={raw!r} must be 0 or 1")
+        return raw == "1"
 
     def fault_settings(self) -> dict[str, float | int]:
         """Keyword arguments for ``wire.faults.Faults``."""
@@ -118,7 +127,7 @@ def parse_link(url: str) -> LinkUrl:
                          f"(known: {', '.join(sorted(OPTIONS))})")
     parsed = LinkUrl("udpin" if scheme == "udp" else scheme, host, int(port), options)
     # evaluate every option now, so a bad one fails before anything starts
-    _ = parsed.allow_unsigned, parsed.budget_Bps
+    _ = parsed.allow_unsigned, parsed.budget_Bps, parsed.control
     Faults(**parsed.fault_settings())  # probabilities in [0, 1], delays >= 0
     if parsed.signing_file is not None and not parsed.signing_file.is_file():
         raise ValueError(f"link {url!r}: signing key file {parsed.signing_file} does not exist")

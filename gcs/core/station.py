@@ -5,8 +5,9 @@ faults, budget, signing and tlog; every vehicle in one registry (``gcs.core.flee
 link it is heard on; the relay (``gcs.core.relay``) at ``relay_hz`` of the drones' own clocks;
 the monitor (``gcs.core.monitor``) from standard telemetry alone; extra ``forwards`` outputs
 receive a copy of every frame from the vehicles, byte for byte (signatures intact), so
-QGroundControl or MAVProxy can watch the same drones. Forward outputs are watch-only: what they
-send is counted, not passed on to the vehicles (a deliberate limitation).
+QGroundControl or MAVProxy can watch the same drones. Forward outputs are watch-only (what they
+send is counted, not passed on) unless their URL says ``control=1``: then the commands,
+parameter requests and sets and mode changes they address to a vehicle are passed on.
 
 Drone clocks may run faster than the wall clock (a swarm with ``--speedup``): each vehicle's
 clock rate is measured from its time_boot_ms, and the relay period, lost timeout and hold
@@ -45,6 +46,9 @@ SIGNING_STATE = "signing_timestamps.json"
 
 
 
+# what a ground station on a forward output with control=1 may send on to a vehicle
+FORWARDED = {"COMMAND_LONG", "COMMAND_INT", "PARAM_SET", "PARAM_REQUEST_READ",
+             "PARAM_REQUEST_LIST", "SET_MODE"}
 GAP_MEDIAN_OF = 3  # relay rounds whose edge gaps make one measurement (see _record_gap)
 
 
@@ -81,7 +85,8 @@ class Station(Handlers):
         self._signing_stamps = self._load_signing()
         self.links: list[Link] = [self._new_link(u) for u in urls]
         self.forwards: list[Link] = [self._new_link(u, forward=True) for u in fwd]
-        self.forward_ignored = 0
+        self.forward_ignored = 0  # what forward outputs sent and was not passed on
+        self.forward_passed = 0
         self._timesync: dict[int, tuple[int, float]] = {}  # ts1 ns -> (sysid, sent wall s)
         self._handlers = {
             "HEARTBEAT": self._on_heartbeat,
@@ -152,7 +157,23 @@ class Station(Handlers):
                 self.fleet.event("bad_value", v.sysid, f"{msg.get_type()} from {v.sysid}: {exc}")
 
     def _on_forward_frame(self, msg, link: Link, key, now_s: float) -> None:
-        self.forward_ignored += 1
+        """What a ground station on a forward output sends: dropped and counted (watch-only),
+        or with ``control=1`` passed on to the vehicle it addresses (``FORWARDED``)."""
+        target = getattr(msg, "target_system", None)
+        v = self.vehicles.get(target) if target else None
+        if not link.url.control or msg.get_type() not in FORWARDED or v is None or v.lost:
+            self.forward_ignored += 1
+            return
+        route = v.primary(now_s)
+        if route is None:
+            self.forward_ignored += 1
+            return
+        route.link.send(msg, route.key)  # re-encoded (and signed) for the vehicle's link
+        self.forward_passed += 1
+        what = msg.get_type() + (f" {msg.param_id}={msg.param_value:g}"
+                                 if msg.get_type() == "PARAM_SET" else
+                                 f" {msg.command}" if hasattr(msg, "command") else "")
+        self.fleet.event("forward_command", v.sysid, f"{link.name} -> drone {v.sysid}: {what}")
 
     # -- periodic ----------------------------------------------------------------------------
     def relay_once(self, now_s: float) -> int:

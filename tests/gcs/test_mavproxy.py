@@ -124,23 +124,53 @@ def test_mavproxy_lists_and_sets_a_form_parameter_of_the_formation_component(tmp
         _stop(swarm)
 
 
-def test_mavproxy_sees_every_vehicle_on_a_watch_only_forward(tmp_path):
+def _forwarded_flight(tmp_path, control: bool):
     link, out = free_udp_port(), free_udp_port()
-    mp = MavProxy(f"udpin:127.0.0.1:{out}", tmp_path, "--default-modules=link")
-    station = _process("station", "--config", DELTA, "--link", f"udpin:127.0.0.1:{link}",
-                       "--forward", f"udpout:127.0.0.1:{out}", "--record-dir", "none",
-                       tmp_path=tmp_path)
+    mp = MavProxy(f"udpin:127.0.0.1:{out}", tmp_path, "--default-modules=link,param")
+    option = "?control=1" if control else ""
+    station = Console([FGCS, "--log-level", "info", "station", "--config", DELTA, "--link",
+                       f"udpin:127.0.0.1:{link}", "--forward",
+                       f"udpout:127.0.0.1:{out}{option}", "--record-dir", "none"], tmp_path)
     swarm = _process("sim", "swarm", DELTA, "--gcs", f"udp:127.0.0.1:{link}", "--duration",
                      "600", tmp_path=tmp_path)
+    return mp, station, swarm
+
+
+def _end(mp, station, swarm):
+    mp.close()
+    _stop(swarm)
+    station.proc.send_signal(signal.SIGINT)
+    station.proc.wait(timeout=30)
+    assert station.proc.returncode == 0, station.out
+
+
+def test_mavproxy_sees_every_vehicle_on_a_watch_only_forward_and_cannot_command(tmp_path):
+    mp, station, swarm = _forwarded_flight(tmp_path, control=False)
     try:
         for sysid in (1, 2, 3):
             mp.expect(rf"Detected vehicle {sysid}:1 ")
+        mp.expect(r"Detected vehicle 2:191")
+        mark = mp.send("vehicle 2:191")  # asks for its parameters: not passed on
+        time.sleep(3.0)  # a window to see that nothing comes back
+        assert not re.search(r"Received \d+ parameters", mp.out[mark:]), mp.out[mark:]
     finally:
-        mp.close()
-        _stop(swarm)
-        out_text, err = _stop(station)
-    assert station.returncode == 0, err
-    assert "forwarding to udpout:127.0.0.1" in out_text
+        _end(mp, station, swarm)
+    assert "forwarding to udpout:127.0.0.1" in station.out
+    assert "forward_command" not in station.out
+
+
+def test_a_forward_with_control_passes_mavproxys_parameter_sets_to_the_drone(tmp_path):
+    mp, station, swarm = _forwarded_flight(tmp_path, control=True)
+    try:
+        mp.expect(r"Detected vehicle 2:191")
+        mark = mp.send("vehicle 2:191")
+        mp.expect(r"Received (1[6-9]|[2-9]\d) parameters", since=mark)  # through the station
+        mp.send("param set FORM_SLOPE 0.05")
+        mp.ask_until("param show FORM_SLOPE", r"FORM_SLOPE\s+0\.05")
+        station.expect(r"forward_command: udpout:127\.0\.0\.1:\d+ -> drone 2: "
+                       r"PARAM_SET FORM_SLOPE=0\.05")
+    finally:
+        _end(mp, station, swarm)
 
 
 def test_mavproxy_signs_from_a_passphrase_and_its_other_frames_are_refused(tmp_path):
