@@ -61,6 +61,8 @@ def test_station_and_swarm_processes_converge_and_stop_cleanly(tmp_path):
       "--link", "udp:127.0.0.1:14999"], "is given twice"),
     (["station", "--config", "configs/delta_3.yaml", "--link", "udpin:127.0.0.1:99999"],
      "port '99999' is not a number in 0..65535"),
+    (["station", "--config", "configs/delta_3.yaml", "--forward",
+      "udpout:127.0.0.1:14551?control=yes"], "option control='yes' must be 0 or 1"),
     (["sim", "swarm", "configs/delta_3.yaml", "--drones", "3-1"], "not within 1..250, low to"),
     (["sim", "swarm", "configs/delta_3.yaml", "--drones", "40-42"], "none of [40, 41, 42]"),
     (["sim", "swarm", "configs/delta_3.yaml", "--gcs", "bogus"], "expected one of"),
