@@ -12,32 +12,15 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import socket
 import sys
 import warnings
 from pathlib import Path
 
 from formation.config import ConfigError, FormationConfig, load_config
+from gcs.cli_errors import FIGURES, WEB, MissingExtraError, UsageError, needs_station
 from gcs.cli_records import _export, _replay, _report, _sessions
 from gcs.records.store import StoreError, probe_store
-
-
-class MissingExtraError(RuntimeError):
-    """A command of the station's web stack run from the light (companion-computer) install."""
-
-
-WEB = ("fastapi", "uvicorn", "viser")  # fgcs serve, demo, replay --serve
-FIGURES = ("matplotlib",)  # fgcs reproduce, report
-
-
-def needs_station(command: str, modules: tuple[str, ...]) -> None:
-    """Refuse ``command`` with the extra to install when one of ``modules`` is missing."""
-    import importlib.util
-
-    missing = [m for m in modules if importlib.util.find_spec(m) is None]
-    if missing:
-        raise MissingExtraError(
-            f"`fgcs {command}` needs the station's extra ({', '.join(missing)} not installed):"
-            " pip install 'formation-gcs[station]'")
 
 
 def _simulate(args: argparse.Namespace) -> int:
@@ -46,10 +29,10 @@ def _simulate(args: argparse.Namespace) -> int:
 
     cfg = load_config(args.config)
     if args.log_every < 1:
-        raise ConfigError("--log-every", [("--log-every", "must be a whole number >= 1")])
+        raise UsageError("--log-every", [("--log-every", "must be a whole number >= 1")])
     duration = args.duration if args.duration is not None else cfg.sim.duration_s
     if duration <= 0:
-        raise ConfigError("--duration", [("--duration", "must be > 0 s")])
+        raise UsageError("--duration", [("--duration", "must be > 0 s")])
     sim = Simulation(cfg, args.seed)
     res = sim.run(duration, args.log_every)
     if args.output:
@@ -82,9 +65,9 @@ def _agent(args: argparse.Namespace) -> int:
         try:
             parse_link(url)
         except ValueError as exc:
-            raise ConfigError(flag, [(flag, str(exc))]) from None
+            raise UsageError(flag, [(flag, str(exc))]) from None
     if args.sysid not in cfg.ids:
-        raise ConfigError("--sysid", [("--sysid", f"{args.sysid} is not a drone of {cfg.name} "
+        raise UsageError("--sysid", [("--sysid", f"{args.sysid} is not a drone of {cfg.name} "
                                                   f"({cfg.ids})")])
     asyncio.run(serve_agent(cfg, args.sysid, args.autopilot, args.station, args.mapping,
                             args.duration, out=lambda s: print(s, flush=True)))
@@ -113,7 +96,8 @@ def _station(args: argparse.Namespace) -> int:
     if not relay_hz > 0:
         problems.append(("--relay-hz", "must be > 0 Hz"))
     if problems:
-        raise ConfigError(args.config if not args.link else "--link", problems)
+        raise (UsageError if args.link else ConfigError)(
+            args.config if not args.link else "--link", problems)
     record = None if args.record_dir in ("", "none") else Path(args.record_dir)
     db = (None if args.db == "none" else Path(args.db) if args.db
           else record / "sessions.sqlite" if record else None)
@@ -122,11 +106,11 @@ def _station(args: argparse.Namespace) -> int:
                           out=lambda s: print(s, flush=True), record_dir=record,
                           forwards=[u for _, u in forwards], db_path=db))
     except StoreError as exc:
-        raise ConfigError("--db", [("--db", str(exc))]) from None
+        raise UsageError("--db", [("--db", str(exc))]) from None
     except OSError as exc:  # e.g. the port is taken, the serial device is missing
-        raise ConfigError("--link", [("--link", f"cannot open: {exc}")]) from None
+        raise UsageError("--link", [("--link", f"cannot open: {exc}")]) from None
     except ValueError as exc:
-        raise ConfigError("--link", [("--link", str(exc))]) from None
+        raise UsageError("--link", [("--link", str(exc))]) from None
     return 0
 
 
@@ -139,9 +123,9 @@ def _swarm(args: argparse.Namespace) -> int:
         link = parse_link(args.gcs)
         only = parse_drones(args.drones) if args.drones else None
     except ValueError as exc:
-        raise ConfigError("arguments", [("", str(exc))]) from None
+        raise UsageError("arguments", [("", str(exc))]) from None
     if not args.speedup > 0:
-        raise ConfigError("--speedup", [("--speedup", "must be > 0")])
+        raise UsageError("--speedup", [("--speedup", "must be > 0")])
     duration = args.duration if args.duration is not None else cfg.sim.duration_s
     key = None
     if args.signing:
@@ -150,12 +134,12 @@ def _swarm(args: argparse.Namespace) -> int:
         try:
             key = signing_key(Path(args.signing).read_text().strip())
         except (OSError, ValueError) as exc:
-            raise ConfigError("--signing", [("--signing", f"{args.signing}: {exc}")]) from None
+            raise UsageError("--signing", [("--signing", f"{args.signing}: {exc}")]) from None
     try:
         n = run_swarm(cfg, (link.host, link.port), duration, args.speedup, only, args.seed,
                       args.processes, key)
     except ValueError as exc:
-        raise ConfigError("--drones", [("--drones", str(exc))]) from None
+        raise UsageError("--drones", [("--drones", str(exc))]) from None
     print(f"swarm done: {n} drones flew {duration:g} s of simulated time", flush=True)
     return 0
 
@@ -177,7 +161,11 @@ def _serve(args: argparse.Namespace, demo: bool = False) -> int:
         try:
             parse_link(url)
         except ValueError as exc:
-            raise ConfigError("--link", [("--link", str(exc))]) from None
+            raise UsageError("--link", [("--link", str(exc))]) from None
+    cfg_links = links if links is not None else load_config(config).station.links
+    for where, url, kind in ([("--link", u, socket.SOCK_DGRAM) for u in cfg_links]
+                             + [("--port", f"tcp:{args.host}:{args.port}", socket.SOCK_STREAM)]):
+        _must_bind(where, url, kind)  # before the URL is printed: one line, not a traceback
     if not demo and args.host not in ("127.0.0.1", "localhost", "::1"):
         print(f"warning: serving on {args.host}: reachable beyond this machine", file=sys.stderr)
     record = None if args.record_dir in ("", "none") else Path(args.record_dir)
@@ -185,7 +173,7 @@ def _serve(args: argparse.Namespace, demo: bool = False) -> int:
         try:
             probe_store(record / "sessions.sqlite")
         except StoreError as exc:
-            raise ConfigError("--record-dir", [("--record-dir", str(exc))]) from None
+            raise UsageError("--record-dir", [("--record-dir", str(exc))]) from None
     kw = {"token": args.token} if args.token else {}
     settings = Settings(config_path=config, links=links, host=args.host, port=args.port,
                         record_dir=record, demo_swarm=demo,
@@ -195,6 +183,26 @@ def _serve(args: argparse.Namespace, demo: bool = False) -> int:
     uvicorn.run(create_app(settings), host=args.host, port=args.port, workers=1,
                 log_level="warning", ws_max_size=1 << 20)
     return 0
+
+
+def _must_bind(where: str, url: str, kind: int) -> None:
+    """``ConfigError`` naming the option if the address a listener would take is in use."""
+    from wire.urls import parse_link
+
+    u = parse_link(url)
+    if (kind == socket.SOCK_DGRAM and u.scheme != "udpin") or u.port == 0:
+        return  # nothing this station listens on
+    with socket.socket(socket.AF_INET, kind) as s:
+        if kind == socket.SOCK_STREAM:
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as uvicorn binds
+        try:
+            s.bind((u.host, u.port))
+        except OSError as exc:
+            hint = ("--port PORT" if where == "--port"
+                    else f"--link udpin:{u.host}:PORT (0 lets the system choose)")
+            raise UsageError(where, [(where, f"{u.host}:{u.port} cannot be opened "
+                                              f"({exc.strerror}): choose another, {hint}")]) \
+                from None
 
 
 def _schema(args: argparse.Namespace) -> int:

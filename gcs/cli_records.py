@@ -6,7 +6,8 @@ import argparse
 import sqlite3
 from pathlib import Path
 
-from formation.config import ConfigError, load_config
+from formation.config import load_config
+from gcs.cli_errors import UsageError
 from gcs.records.store import StoreError, check_store, unusable
 
 
@@ -16,11 +17,11 @@ def _replay(args: argparse.Namespace) -> int:
 
     cfg = load_config(args.config or DEFAULT_CONFIG)
     if not Path(args.tlog).is_file():
-        raise ConfigError(args.tlog, [("", "no such tlog file")])
+        raise UsageError(args.tlog, [("", "no such tlog file")])
     if args.serve:
         return _serve_replay(args)
     if args.speed is not None and not 0 < args.speed <= 1000:
-        raise ConfigError("--speed", [("--speed", "must be in (0, 1000]")])
+        raise UsageError("--speed", [("--speed", "must be in (0, 1000]")])
     station = replay_station(cfg)
     replay = Replay(station, args.tlog)
     end = replay.run(args.speed, out=lambda s: print(s, flush=True) if args.speed else None)
@@ -29,7 +30,7 @@ def _replay(args: argparse.Namespace) -> int:
     try:
         replay.require_frames()
     except ValueError as exc:
-        raise ConfigError(args.tlog, [("", str(exc))]) from None
+        raise UsageError(args.tlog, [("", str(exc))]) from None
     print(f"replayed {replay.valid_frames} of {end.frames} frames, {replay.now_s:.1f} s of "
           f"{args.tlog}: vehicles {vs}, state {station.monitor.state}, max gap "
           f"{'-' if gap is None else f'{gap:.2f} m'}", flush=True)
@@ -41,7 +42,7 @@ def _replay(args: argparse.Namespace) -> int:
 
 def _serve_replay(args: argparse.Namespace) -> int:
     """The dashboard on a replay: no live link at all, nothing recorded, nothing sent."""
-    from gcs.cli import WEB, needs_station
+    from gcs.cli_errors import WEB, needs_station
 
     needs_station("replay --serve", WEB)
     import uvicorn
@@ -51,7 +52,7 @@ def _serve_replay(args: argparse.Namespace) -> int:
     from gcs.server.settings import DEFAULT_CONFIG, Settings
 
     if args.speed is not None and not SPEEDS[0] <= args.speed <= SPEEDS[1]:
-        raise ConfigError("--speed", [("--speed", f"must be in {SPEEDS[0]:g}..{SPEEDS[1]:g} "
+        raise UsageError("--speed", [("--speed", f"must be in {SPEEDS[0]:g}..{SPEEDS[1]:g} "
                                        "with --serve")])
     kw = {"token": args.token} if args.token else {}
     settings = Settings(config_path=Path(args.config) if args.config else DEFAULT_CONFIG,
@@ -68,16 +69,16 @@ def _export(args: argparse.Namespace) -> int:
 
     db = Path(args.db)
     if not db.is_file():
-        raise ConfigError("--db", [("--db", f"{db}: no such session database")])
+        raise UsageError("--db", [("--db", f"{db}: no such session database")])
     out = args.out or f"session_{args.session}.{args.format}"
     try:
         n = export_status(db, args.session, out, args.format)
     except KeyError as exc:
-        raise ConfigError("SESSION_ID", [("", str(exc.args[0]))]) from None
+        raise UsageError("SESSION_ID", [("", str(exc.args[0]))]) from None
     except sqlite3.DatabaseError as exc:
-        raise ConfigError("--db", [("--db", str(unusable(db, exc)))]) from None
+        raise UsageError("--db", [("--db", str(unusable(db, exc)))]) from None
     except RuntimeError as exc:
-        raise ConfigError("--format", [("--format", str(exc))]) from None
+        raise UsageError("--format", [("--format", str(exc))]) from None
     print(f"wrote {n} rows to {out}")
     return 0
 
@@ -88,14 +89,14 @@ def _sessions(args: argparse.Namespace) -> int:
     from gcs.records.store import sessions
 
     if not Path(args.db).is_file():
-        raise ConfigError("--db", [("--db", f"{args.db}: no such session database")])
+        raise UsageError("--db", [("--db", f"{args.db}: no such session database")])
     try:
         check_store(args.db)
         found = sessions(args.db)
     except StoreError as exc:
-        raise ConfigError("--db", [("--db", str(exc))]) from None
+        raise UsageError("--db", [("--db", str(exc))]) from None
     except sqlite3.DatabaseError as exc:
-        raise ConfigError("--db", [("--db", str(unusable(args.db, exc)))]) from None
+        raise UsageError("--db", [("--db", str(unusable(args.db, exc)))]) from None
     for s in found:
         start = datetime.fromtimestamp(s["started_unix_s"], UTC).strftime("%Y-%m-%d %H:%M:%S")
         end = "open" if s["ended_unix_s"] is None else (
@@ -106,7 +107,7 @@ def _sessions(args: argparse.Namespace) -> int:
 
 
 def _report(args: argparse.Namespace) -> int:
-    from gcs.cli import FIGURES, needs_station
+    from gcs.cli_errors import FIGURES, needs_station
 
     needs_station("report", FIGURES)
     from gcs.records import report
@@ -117,7 +118,7 @@ def _report(args: argparse.Namespace) -> int:
     try:
         if src.isdigit():
             if not Path(args.db).is_file():
-                raise ConfigError("--db", [("--db", f"{args.db}: no such session database")])
+                raise UsageError("--db", [("--db", f"{args.db}: no such session database")])
             rows, events, recorded = report.rows_from_session(args.db, int(src))
             cfg = cfg or recorded or load_config(DEFAULT_CONFIG)
             title = f"session {src}: {cfg.name}"
@@ -126,12 +127,12 @@ def _report(args: argparse.Namespace) -> int:
             rows, events = report.rows_from_tlog(src, cfg)
             title = f"{Path(src).name}: {cfg.name}"
         else:
-            raise ConfigError(src, [("", "neither a session id nor a tlog file")])
+            raise UsageError(src, [("", "neither a session id nor a tlog file")])
         m = report.write_report(rows, events, cfg, title, args.out, args.png)
     except (KeyError, ValueError) as exc:
-        raise ConfigError(src, [("", str(exc.args[0]))]) from None
+        raise UsageError(src, [("", str(exc.args[0]))]) from None
     except sqlite3.DatabaseError as exc:
-        raise ConfigError("--db", [("--db", str(unusable(args.db, exc)))]) from None
+        raise UsageError("--db", [("--db", str(unusable(args.db, exc)))]) from None
     conv = m["converged_below_1m_at_s"]
     print(f"wrote {args.out}: converged at {'-' if conv is None else f'{conv:.1f} s'}, "
           f"residual RMS {m['residual_rms_m'] or 0:.2f} m")

@@ -4,6 +4,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -25,9 +26,19 @@ def test_station_and_swarm_processes_converge_and_stop_cleanly(tmp_path):
                                 "--link", f"udpin:127.0.0.1:{port}", "--record-dir",
                                 str(tmp_path)], cwd=ROOT,
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    lines: list[str] = []  # read as they come: mixing readline and communicate loses lines
+
+    def read():
+        for line in station.stdout:
+            lines.append(line.rstrip("\n"))
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
     try:
-        first = station.stdout.readline()  # its link is open once it says so
-        assert first.startswith(f"station listening on udpin:127.0.0.1:{port} for default_8")
+        end = time.monotonic() + 30.0
+        while not lines and time.monotonic() < end:  # its link is open once it says so
+            time.sleep(0.02)
+        assert lines and lines[0].startswith(
+            f"station listening on udpin:127.0.0.1:{port} for default_8"), lines
         swarm = subprocess.run([FGCS, "sim", "swarm", "configs/default_8.yaml", "--gcs",
                                 f"udp:127.0.0.1:{port}", "--speedup", "3", "--duration", "70",
                                 "--processes", "2"], cwd=ROOT, capture_output=True, text=True,
@@ -37,11 +48,13 @@ def test_station_and_swarm_processes_converge_and_stop_cleanly(tmp_path):
         time.sleep(1.2)
     finally:
         station.send_signal(signal.SIGINT)
-        out, err = station.communicate(timeout=20)
+        station.wait(timeout=20)
+        reader.join(timeout=10)
+        err = station.stderr.read()
     assert station.returncode == 0, err
-    lines = out.splitlines()
+    out = "\n".join(lines)
     (tlog,) = tmp_path.glob("*.tlog")
-    assert lines[0] == f"recording {tlog}" and tlog.stat().st_size > 100_000  # flushed on stop
+    assert lines[1] == f"recording {tlog}" and tlog.stat().st_size > 100_000  # flushed on stop
     assert lines[-1] == "station stopped"
     assert any("drones 8/8" in ln and "converged" in ln for ln in lines), out
     assert any("clock x3.0" in ln for ln in lines)  # follows the drones' clocks (at 6x the
@@ -112,3 +125,24 @@ def test_events_and_errors_are_logged_to_stderr_at_the_level_asked(tmp_path):
     assert station.returncode == 0, err
     assert "WARNING gcs.core.fleet: unknown_drone: sysid 42" in err
     assert "WARNING" not in out  # stdout keeps its status lines only
+
+
+def test_serve_says_in_one_line_that_a_port_is_taken_before_printing_its_url(tmp_path):
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as taken:
+        taken.bind(("127.0.0.1", 0))
+        port = taken.getsockname()[1]
+        r = subprocess.run([FGCS, "serve", "--config", str(ROOT / "configs" / "delta_3.yaml"),
+                            "--link", f"udpin:127.0.0.1:{port}", "--port", "0",
+                            "--record-dir", "none"], cwd=tmp_path, capture_output=True,
+                           text=True, timeout=60)
+    assert r.returncode == 2 and "dashboard:" not in r.stdout
+    assert r.stderr.strip().splitlines()[-1].startswith("  --link:") or "--link" in r.stderr
+    assert f"127.0.0.1:{port} cannot be opened" in r.stderr and "Traceback" not in r.stderr
+    assert "--link udpin:127.0.0.1:PORT" in r.stderr
+
+
+def test_usage_errors_name_the_argument_not_a_formation_config(tmp_path):
+    r = subprocess.run([FGCS, "export", "99", "--db", str(tmp_path / "none.sqlite")],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "invalid formation config" not in r.stderr
+    assert r.stderr.startswith("error: --db: ") and "no such session database" in r.stderr
