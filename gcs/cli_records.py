@@ -134,6 +134,8 @@ def _report(args: argparse.Namespace) -> int:
     except sqlite3.DatabaseError as exc:
         raise UsageError("--db", [("--db", str(unusable(args.db, exc)))]) from None
     conv = m["converged_below_1m_at_s"]
+    rms = m["residual_rms_m"]  # after convergence: none for a flight that never converged
+    rms_txt = "- (never converged)" if conv is None or rms is None else f"{rms:.2f} m"
     print(f"wrote {args.out}: converged at {'-' if conv is None else f'{conv:.1f} s'}, "
-          f"residual RMS {m['residual_rms_m'] or 0:.2f} m")
+          f"residual RMS {rms_txt}")
     return 0

@@ -75,3 +75,11 @@ def test_reproduce_writes_the_figures(tmp_path):
     for name in ("fig_A", "fig_sim_paper", "fig_sim_default", "problem_fig"):
         png = tmp_path / "figs" / f"{name}.png"
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20000
+
+
+def test_a_reader_that_goes_away_ends_the_output_without_a_traceback():
+    proc = subprocess.Popen([FGCS, "schema"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc.stdout.close()  # gone before it writes (it is still starting): `fgcs schema | head`
+    err = proc.stderr.read().decode()
+    proc.wait(timeout=60)
+    assert "Traceback" not in err and "BrokenPipeError" not in err
