@@ -35,8 +35,11 @@ const Api = (() => {
       .concat(d.problems && d.problems.length ? [] : [d.message || JSON.stringify(d)]);
   }
 
+  function setToken(value) { sessionStorage.setItem("fgcs-token", value); }
+
   return {
     token,
+    setToken,
     get: p => call("GET", p),
     post: (p, b) => call("POST", p, b),
     put: (p, b) => call("PUT", p, b),

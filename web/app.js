@@ -13,16 +13,37 @@ const fmt = (x, d = 1) => (x === null || x === undefined || Number.isNaN(x)) ? "
 const esc = s => String(s).replace(/[&<>"]/g, c => ({ "&": "&amp;", "<": "&lt;", ">": "&gt;", '"': "&quot;" }[c]));
 
 // ---- live state ----------------------------------------------------------------------
+let wsAttempts = 0;  // WebSocket connections tried (a refused token stops them)
+
+function badToken() {
+  $("conn").textContent = "bad token";
+  $("conn").className = "pill bad";
+  $("token-banner").hidden = false;
+}
+
 function connect() {
+  wsAttempts += 1;
   const ws = new WebSocket(Api.wsUrl());
-  ws.onopen = () => { $("conn").textContent = "live"; $("conn").className = "pill ok"; };
-  ws.onclose = ev => {
-    $("conn").textContent = ev.code === 4401 ? "bad token" : "offline";
+  let opened = false;
+  ws.onopen = () => { opened = true; $("conn").textContent = "live"; $("conn").className = "pill ok"; };
+  ws.onclose = async ev => {
+    if (ev.code === 4401) { badToken(); return; }
+    $("conn").textContent = "offline";
     $("conn").className = "pill bad";
-    if (ev.code !== 4401) setTimeout(connect, 1000);
+    if (!opened) {  // refused at the handshake: a wrong token, or the station is down
+      const who = await Api.get("/api/whoami").catch(() => null);
+      if (who && who.status === 401) { badToken(); return; }  // never retried: ask instead
+    }
+    setTimeout(connect, 1000);
   };
   ws.onmessage = ev => render(JSON.parse(ev.data));
 }
+
+$("token-form").addEventListener("submit", ev => {
+  ev.preventDefault();
+  Api.setToken($("token-input").value.trim());
+  location.reload();
+});
 
 let shownEpoch = null;
 let lastPlotT = null;  // a paused replay repeats its time: plot each instant once  // "live", or the replay's source and epoch: a change clears the plots

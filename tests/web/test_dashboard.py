@@ -151,3 +151,21 @@ def test_the_viser_page_connects_through_the_proxy_and_shows_8_drones(page, serv
     viser_page.wait_for_timeout(2000)  # a few frames of trails
     viser_page.screenshot(path=str(ARTIFACTS / "viser_scene.png"))
     viser_page.close()
+
+
+def test_a_wrong_token_asks_for_the_right_one_and_stops_retrying(page, server):
+    errors: list = []
+    other = new_page(page.context.browser, errors)
+    other.goto(f"{server}/?token=not-the-token")
+    other.wait_for_selector("#token-banner:not([hidden])", timeout=10_000)
+    assert other.locator("#conn").inner_text() == "bad token"
+    attempts = other.evaluate("wsAttempts")
+    other.wait_for_timeout(3000)  # it used to retry the WebSocket every second, forever
+    assert other.evaluate("wsAttempts") == attempts == 1
+    other.fill("#token-input", TOKEN)
+    other.click("#token-form button")
+    other.wait_for_function("document.querySelector('#conn').textContent === 'live'",
+                            timeout=10_000)
+    assert other.locator("#token-banner").is_hidden()
+    other.context.close()
+    assert errors == []
