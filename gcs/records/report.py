@@ -17,6 +17,7 @@ from __future__ import annotations
 import base64
 import html
 import io
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -45,6 +46,37 @@ def from_rows(rows: list[dict]) -> Series:
             v = r[n]
             cols[n][a, b] = np.nan if v is None else float(v)
     return Series(t, ids, cols)
+
+
+def on_drone_clock(rows: list[dict], events: list[dict]) -> tuple[list[dict], list[dict]]:
+    """Re-time rows and events from the recording's clock (wall seconds since its start) to
+    the drones' (their ``time_boot_ms``): a swarm flown at 5x real time records 1 s of wall
+    time per 5 s of flight, and x̄ [m] in drone time divided by wall time read as 5 v.
+
+    Between two recording instants the flight advanced the median over drones of their boot
+    clocks' advance (a drone that rebooted or was not sampled at both is left out; none: the
+    wall's span). Rates (x̄̇) and every time axis of the report are then in flight seconds."""
+    by_drone: dict[int, list[tuple[float, float]]] = {}
+    for r in rows:
+        if r.get("time_boot_ms") is not None:
+            by_drone.setdefault(int(r["sysid"]), []).append((r["t_s"], r["time_boot_ms"] / 1e3))
+    ticks = np.array(sorted({r["t_s"] for r in rows}))
+    if ticks.size < 2:
+        return rows, events
+    steps = [[] for _ in range(ticks.size - 1)]
+    k_of = {t: k for k, t in enumerate(ticks)}
+    for samples in by_drone.values():
+        samples.sort()
+        for (t0, b0), (t1, b1) in itertools.pairwise(samples):
+            if b1 > b0 and k_of[t1] == k_of[t0] + 1:
+                steps[k_of[t0]].append(b1 - b0)
+    wall = np.diff(ticks)
+    advance = np.array([float(np.median(s)) if s else w for s, w in zip(steps, wall,
+                                                                         strict=True)])
+    flight = np.concatenate([[0.0], np.cumsum(advance)])
+    out = [{**r, "t_s": float(flight[k_of[r["t_s"]]])} for r in rows]
+    ev = [{**e, "t_s": float(np.interp(e["t_s"], ticks, flight))} for e in events]
+    return out, ev
 
 
 def metrics(s: Series, edges: list[tuple[int, int]], amplitude_cap_m: float) -> dict:
@@ -206,7 +238,8 @@ def rows_from_session(db_path, session_id: int):
     try:
         require_session(db, db_path, session_id)
         raw = db.execute("SELECT t_unix_s, sysid, x_bar_m, amplitude_m, x_bar_dot_d_mps, "
-                         "groundspeed_mps, lat_deg, lon_deg, loss_pct FROM status WHERE "
+                         "groundspeed_mps, lat_deg, lon_deg, loss_pct, time_boot_ms FROM status "
+                         "WHERE "
                          "session_id = ? ORDER BY t_unix_s", (session_id,)).fetchall()
         stored = db.execute("SELECT t_unix_s, kind, sysid, text FROM events WHERE "
                             "session_id = ? ORDER BY t_unix_s", (session_id,)).fetchall()
@@ -217,12 +250,12 @@ def rows_from_session(db_path, session_id: int):
         db.close()
     t0 = raw[0][0] if raw else 0.0
     names = ("x_bar_m", "amplitude_m", "x_bar_dot_d_mps", "groundspeed_mps", "lat_deg",
-             "lon_deg", "loss_pct")
+             "lon_deg", "loss_pct", "time_boot_ms")
     events = [{"t_s": t - t0, "kind": k, "sysid": i, "text": x} for t, k, i, x in stored]
     rows = [{"t_s": r[0] - t0, "sysid": r[1], **dict(zip(names, r[2:], strict=True))}
             for r in raw]
     cfg = parse_config(json.loads(cfg_row[0]), "recorded config") if cfg_row else None
-    return rows, events, cfg
+    return (*on_drone_clock(rows, events), cfg)
 
 
 def rows_from_tlog(path, cfg, every_s: float = 0.5):
@@ -250,11 +283,12 @@ def rows_from_tlog(path, cfg, every_s: float = 0.5):
                          "amplitude_m": s.amplitude_m, "x_bar_dot_d_mps": s.x_bar_dot_d_mps,
                          "groundspeed_mps": tel.get("groundspeed_mps"),
                          "lat_deg": tel.get("lat_deg"), "lon_deg": tel.get("lon_deg"),
-                         "loss_pct": route.link.stats.loss_pct(v.sysid)})
+                         "loss_pct": route.link.stats.loss_pct(v.sysid),
+                         "time_boot_ms": s.time_boot_ms})
     replay.require_frames()
     events += [{"t_s": replay.now_s, "kind": "tlog", "sysid": None, "text": f"damaged: {d}"}
                for d in replay.damage()]
-    return rows, events
+    return on_drone_clock(rows, events)
 
 
 def rows_from_simulation(c, cfg):

@@ -7,6 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from formation.config import load_config
@@ -86,7 +87,12 @@ def test_the_report_gives_link_loss_per_drone_and_alerts_with_their_times(tmp_pa
     # live, on loopback: every drone's loss is recorded, and it is ~0
     rows, events, _ = report.rows_from_session(tmp_path / "sessions.sqlite",
                                                station.recorder.session_id)
-    m = report.metrics(report.from_rows(rows), [tuple(e) for e in cfg.graph.edges], 10.0)
+    s = report.from_rows(rows)
+    m = report.metrics(s, [tuple(e) for e in cfg.graph.edges], 10.0)
+    # on the drones' clock: 40 s of flight at 5x (8 s of wall), x̄ advancing at about v
+    assert 30.0 < m["duration_s"] <= 40.0  # recorded from the first status to the stop
+    rate = np.nanmedian(np.gradient(s.cols["x_bar_m"], s.t_s, axis=0))
+    assert rate == pytest.approx(cfg.gains.v_mps, rel=0.2)  # read as 5 v on the wall clock
     assert set(m["loss_pct"]) == {"1", "2", "3"} and all(v < 1.0 for v in m["loss_pct"].values())
 
     bad = tmp_path / "doctored.tlog"
@@ -98,7 +104,12 @@ def test_the_report_gives_link_loss_per_drone_and_alerts_with_their_times(tmp_pa
     spans = report.alert_spans(events)
     lost = [a for a in spans if a["text"].startswith("drone 3 lost")]
     assert len(lost) == 1 and lost[0]["sysid"] == 3
-    assert 3.0 < lost[0]["raised_s"] < 4.5 and 5.0 <= lost[0]["cleared_s"] < 5.5
+    # in flight seconds (the report's clock is the drones'): silent for 2 s of the tlog's wall
+    # clock = 10 s of flight at 5x, lost 3 s of flight after its last frame, back at the end
+    # (on the wall clock this read 1.4 s); the 2 Hz sampling of the tlog adds up to 2.5 s
+    held = lost[0]["cleared_s"] - lost[0]["raised_s"]
+    assert 10.0 - 3.0 - 2.5 < held < 10.0 - 3.0 + 2.5, lost[0]
+    assert 0.0 < lost[0]["raised_s"] < m["duration_s"]
     out = tmp_path / "r.html"
     report.write_report(rows, events, cfg, "doctored", out)
     page = out.read_text()
