@@ -146,10 +146,13 @@ function plot(s) {
 }
 
 // ---- config, edges, gains -----------------------------------------------------------
+let editedRevision = null;  // the running revision the edit fields were loaded from
+
 async function loadFormation() {
   const r = await Api.get("/api/formation");
   if (!r.ok) return;
   const cfg = r.data.config;
+  editedRevision = r.data.revision;
   configIds = cfg.drones.map(d => d.id);
   nominalV = cfg.gains.v_mps;
   $("edges").value = cfg.graph.edges.map(e => `${e[0]}-${e[1]}`).join(", ");
@@ -191,7 +194,8 @@ async function applyConfig() {
   if (!pendingConfig) return;
   $("apply").disabled = true;
   $("apply-results").innerHTML = `<p>applying to ${configIds.length} drones…</p>`;
-  const r = await Api.upload(`/api/formation/apply?force=${$("force").checked}`, pendingConfig);
+  const base = Number.isInteger(editedRevision) ? `&base_revision=${editedRevision}` : "";
+  const r = await Api.upload(`/api/formation/apply?force=${$("force").checked}${base}`, pendingConfig);
   if (!r.ok) { showErrors($("apply-results"), r); $("apply").disabled = false; return; }
   showResults($("apply-results"), r.data);
   pendingConfig = null;
@@ -215,7 +219,8 @@ async function edit(kind, apply) {
   showDiff(out, check.data.diff);
   if (!apply) return;
   if (!confirm(`Apply these ${kind} changes to every drone?`)) return;
-  const r = await Api.put(`/api/formation/${kind}`, Object.assign({ apply: true }, body));
+  const r = await Api.put(`/api/formation/${kind}`,
+    Object.assign({ apply: true, base_revision: Number.isInteger(editedRevision) ? editedRevision : null }, body));
   if (!r.ok) { showErrors(out, r); return; }
   showResults(out, r.data);
   proposed = null;

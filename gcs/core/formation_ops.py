@@ -146,8 +146,16 @@ class FormationManager:
         results = await asyncio.gather(*(one(i) for i in sysids))
         return dict(zip(sysids, results, strict=True))
 
-    async def apply(self, new: FormationConfig, who: str, force: bool = False) -> dict:
+    async def apply(self, new: FormationConfig, who: str, force: bool = False,
+                    base_revision: int | None = None) -> dict:
+        """Apply ``new``; with ``base_revision`` (the revision the edit was made on), only if
+        that is still the running one (compare-and-set: an edit of an older revision would
+        silently undo what was applied since)."""
         async with self._lock:
+            if base_revision is not None and base_revision != self.revision:
+                raise ApplyRefusedError(
+                    f"this edit was made on revision {base_revision}, but revision "
+                    f"{self.revision} is running now: reload it and edit again")
             old = self.config
             d = diff(old, new)
             if d.home_moved:

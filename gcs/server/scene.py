@@ -74,6 +74,7 @@ class Scene:
         self.n_drones = 0
         self.trails: dict[int, dict] = {}
         self.proposal = None
+        self.proposal_rev: int | str | None = None  # the revision the proposal edits
         self.paths_drawn: object = None
         self._label_nodes: dict[int, object] = {}
         self._env: dict[int, tuple] = {}  # sysid -> (handle, path spec, amplitude drawn)
@@ -106,14 +107,52 @@ class Scene:
         self.slope = gui.add_number("Consensus slope [1/s]", g.consensus.slope_mps_per_m,
                                     min=0.001, max=10.0, step=0.001)
         self.k_e = gui.add_number("k_e [1/s]", g.k_e_per_s, min=0.001, max=10.0, step=0.01)
+        self._panel = (self._revision(), self._gain_values())  # what the fields were set from
         self.apply_gains_btn = apply_gains = gui.add_button("Apply gains")
         self.proposal_md = gui.add_markdown("No proposal. Drag a path's gizmo to propose one.")
         self.apply_btn = gui.add_button("Apply proposal", disabled=True)
         self.discard_btn = gui.add_button("Discard proposal", disabled=True)
         self.result_md = gui.add_markdown("")
-        apply_gains.on_click(lambda _: self._submit(self._gains_config()))
+        apply_gains.on_click(lambda _: self._propose_gains())
         self.apply_btn.on_click(lambda _: self._submit(self.proposal) if self.proposal else None)
         self.discard_btn.on_click(lambda _: self._set_proposal(None))
+
+    def _revision(self) -> int | str:
+        manager = getattr(self.app_state, "manager", None)
+        return manager.revision if manager is not None else 0
+
+    def _gain_values(self) -> tuple[float, float]:
+        g = view(self.app_state).cfg.gains
+        return (g.consensus.slope_mps_per_m, g.k_e_per_s)
+
+    def _follow_revision(self) -> None:
+        """Fields that still show the revision they were filled from follow a new one (an
+        edit made elsewhere); fields the operator has changed are left as they are: their
+        apply is refused, being based on the older revision."""
+        rev = self._revision()
+        if rev == self._panel[0]:
+            return
+        if (float(self.slope.value), float(self.k_e.value)) == self._panel[1]:
+            self.slope.value, self.k_e.value = self._gain_values()
+            self._panel = (rev, self._gain_values())
+
+    def _propose_gains(self) -> None:
+        """Validate -> diff -> confirm, as the dashboard: the diff is shown as a proposal,
+        applied only by "Apply proposal", and only onto the revision it was made on."""
+        from gcs.core.formation_ops import diff
+
+        try:
+            cfg = self._gains_config()
+        except ValueError as exc:
+            self.result_md.content = f"**refused**: {exc}"
+            return
+        d = diff(view(self.app_state).cfg, cfg)
+        if d.empty:
+            self.result_md.content = "**nothing to apply**: these are the running gains"
+            return
+        lines = [f"- {k}: {old:g} → {new:g}" for k, (old, new) in d.gains.items()]
+        self._set_proposal(cfg, f"Proposed on revision {self._panel[0]}:\n" + "\n".join(lines)
+                           + "\n\nApply to send it to every drone.", base=self._panel[0])
 
     def _gains_config(self):
         from formation.config import parse_config
@@ -123,8 +162,11 @@ class Scene:
         data["gains"]["k_e_per_s"] = float(self.k_e.value)
         return parse_config(data, "viser gains panel")
 
-    def _set_proposal(self, cfg, text: str = "") -> None:
+    def _set_proposal(self, cfg, text: str = "", base=None) -> None:
+        """``base``: the revision the proposal edits (default: the running one)."""
         self.proposal = cfg
+        self.proposal_rev = None if cfg is None else base if base is not None else \
+            self._revision()
         self.proposal_md.content = text or "No proposal. Drag a path's gizmo to propose one."
         self.apply_btn.disabled = self.discard_btn.disabled = cfg is None
 
@@ -137,7 +179,8 @@ class Scene:
 
         async def go():
             try:
-                res = await manager.apply(cfg, "viser operator")
+                base = self.proposal_rev if isinstance(self.proposal_rev, int) else None
+                res = await manager.apply(cfg, "viser operator", base_revision=base)
                 lines = [f"**{res['outcome']}**, revision {res['revision']}"] + [
                     f"- drone {k}: {v['state']} {v['reason']}" for k, v in res["drones"].items()]
                 self.result_md.content = "\n".join(lines)
@@ -197,6 +240,7 @@ class Scene:
         cfg, mon = station.cfg, station.monitor
         player = getattr(self.app_state, "player", None)
         shown = (id(station), player.epoch if player is not None else 0)
+        self._follow_revision()
         with self.server.atomic():
             if shown != self._shown:  # live <-> replay, or a seek: the old trails are wrong
                 self._reset_trails()

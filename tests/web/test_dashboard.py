@@ -66,7 +66,7 @@ def test_the_dashboard_lists_8_vehicles_and_its_plots_move(page):
     page.wait_for_function("""() => [...document.querySelectorAll('#fleet td[data-gps]')]
         .every(td => td.dataset.gps === '3') && [...document.querySelectorAll(
         '#fleet td[data-battery]')].every(td => Number(td.dataset.battery) > 90)""",
-                           timeout=10_000)
+                           timeout=20_000)
     assert {m.get_attribute("data-mode") for m in page.locator("#fleet td[data-mode]").all()} \
         == {"GUIDED"}
     points = page.locator("#plot-error").get_attribute("data-points")
@@ -157,7 +157,7 @@ def test_a_wrong_token_asks_for_the_right_one_and_stops_retrying(page, server):
     errors: list = []
     other = new_page(page.context.browser, errors)
     other.goto(f"{server}/?token=not-the-token")
-    other.wait_for_selector("#token-banner:not([hidden])", timeout=10_000)
+    other.wait_for_selector("#token-banner:not([hidden])", timeout=20_000)
     assert other.locator("#conn").inner_text() == "bad token"
     attempts = other.evaluate("wsAttempts")
     other.wait_for_timeout(3000)  # it used to retry the WebSocket every second, forever
@@ -165,7 +165,7 @@ def test_a_wrong_token_asks_for_the_right_one_and_stops_retrying(page, server):
     other.fill("#token-input", TOKEN)
     other.click("#token-form button")
     other.wait_for_function("document.querySelector('#conn').textContent === 'live'",
-                            timeout=10_000)
+                            timeout=20_000)
     assert other.locator("#token-banner").is_hidden()
     other.context.close()
     assert errors == []

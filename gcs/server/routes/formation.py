@@ -141,9 +141,9 @@ def _variant(station, **changes) -> FormationConfig:
         raise _problems(exc) from None
 
 
-async def _apply(manager, cfg, who: str, force: bool) -> dict:
+async def _apply(manager, cfg, who: str, force: bool, base_revision: int | None) -> dict:
     try:
-        return await manager.apply(cfg, who, force)
+        return await manager.apply(cfg, who, force, base_revision)
     except ApplyRefusedError as exc:
         raise HTTPException(409, str(exc)) from None
 
@@ -183,20 +183,24 @@ async def validate(request: Request, station: Station, _: Reader) -> dict:
 
 @router.post("/apply", openapi_extra=CONFIG_BODY)
 async def apply(request: Request, manager: LiveManager, _: Writer, who: Who,
-                force: bool = False) -> dict:
-    return await _apply(manager, await config_from_request(request), who, force)
+                force: bool = False, base_revision: int | None = None) -> dict:
+    """``base_revision``: the revision the edit was made on; 409 if another is running."""
+    return await _apply(manager, await config_from_request(request), who, force,
+                        base_revision)
 
 
 class EdgesBody(BaseModel):
     edges: list[tuple[int, int]]
     apply: bool = False  # False: validate and show the diff only
     force: bool = False
+    base_revision: int | None = None  # the revision edited: 409 if another is running
 
 
 class GainsBody(BaseModel):
     gains: dict  # the config's gains section (v_mps, amplitude: {...}, consensus: {...})
     apply: bool = False
     force: bool = False
+    base_revision: int | None = None
 
 
 @router.put("/edges")
@@ -205,7 +209,7 @@ async def edges(body: EdgesBody, station: Live, manager: LiveManager, _: Writer,
     cfg = _variant(station, edges=[list(e) for e in body.edges])
     if not body.apply:
         return {"valid": True, "diff": diff(station.cfg, cfg).as_dict()}
-    return await _apply(manager, cfg, who, body.force)
+    return await _apply(manager, cfg, who, body.force, body.base_revision)
 
 
 @router.put("/gains")
@@ -214,4 +218,4 @@ async def gains(body: GainsBody, station: Live, manager: LiveManager, _: Writer,
     cfg = _variant(station, gains=body.gains)
     if not body.apply:
         return {"valid": True, "diff": diff(station.cfg, cfg).as_dict()}
-    return await _apply(manager, cfg, who, body.force)
+    return await _apply(manager, cfg, who, body.force, body.base_revision)

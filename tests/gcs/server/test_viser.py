@@ -90,6 +90,41 @@ def test_releasing_a_path_gizmo_proposes_a_revision_the_operator_applies(client)
         fly.close()
 
 
+def test_the_gains_panel_follows_an_edit_made_elsewhere_and_cannot_undo_it(client):
+    """Issue 15: after the dashboard applied new gains, the scene's panel still showed the old
+    ones, and "Apply gains" untouched applied them back: no diff, no confirm."""
+    fly = Flying(client)
+    scene = client.app.state.scene
+    W = {"Authorization": f"Bearer {TOKEN}"}
+    try:
+        wait_for(lambda: len(client.get("/api/vehicles", headers=R).json()) == 3)
+        old_slope = scene.slope.value
+        gains = client.get("/api/formation", headers=R).json()["config"]["gains"]
+        gains["consensus"]["slope_mps_per_m"] = 0.05
+        r = client.put("/api/formation/gains", json={"gains": gains, "apply": True,
+                                                     "base_revision": 0}, headers=W)
+        assert r.status_code == 200 and r.json()["outcome"] == "applied"
+        wait_for(lambda: scene.slope.value == 0.05)  # the untouched field follows revision 1
+        scene._propose_gains()  # "Apply gains" untouched: nothing to apply
+        assert scene.proposal is None and "nothing to apply" in scene.result_md.content
+        scene.slope.value = old_slope  # an edit back to the old value: a proposal with a diff
+        scene._propose_gains()
+        assert scene.proposal is not None and "FORM_SLOPE: 0.05 →" in scene.proposal_md.content
+        gains["consensus"]["slope_mps_per_m"] = 0.07  # meanwhile the dashboard applies again
+        r = client.put("/api/formation/gains", json={"gains": gains, "apply": True,
+                                                     "base_revision": 1}, headers=W)
+        assert r.json()["revision"] == 2
+        scene._submit(scene.proposal)  # made on revision 1: refused, not applied over 2
+        wait_for(lambda: "refused" in scene.result_md.content)
+        assert "made on revision 1" in scene.result_md.content
+        assert client.get("/api/formation", headers=R).json()["revision"] == 2
+        r = client.put("/api/formation/gains", json={"gains": gains, "apply": True,
+                                                     "base_revision": 0}, headers=W)
+        assert r.status_code == 409 and "revision 2 is running" in r.json()["detail"]
+    finally:
+        fly.close()
+
+
 def _camera(ws) -> None:
     """What a viser client sends first: its camera (viser registers the client on it)."""
     ws.send_bytes(msgspec.msgpack.encode({
