@@ -45,10 +45,10 @@ from wire.links import Link
 from wire.messages import FormationStatus
 
 log = logging.getLogger(__name__)
-# events that mean something is wrong are warnings; the rest (joins, routes, edits) info
+# events that mean something is wrong are warnings; the rest (joins, routes, edits, and the
+# alerts' raised/cleared, which repeat what those events said) info
 EVENT_LEVELS = {k: logging.WARNING for k in (
-    "lost", "conflict", "implausible", "unknown_drone", "bad_value", "statustext_dropped",
-    "alert")}
+    "lost", "conflict", "implausible", "unknown_drone", "bad_value", "statustext_dropped")}
 
 DEDUP_WINDOW_S = 2.0
 UNKNOWN_AFTER_S = 2.0  # a sysid heard only from a GCS component is named unknown after this
@@ -222,8 +222,8 @@ class Fleet:
         self.listeners: list = []  # called with each new event (the session recorder)
         self.ground_stations: dict[tuple[int, int], GroundStation] = {}
 
-    def event(self, kind: str, sysid: int, text: str) -> None:
-        log.log(EVENT_LEVELS.get(kind, logging.INFO), "%s: %s", kind, text)
+    def event(self, kind: str, sysid: int, text: str, level: int | None = None) -> None:
+        log.log(level or EVENT_LEVELS.get(kind, logging.INFO), "%s: %s", kind, text)
         self.events.append((kind, sysid, text))
         self.events_total += 1
         del self.events[:-1000]

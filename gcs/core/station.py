@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import logging
 import statistics
 import time
 from collections import deque
@@ -224,14 +225,15 @@ class Station(Handlers):
         """Record each alert as an event when it is raised and when it clears (each relay
         round, right after the lost check), so sessions and reports keep what the dashboard
         showed, to a relay period."""
-        now = {(a["kind"], a["sysid"]): a["text"] for a in alerts(self)}
-        for key, text in now.items():
-            if key not in self._alerts_up:
-                self.fleet.event("alert", key[1], f"raised: {text}")
+        raised = {(a["kind"], a["sysid"]): a for a in alerts(self)}
+        for key, a in raised.items():
+            if key not in self._alerts_up:  # logged as a warning when its severity is error
+                self.fleet.event("alert", key[1], f"raised: {a['text']}",
+                                 logging.WARNING if a["severity"] == "error" else None)
         for key, text in self._alerts_up.items():
-            if key not in now:
+            if key not in raised:
                 self.fleet.event("alert", key[1], f"cleared: {text}")
-        self._alerts_up = now
+        self._alerts_up = {k: a["text"] for k, a in raised.items()}
 
     def _record_gap(self, now_s: float) -> None:
         """Largest edge gap from the drones' own x_bar reports, each extrapolated to now: over
