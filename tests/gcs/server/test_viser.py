@@ -157,15 +157,16 @@ def test_a_read_token_s_clicks_in_the_scene_never_reach_viser_an_operator_s_do(c
                 "refused_read_only"] >= 1)
         time.sleep(1.0)
         assert client.get("/api/formation", headers=R).json()["revision"] == 0
-        assert "applied" not in scene.result_md.content
+        assert scene.result_md.content == ""  # the click never reached the panel
         with client.websocket_connect(f"/viser/ws?token={TOKEN}",
                                       subprotocols=[PROTOCOL]) as ws:
             ws.receive_bytes()
             _camera(ws)
             wait_for(lambda: len(scene.server.get_clients()) >= 1)
-            _click(ws, scene.apply_gains_btn)  # the same click by an operator does apply
-            wait_for(lambda: client.get("/api/formation", headers=R).json()["revision"] == 1,
-                     timeout_s=20.0)
+            _click(ws, scene.apply_gains_btn)  # the same click by an operator reaches it: with
+            # the gains untouched it has nothing to apply (issue 15: it used to re-apply them)
+            wait_for(lambda: "nothing to apply" in scene.result_md.content, timeout_s=20.0)
+        assert client.get("/api/formation", headers=R).json()["revision"] == 0
     finally:
         fly.close()
 
