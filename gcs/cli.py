@@ -154,7 +154,7 @@ def _serve(args: argparse.Namespace, demo: bool = False) -> int:
     from wire.urls import parse_link
 
     config = Path(args.config) if getattr(args, "config", None) else DEFAULT_CONFIG
-    load_config(config)  # a bad config exits 2 here, before the server starts
+    cfg = load_config(config)  # a bad config exits 2 here, before the server starts
     links = getattr(args, "link", None) or None
     if demo:
         links = ["udpin:127.0.0.1:0"]  # the demo swarm finds the port it gets
@@ -163,7 +163,7 @@ def _serve(args: argparse.Namespace, demo: bool = False) -> int:
             parse_link(url)
         except ValueError as exc:
             raise UsageError("--link", [("--link", str(exc))]) from None
-    cfg_links = links if links is not None else load_config(config).station.links
+    cfg_links = links if links is not None else cfg.station.links
     for where, url, kind in ([("--link", u, socket.SOCK_DGRAM) for u in cfg_links]
                              + [("--port", f"tcp:{args.host}:{args.port}", socket.SOCK_STREAM)]):
         _must_bind(where, url, kind)  # before the URL is printed: one line, not a traceback
