@@ -38,6 +38,17 @@ def signing_timestamp(unix_s: float) -> int:
     return int((unix_s - SIGNING_EPOCH_UNIX_S) * 1e5)
 
 
+def refused_causes(total: int, *states: SigningState | None) -> str:
+    """``38 unsigned, 3 bad signature``: ``total`` refused frames by cause, over the links'
+    signing states (what they did not count as forged or replayed was unsigned)."""
+    causes = dict.fromkeys(CAUSES, 0)
+    for s in states:
+        for k, n in (s.refused.items() if s is not None else ()):
+            causes[k] += n
+    causes = {"unsigned": total - sum(causes.values()), **causes}
+    return ", ".join(f"{n} {k.replace('_', ' ')}" for k, n in causes.items() if n)
+
+
 class SigningState:
     """The key, the replay table and the clock of one signed link."""
 

@@ -21,6 +21,7 @@ import time
 
 from guidance.graph import components
 from wire.messages import Flags
+from wire.signing import refused_causes
 
 IMPLAUSIBLE_S = 10.0  # station s an implausible status keeps its alert up
 REFUSED_S = 10.0  # station s a refused (unsigned, forged, replayed) frame keeps its alert up
@@ -71,11 +72,10 @@ def alerts(station) -> list[dict]:
 
     for link in station.links + station.forwards:
         if link.last_refused is not None and station_now - link.last_refused[1] < REFUSED_S:
-            causes = ", ".join(f"{n} {k.replace('_', ' ')}" for k, n in
-                               (link.signing.refused.items() if link.signing else ()) if n)
+            n = link.stats.refused_signature
             add("refused_frames", "error", f"forged or replayed frames on link {link.name} "
-                f"from {_source(link.last_refused[0])}: {link.stats.refused_signature} refused"
-                + (f" ({causes})" if causes else " (unsigned)"))
+                f"from {_source(link.last_refused[0])}: {n} refused "
+                f"({refused_causes(n, link.signing)})")
     for link in station.links:
         if not link.up and link.error:
             add("link_down", "error", f"link {link.name} down: {link.error}")

@@ -40,7 +40,7 @@ from wire.messages import (
     STATION_SYSID,
     Flags,
 )
-from wire.signing import SigningState
+from wire.signing import SigningState, refused_causes
 from wire.urls import LinkUrl, parse_link
 
 SIGNING_STATE = "signing_timestamps.json"
@@ -291,13 +291,8 @@ class Station(Handlers):
         loss = max((link.stats.loss_pct() for link in self.links), default=0.0)
         refused = sum(link.stats.refused_signature for link in self.links)
         if refused:
-            causes = {}
-            for link in self.links:
-                for k, n in (link.signing.refused.items() if link.signing else ()):
-                    causes[k] = causes.get(k, 0) + n
-            causes = {"unsigned": refused - sum(causes.values()), **causes}
-            extra += f"  refused {refused} (" + ", ".join(
-                f"{n} {k.replace('_', ' ')}" for k, n in causes.items() if n) + ")"
+            causes = refused_causes(refused, *(link.signing for link in self.links))
+            extra += f"  refused {refused} ({causes})"
         return (f"t {elapsed_s:6.1f} s  drones {seen}/{len(self.cfg.ids)}  max gap {gap_txt}  "
                 f"{self.monitor.state}  relayed {self.relayed}  loss {loss:.1f}%  "
                 f"clock x{self.fleet_clock_rate():.2f}{extra}")
