@@ -6,7 +6,7 @@ station is sysid ``STATION_SYSID`` by default.
 
 Messages are built and read by field name, one spelling: a typed field is the wire field's name
 (``target_system``, ``neighbor_sysid``), with its unit appended where the wire gives one as an
-attribute (``x_bar`` [m] is ``x_bar_m``); ``WIRE`` maps the two.
+attribute (``x_bar`` [m] is ``x_bar_m``); ``WIRE`` lists those that differ.
 
 Path parameters travel as float32 (``FORMATION_ASSIGNMENT.param``): about 1 mm at 10 km from
 home, 1e-7 rad of heading. A received assignment is validated whole before anything is applied;
@@ -16,7 +16,7 @@ home, 1e-7 rad of heading. A received assignment is validated whole before anyth
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import ClassVar
 
 from guidance.pathset import EllipseSpec, LineSpec, PathSpec
@@ -69,13 +69,12 @@ class FormationStatus:
     law: str = "paper"
     flags: int = 0
 
-    # field -> FORMATION_STATUS field (the wire names carry their units as attributes)
+    # field -> FORMATION_STATUS field where they differ (the wire's units are attributes)
     WIRE: ClassVar[dict[str, str]] = {
-        "time_boot_ms": "time_boot_ms", "revision": "revision", "x_m": "x", "x_bar_m": "x_bar",
-        "x_bar_dot_mps": "x_bar_dot", "phi_m": "phi", "gamma_m": "gamma",
-        "amplitude_m": "amplitude", "e_m": "e", "x_bar_dot_d_mps": "x_bar_dot_d",
-        "rear_m": "rear", "rear_rate_mps": "rear_rate", "rear_age_s": "rear_age",
-        "rear_via": "rear_via", "law": "law", "flags": "flags"}
+        "x_m": "x", "x_bar_m": "x_bar", "x_bar_dot_mps": "x_bar_dot", "phi_m": "phi",
+        "gamma_m": "gamma", "amplitude_m": "amplitude", "e_m": "e",
+        "x_bar_dot_d_mps": "x_bar_dot_d", "rear_m": "rear", "rear_rate_mps": "rear_rate",
+        "rear_age_s": "rear_age"}
 
     def to_message(self) -> mavlink.MAVLink_formation_status_message:
         f = _wire(self)
@@ -109,12 +108,8 @@ class NeighborState:
     sent_time_us: int = 0  # station's Unix time at sending (0: unknown)
 
     WIRE: ClassVar[dict[str, str]] = {
-        "target_system": "target_system", "neighbor_sysid": "neighbor_sysid",
-        "revision": "revision", "measured_time_boot_ms": "measured_time_boot_ms",
-        "held_ms": "held_ms", "x_bar_m": "x_bar", "x_bar_dot_mps": "x_bar_dot",
-        "rear_m": "rear", "rear_rate_mps": "rear_rate", "rear_age_s": "rear_age",
-        "rear_via": "rear_via", "target_component": "target_component",
-        "transit_ms": "transit_ms", "sent_time_us": "sent_time_us"}
+        "x_bar_m": "x_bar", "x_bar_dot_mps": "x_bar_dot", "rear_m": "rear",
+        "rear_rate_mps": "rear_rate", "rear_age_s": "rear_age"}
 
     @classmethod
     def relaying(cls, status: FormationStatus, target_system: int, neighbor_sysid: int,
@@ -143,13 +138,13 @@ class NeighborState:
 
 
 def _wire(msg) -> dict:
-    """A typed message's fields under their FORMATION_* names."""
-    return {w: getattr(msg, f) for f, w in msg.WIRE.items()}
+    """A typed message's fields under their FORMATION_* names (``WIRE``, else the same)."""
+    return {msg.WIRE.get(f.name, f.name): getattr(msg, f.name) for f in fields(msg)}
 
 
 def _fields(cls, m) -> dict:
     """A received FORMATION_* message's fields under the typed message's names."""
-    return {f: getattr(m, w) for f, w in cls.WIRE.items()}
+    return {f.name: getattr(m, cls.WIRE.get(f.name, f.name)) for f in fields(cls)}
 
 
 def _u16(ms: int) -> int:
