@@ -15,7 +15,7 @@ import time
 from fastapi import WebSocket, WebSocketDisconnect
 
 from gcs.core.alerts import alerts
-from gcs.server.schemas import LiveState, vehicle_state
+from gcs.server.schemas import LiveState
 from wire.loop import ticks
 
 
@@ -54,7 +54,6 @@ class LiveHub:
                         revision="replay", pending=[], replay=player.state())
         snap.update(alerts=alerts(station), config_name=station.cfg.name,
                     events=station.fleet.events_total)
-        snap["vehicles"] = [vehicle_state(v) for v in snap["vehicles"]]
         return LiveState.model_validate(snap).model_dump_json()
 
     def publish(self, payload: str) -> None:

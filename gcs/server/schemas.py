@@ -13,7 +13,7 @@ import dataclasses
 import typing
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, create_model
+from pydantic import BaseModel, ConfigDict, create_model, field_validator
 
 from wire.messages import FormationStatus
 
@@ -117,6 +117,11 @@ class VehicleState(Contract):
     in_control: bool | None
     ground: GroundTrack | None
 
+    @field_validator("heartbeat", mode="before")
+    @classmethod
+    def _no_heartbeat_yet(cls, value):
+        return value or None  # the core's empty dict: nothing heard from the autopilot yet
+
 
 class VehicleDetail(VehicleState):
     params: dict[str, float]  # PARAM_VALUEs heard from the drone's agent
@@ -162,8 +167,3 @@ class LiveState(Contract):
     alerts: list[Alert]
     config_name: str
     events: int
-
-
-def vehicle_state(raw: dict) -> VehicleState:
-    """A snapshot's vehicle as the contract's (an empty heartbeat is no heartbeat yet)."""
-    return VehicleState.model_validate({**raw, "heartbeat": raw["heartbeat"] or None})

@@ -7,21 +7,20 @@ from fastapi import APIRouter, HTTPException
 
 from gcs.server.auth import Reader
 from gcs.server.deps import Station
-from gcs.server.schemas import VehicleDetail, VehicleState, vehicle_state
+from gcs.server.schemas import VehicleDetail, VehicleState
 
 router = APIRouter(prefix="/api/vehicles", tags=["vehicles"])
 
 
 @router.get("", response_model=list[VehicleState])
 def list_vehicles(station: Station, _: Reader) -> list[VehicleState]:
-    return [vehicle_state(v) for v in station.snapshot()["vehicles"]]
+    return [VehicleState.model_validate(v) for v in station.snapshot()["vehicles"]]
 
 
 @router.get("/{sysid}", response_model=VehicleDetail)
 def vehicle(sysid: int, station: Station, _: Reader) -> VehicleDetail:
     for v in station.snapshot()["vehicles"]:
         if v["sysid"] == sysid:
-            base = vehicle_state(v).model_dump()
             return VehicleDetail.model_validate(
-                {**base, "params": dict(station.vehicles[sysid].params)})
+                {**v, "params": dict(station.vehicles[sysid].params)})
     raise HTTPException(404, f"unknown drone {sysid}: heard {sorted(station.vehicles)}")
