@@ -27,6 +27,7 @@ import numpy as np
 from scipy.special import ellipe
 
 AMPLITUDE_LAWS = ("k_a", "exact")
+CAP_RTOL = 1e-6  # relative: an amplitude this close below its cap is at the cap
 
 
 def average_velocity(a, v: float, w: float) -> np.ndarray:
@@ -79,15 +80,20 @@ def amplitude(x_bar_dot_d, v: float, w: float, law: str, k_a: float, a_max: floa
         a = amplitude_exact(x_bar_dot_d, v, w)
     else:
         raise ValueError(f"unknown amplitude law {law!r}; expected one of {AMPLITUDE_LAWS}")
-    capped = a >= a_max
+    # at the cap within the inverse table's accuracy (1e-8 v/w): a drone held at the law's
+    # floor, whose inverse is the cap itself, counts as capped
+    capped = a >= a_max * (1.0 - CAP_RTOL)
     return np.minimum(a, a_max), capped
 
 
-def velocity_at_amplitude(a: float, v: float, w: float, law: str, k_a: float) -> float:
-    """The x_bar_dot_d at which the law asks amplitude ``a``: the law's own inverse [m/s]."""
+def velocity_at_amplitude(a, v, w, law: str, k_a):
+    """The x_bar_dot_d at which the law asks amplitude ``a``: the law's own inverse [m/s]
+    (a float for scalar arguments, per drone for arrays: a sweep's per-drone gains)."""
     if law == "k_a":
-        return float(np.sqrt(max(v * v - (a * w / k_a) ** 2, 0.0)))
-    return float(average_velocity(a, v, w))
+        out = np.sqrt(np.maximum(v * v - (a * w / k_a) ** 2, 0.0))
+    else:
+        out = average_velocity(a, v, w)
+    return float(out) if np.ndim(out) == 0 else out
 
 
 def fit_k_a(v: float, w: float, n: int = 201) -> float:

@@ -188,7 +188,7 @@ class RearmostConsensus:
             lead = gap + self.damping_s * (x_bar_dot - self.ff)  # the gap, damped by its rate
             raw = np.where(own, np.inf, (self.ff - self.slope * lead) / rho) - self.integral
         out = np.minimum(np.maximum(raw, self.floor), self.v)
-        if self.k_i:
+        if np.any(self.k_i):
             self._integrate(x_bar, nb, best, raw, dt_s)
         return out
 

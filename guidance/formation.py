@@ -31,10 +31,16 @@ from guidance.gvf import turn_rate
 from guidance.oscillation import AmplitudeFilter, oscillation
 from guidance.pathset import PathSet
 
+PER_DRONE_GAINS = ("v", "k_e", "k_n", "k_a", "a_max", "slope", "k_i", "max_age_s", "damping_s")
+
 
 @dataclass(frozen=True)
 class Gains:
-    """Guidance gains in SI units (symbols as in the paper)."""
+    """Guidance gains in SI units (symbols as in the paper).
+
+    The gains of ``PER_DRONE_GAINS`` may also be arrays of shape (N,), one value per drone:
+    a sweep flies many formations with different gains side by side in one step loop
+    (``sim.batch``). The others set shapes or a filter's constants and stay scalars."""
 
     v: float  # nominal speed [m/s]
     w: float  # oscillation frequency [rad/s]
@@ -64,9 +70,9 @@ class Gains:
     @property
     def epsilon(self) -> float:
         """Paper ``epsilon``: x_bar_dot_d at which the amplitude law asks A = v/w [m/s]."""
-        if self.amplitude_law == "k_a":
-            return float(amp.epsilon_k_a(self.v, self.k_a))
-        return float(amp.epsilon_exact(self.v))
+        eps = (amp.epsilon_k_a(self.v, self.k_a) if self.amplitude_law == "k_a"
+               else amp.epsilon_exact(self.v))
+        return float(eps) if np.ndim(eps) == 0 else eps
 
     @property
     def adaptive(self) -> bool:
@@ -80,8 +86,9 @@ class Gains:
     @property
     def floor(self) -> float:
         """x_bar_dot_d at which the amplitude law reaches its cap [m/s] (>= epsilon)."""
-        return max(self.epsilon, amp.velocity_at_amplitude(
+        f = np.maximum(self.epsilon, amp.velocity_at_amplitude(
             self.amplitude_cap, self.v, self.w, self.amplitude_law, self.k_a))
+        return float(f) if np.ndim(f) == 0 else f
 
 
 class FormationGuidance:

@@ -61,3 +61,22 @@ def test_cap_and_law_selection():
     assert capped.tolist() == [False, False, True]
     with pytest.raises(ValueError, match="unknown amplitude law 'sine'"):
         amp.amplitude(np.array([8.0]), 8.0, 0.6, "sine", 1.35, 12.0)
+
+
+@pytest.mark.parametrize("law", ["exact", "k_a"])
+def test_a_drone_held_at_the_floor_counts_as_capped(law):
+    """The floor is the law's own inverse of the cap; its table inverse lands a hair below
+    the cap (1e-11 relative on default_8), which used to read as not capped."""
+    v, w, cap = 8.0, 0.6, 12.933
+    floor = amp.velocity_at_amplitude(cap, v, w, law, 1.35)
+    a, capped = amp.amplitude(np.array([floor, floor + 0.05]), v, w, law, 1.35, cap)
+    assert capped.tolist() == [True, False]
+    assert a[0] == pytest.approx(cap, rel=1e-6)
+
+
+def test_per_drone_gains_broadcast_through_the_floor():
+    """A sweep's batch gives each drone its own cap and speed (guidance.formation.Gains)."""
+    v, cap = np.array([8.0, 9.0]), np.array([10.0, 12.0])
+    f = amp.velocity_at_amplitude(cap, v, 0.6, "exact", 1.35)
+    assert f.shape == (2,)
+    assert f[1] == amp.velocity_at_amplitude(12.0, 9.0, 0.6, "exact", 1.35)
