@@ -65,9 +65,9 @@ class Unicycles:
     def velocity(self) -> tuple[np.ndarray, np.ndarray]:
         """Ground velocity p_dot [m/s] (air-relative velocity plus wind)."""
         v = self.airspeed
-        self._theta_seen = self.theta
-        self._cos, self._sin = np.cos(self.theta), np.sin(self.theta)
-        return v * self._cos + self.wind.wx, v * self._sin + self.wind.wy
+        c, s = self._trig(self.theta)
+        self._theta_seen, self._cos, self._sin = self.theta, c, s
+        return v * c + self.wind.wx, v * s + self.wind.wy
 
     def _trig(self, th):
         """cos, sin of theta, reusing those ``velocity`` computed for the same state."""
@@ -86,11 +86,14 @@ class Unicycles:
         if self.rk4:
             half = th + 0.5 * dt_s * omega
             end = th + dt_s * omega
-            c = (np.cos(th) + 4.0 * np.cos(half) + np.cos(end)) / 6.0
-            s = (np.sin(th) + 4.0 * np.sin(half) + np.sin(end)) / 6.0
+            c0, s0 = self._trig(th)
+            c1, s1 = np.cos(end), np.sin(end)
+            c = (c0 + 4.0 * np.cos(half) + c1) / 6.0
+            s = (s0 + 4.0 * np.sin(half) + s1) / 6.0
             self.px = self.px + dt_s * (v * c + wx)
             self.py = self.py + dt_s * (v * s + wy)
             self.theta = end
+            self._theta_seen, self._cos, self._sin = end, c1, s1  # the next velocity()'s
         else:
             c, s = self._trig(th)
             self.px = self.px + dt_s * (v * c + wx)

@@ -40,6 +40,7 @@ class Result:
     saturated_drone_s: float
     any_saturated_s: float
     final_gaps_m: np.ndarray
+    capped_drone_s: float = 0.0  # drone-seconds at the amplitude cap, over the run's drones
     summary: dict = field(default_factory=dict)
 
     def converged_at(self, gap_m: float = CONVERGED_GAP_M) -> float | None:
@@ -73,13 +74,48 @@ def initial_poses(cfg: FormationConfig, paths: PathSet, rng: np.random.Generator
     return px, py, theta
 
 
+@dataclass
+class RunSetup:
+    """One formation of a simulation: its config, seed, paths, edges (its own drone indices),
+    airspeed offsets [m/s] and ids. A batch flies several side by side (``sim.batch``)."""
+
+    cfg: FormationConfig
+    seed: int
+    specs: list[PathSpec]
+    edges: list[tuple[int, int]]
+    offsets: np.ndarray
+    ids: list[int]
+    configured: bool = True
+
+    @classmethod
+    def of(cls, cfg: FormationConfig, seed: int | None = None) -> RunSetup:
+        return cls(cfg, cfg.sim.seed if seed is None else seed,
+                   [d.path.spec() for d in cfg.drones], cfg.edge_indices(),
+                   np.array([d.airspeed_offset_mps for d in cfg.drones]), cfg.ids)
+
+    def draw(self, paths: PathSet):
+        """The run's seeded initial state, drawn in a fixed order from its own generator:
+        poses, offsets, then the wind's first gusts (its rng keeps drawing the gusts)."""
+        sim, n = self.cfg.sim, paths.n
+        rng = np.random.default_rng(self.seed)
+        px, py, theta = initial_poses(self.cfg, paths, rng, self.configured)
+        offsets = self.offsets
+        if sim.airspeed_offset_std_mps:
+            offsets = offsets + rng.normal(0.0, sim.airspeed_offset_std_mps, n)
+        w = sim.wind
+        wind = Wind(n, w.east_mps, w.north_mps, w.gust_std_mps, w.gust_tau_s, rng,
+                    w.gust_per_drone)
+        return px, py, theta, offsets, wind
+
+
 class Simulation:
-    """A formation config made runnable: paths, graph, guidance and plant."""
+    """A formation config made runnable: paths, graph, guidance and plant.
+
+    It may hold several disjoint formations (``runs``), flown in the same arrays with
+    per-drone gains: ``sim.batch`` builds those for sweeps; the maths is the same call."""
 
     def __init__(self, cfg: FormationConfig, seed: int | None = None) -> None:
-        specs = [d.path.spec() for d in cfg.drones]
-        offsets = np.array([d.airspeed_offset_mps for d in cfg.drones])
-        self._setup(cfg, seed, specs, cfg.edge_indices(), offsets, cfg.ids, configured=True)
+        self._setup([RunSetup.of(cfg, seed)])
 
     @classmethod
     def fleet(cls, template: FormationConfig, specs: list[PathSpec],
@@ -87,31 +123,35 @@ class Simulation:
         """A synthetic fleet of any size (beyond the 250 sysids a config can name) that takes
         gains and sim settings from ``template``; drones are indexed 0..N-1. For benchmarks."""
         sim = cls.__new__(cls)
-        sim._setup(template, seed, specs, edges, np.zeros(len(specs)), list(range(len(specs))),
-                   configured=False)
+        seed = template.sim.seed if seed is None else seed
+        sim._setup([RunSetup(template, seed, specs, edges, np.zeros(len(specs)),
+                             list(range(len(specs))), configured=False)])
         return sim
 
-    def _setup(self, cfg, seed, specs, edges, offsets, ids, configured: bool) -> None:
-        self.cfg, self.ids = cfg, ids
-        sim = cfg.sim
-        self.seed = sim.seed if seed is None else seed
-        rng = np.random.default_rng(self.seed)
-        n = len(specs)
-        self.paths = PathSet(specs)
-        self.layout = EdgeLayout(n, edges)
-        self.gains = cfg.gains.gains()
-        self.dt = sim.dt_s
+    def _setup(self, runs: list[RunSetup], gains=None, wind_of=None) -> None:
+        """``gains`` (per-drone for a batch) and ``wind_of`` (the runs' winds as one) come
+        from ``sim.batch``; a single run uses its config's gains and its own wind."""
+        self.runs = runs
+        cfg = runs[0].cfg
+        self.cfg, self.ids, self.seed = cfg, runs[0].ids, runs[0].seed
+        sizes = [len(r.specs) for r in runs]
+        self.run_starts = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
+        self.paths = PathSet([s for r in runs for s in r.specs])
+        edges = [(a + o, b + o) for r, o in zip(runs, self.run_starts, strict=True)
+                 for a, b in r.edges]
+        self.edge_counts = np.array([len(r.edges) for r in runs])
+        self.layout = EdgeLayout(self.paths.n, edges)
+        self.gains = cfg.gains.gains() if gains is None else gains
+        self.dt = cfg.sim.dt_s
         self.guidance = FormationGuidance(self.paths, self.layout, self.gains, self.dt)
-        px, py, theta = initial_poses(cfg, self.paths, rng, configured)
-        if sim.airspeed_offset_std_mps:
-            offsets = offsets + rng.normal(0.0, sim.airspeed_offset_std_mps, n)
-        w = sim.wind
-        wind = Wind(n, w.east_mps, w.north_mps, w.gust_std_mps, w.gust_tau_s, rng,
-                    w.gust_per_drone)
+        drawn = [r.draw(PathSet(r.specs)) for r in runs]
+        px, py, theta, offsets = (np.concatenate([d[k] for d in drawn]) for k in range(4))
+        winds = [d[4] for d in drawn]
+        wind = winds[0] if wind_of is None else wind_of(winds)
+        sim = cfg.sim
         self.plant = Unicycles(px, py, theta, self.gains.v + offsets, wind,
                                sim.omega_limit_radps, sim.integrator)
         self._k = 0  # index of the next tick
-
     def _neighbours(self) -> NeighbourValues:
         g, lay = self.guidance, self.layout
         other = lay.other
@@ -134,16 +174,40 @@ class Simulation:
         """Simulate ``duration_s`` more seconds (default: the config's), logging every
         ``log_every`` ticks. A fresh simulation ticks at t = 0, dt, ..., duration; a further
         call continues the same clock (state and time both carry on)."""
+        if len(self.runs) != 1:
+            raise ValueError("a batch of runs is flown with run_batch()")
+        return self._fly(duration_s, log_every, log=True)[0]
+
+    def run_batch(self, duration_s: float | None = None, log_every: int = 10) -> list[Result]:
+        """Every run's Result (no trajectories logged: a batch's would not fit in memory),
+        each with the same metrics and summary a single ``run`` gives."""
+        return self._fly(duration_s, log_every, log=False)
+
+    def _fly(self, duration_s, log_every: int, log: bool) -> list[Result]:
         duration = self.cfg.sim.duration_s if duration_s is None else duration_s
         steps = round(duration / self.dt) + (1 if self._k == 0 else 0)
-        n = self.paths.n
+        n, n_runs = self.paths.n, len(self.runs)
         n_log = (steps - 1) // log_every + 1
-        logs = {k: np.empty((n_log, n)) for k in LOG_FIELDS + EXTRA_FIELDS}
+        logs = {k: np.empty((n_log, n)) for k in LOG_FIELDS + EXTRA_FIELDS} if log else {}
         t_log = np.empty(n_log)
-        max_gap = np.zeros(n_log + 1)  # gaps at the logged steps, plus the last step
-        e0, e1 = self.layout.edges[:, 0], self.layout.edges[:, 1]
+        max_gap = np.zeros((n_log + 1, n_runs))  # gaps at the logged steps, plus the last
+        lay = self.layout  # may have been replaced (sim.bounds flies drones alone)
+        e0, e1 = lay.edges[:, 0], lay.edges[:, 1]
+        counts = self.edge_counts if n_runs > 1 else np.array([len(lay.edges)])
+        gapped = np.flatnonzero(counts)  # runs with edges
+        edge_starts = np.concatenate([[0], np.cumsum(counts)[:-1]])[gapped]
+
+        def run_gaps(x_bar):
+            out = np.zeros(n_runs)
+            if e0.size:
+                out[gapped] = np.maximum.reduceat(np.abs(x_bar[e0] - x_bar[e1]), edge_starts)
+            return out
+
         g, plant, dt = self.guidance, self.plant, self.dt
-        max_omega, sat_steps, any_sat = 0.0, 0, 0
+        starts = self.run_starts
+        max_omega = np.zeros(n)
+        sat_steps, cap_steps = np.zeros(n, np.int64), np.zeros(n, np.int64)
+        any_sat = np.zeros(n_runs, np.int64)
         k0 = self._k
         for k in range(steps):
             t = (k0 + k) * dt
@@ -153,31 +217,40 @@ class Simulation:
             if k % log_every == 0:
                 j = k // log_every
                 t_log[j] = t
-                if e0.size:
-                    max_gap[j] = np.abs(x_bar[e0] - x_bar[e1]).max()
-                for name, val in (("x_m", plant.px), ("y_m", plant.py), ("heading_rad",
-                                  plant.theta), ("x", x), ("x_bar", x_bar), ("phi", g.phi),
-                                  ("gamma", g.gamma), ("amplitude", g.amplitude), ("e", g.e),
-                                  ("x_bar_dot_d", g.x_bar_dot_d), ("omega", omega),
-                                  ("x_bar_dot", x_bar_dot)):
-                    logs[name][j] = val
+                max_gap[j] = run_gaps(x_bar)
+                if log:
+                    for name, val in (("x_m", plant.px), ("y_m", plant.py), ("heading_rad",
+                                      plant.theta), ("x", x), ("x_bar", x_bar), ("phi", g.phi),
+                                      ("gamma", g.gamma), ("amplitude", g.amplitude),
+                                      ("e", g.e), ("x_bar_dot_d", g.x_bar_dot_d),
+                                      ("omega", omega), ("x_bar_dot", x_bar_dot)):
+                        logs[name][j] = val
             plant.step(omega, dt)  # after the last tick too: the state is ready for the next
-            m = float(np.abs(omega).max())
-            max_omega = m if m > max_omega else max_omega
+            np.maximum(max_omega, np.abs(omega), out=max_omega)
+            cap_steps += g.capped
             if plant.omega_limit is not None:
-                s = int(np.count_nonzero(plant.saturated))
-                sat_steps += s
-                any_sat += s > 0
+                sat_steps += plant.saturated
+                any_sat += np.logical_or.reduceat(plant.saturated, starts)
         self._k = k0 + steps
-        final_gaps = np.abs(g.x_bar[e0] - g.x_bar[e1])
+        final = np.abs(g.x_bar[e0] - g.x_bar[e1])
         gap_t = np.append(t_log, (k0 + steps - 1) * dt)
-        max_gap[-1] = final_gaps.max() if e0.size else 0.0
+        max_gap[-1] = run_gaps(g.x_bar)
         if t_log[-1] == gap_t[-1]:  # the last step was logged already
             max_gap, gap_t = max_gap[:-1], gap_t[:-1]
-        res = Result(self.ids, self.layout.edges, dt, t_log, logs, max_gap, gap_t, max_omega,
-                     sat_steps * dt, any_sat * dt, final_gaps)
-        res.summary = summarise(res)
-        return res
+        out = []
+        ends = np.append(starts[1:], n)
+        edge_ends = np.cumsum(counts)
+        for r, run in enumerate(self.runs):
+            d, de = slice(starts[r], ends[r]), slice(edge_ends[r] - counts[r], edge_ends[r])
+            res = Result(run.ids, lay.edges[de] - starts[r], dt, t_log,
+                         logs, max_gap[:, r].copy(), gap_t,
+                         float(max_omega[d].max()), float(sat_steps[d].sum()) * dt,
+                         float(any_sat[r]) * dt,
+                         final[de],
+                         capped_drone_s=float(cap_steps[d].sum()) * dt)
+            res.summary = summarise(res)
+            out.append(res)
+        return out
 
 
 def summarise(res: Result) -> dict:
