@@ -2,7 +2,8 @@
 
 Subcommands: ``simulate`` (batch simulation of a config), ``reproduce`` (the paper's figures),
 ``station`` (headless station: registry and relay), ``sim swarm`` (simulated MAVLink drones),
-``schema`` (JSON Schema of the formation config). Exit codes: 0 success, 2 invalid input
+``schema`` (JSON Schema of the formation config), ``sweep`` (many batch flights,
+``gcs.cli_sweep``). Exit codes: 0 success, 2 invalid input
 (config, arguments), 1 anything else (a command of the ``station`` extra run from the light
 install says which extra to install).
 """
@@ -21,6 +22,7 @@ from pathlib import Path
 from formation.config import ConfigError, FormationConfig, load_config
 from gcs.cli_errors import FIGURES, WEB, MissingExtraError, UsageError, needs_station
 from gcs.cli_records import _export, _replay, _report, _sessions
+from gcs.cli_sweep import add_sweep_parser
 from gcs.records.store import StoreError, probe_store
 
 
@@ -334,6 +336,8 @@ def build_parser() -> argparse.ArgumentParser:
     ss = sub.add_parser("sessions", help="list the recorded sessions")
     ss.add_argument("--db", default="records/sessions.sqlite", help="session database")
     ss.set_defaults(func=_sessions)
+
+    add_sweep_parser(sub)
 
     c = sub.add_parser("schema", help="print the formation config's JSON Schema")
     c.add_argument("--output", help="write it to this file instead")

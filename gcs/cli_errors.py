@@ -24,12 +24,16 @@ WEB = ("fastapi", "uvicorn", "viser")  # fgcs serve, demo, replay --serve
 FIGURES = ("matplotlib",)  # fgcs reproduce, report
 
 
-def needs_station(command: str, modules: tuple[str, ...]) -> None:
+SWEEP = ("pyarrow", "tqdm")  # fgcs sweep (distributed only with --scheduler)
+
+
+def needs_station(command: str, modules: tuple[str, ...], extra: str = "station") -> None:
     """Refuse ``command`` with the extra to install when one of ``modules`` is missing."""
     import importlib.util
 
     missing = [m for m in modules if importlib.util.find_spec(m) is None]
     if missing:
+        whose = "the station's" if extra == "station" else f"the {extra}"
         raise MissingExtraError(
-            f"`fgcs {command}` needs the station's extra ({', '.join(missing)} not installed):"
-            " pip install 'formation-gcs[station]'")
+            f"`fgcs {command}` needs {whose} extra ({', '.join(missing)} not installed):"
+            f" pip install 'formation-gcs[{extra}]'")

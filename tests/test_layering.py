@@ -11,7 +11,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 LAYERS = ("guidance", "formation", "wire", "airborne", "sim", "gcs")
-CLI = {"gcs/cli.py", "gcs/cli_records.py"}
+CLI = {"gcs/cli.py", "gcs/cli_records.py", "gcs/cli_sweep.py"}
 
 
 def _imports(package: str):
