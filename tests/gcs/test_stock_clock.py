@@ -22,7 +22,7 @@ LATENCY_WALL_S = 0.010  # each way, autopilot <-> agent
 OUT_OF_STEP_M = 25.0  # the outer planes start this far ahead of and behind the middle one
 FLIGHT_S = 120.0  # after engaging: ~55 s to converge, ~15 s to settle, then the steady part
 STEADY_S = 50.0
-NEAR_M = 5.0  # the approach: every edge within this (from 25 m), the time compared
+APPROACH_S = 70.0  # the approach: the largest gap's integral over this, from engaging
 
 
 def _fly(speedup: float):
@@ -45,11 +45,25 @@ def _fly(speedup: float):
 
     samples, t0 = asyncio.run(main())
     assert converged_at(samples, edges, 2.0) is not None  # within 2 m for good
-    near = next((t for t, xb, _ in samples
-                 if t >= t0 and max(abs(xb[a] - xb[b]) for a, b in edges) < NEAR_M), None)
+    return approach_s(samples, edges, t0), steady_gaps(samples, edges, t0)
+
+
+def approach_s(samples, edges, t0: float) -> float:
+    """The mean approach time [s]: the integral of the largest gap over APPROACH_S from
+    engaging, divided by the gap at engaging (an exponential's time constant; a step's
+    time). A threshold's crossing time was not a measure: from 25 m the largest gap
+    flattens near 5 m, so its crossing fell near 40.5 or 45 s at either speed (four flights
+    here, 1x: 40.5 / 45.0 s, 2x: 45.1 / 40.6 s), while this integral gave 30.5-31.1 s."""
+    t = np.array([st for st, _, _ in samples if t0 <= st <= t0 + APPROACH_S])
+    gap = np.array([max(abs(xb[a] - xb[b]) for a, b in edges) for s_t, xb, _ in samples
+                    if t0 <= s_t <= t0 + APPROACH_S])
+    return float(np.sum((gap[1:] + gap[:-1]) / 2 * np.diff(t)) / gap[0])
+
+
+def steady_gaps(samples, edges, t0: float) -> np.ndarray:
     tail = np.array([[xb[a] - xb[b] for a, b in edges] for t, xb, _ in samples
                      if t > t0 + FLIGHT_S - STEADY_S])
-    return (None if near is None else near - t0), tail.mean(axis=0)
+    return tail.mean(axis=0)
 
 
 def test_the_stock_path_converges_alike_at_two_speedups():
@@ -61,11 +75,10 @@ def test_the_stock_path_converges_alike_at_two_speedups():
     (as it would a SITL's), while 1x and 2x agreed to 0.08 m. The steady part is the last
     50 s, a full swing of the formation's slow limit cycle (+-0.8 m over ~20 s): 30 s from
     5 s after converging caught it mid-swing and differed by 0.3 m unloaded. The approach is
-    timed to 5 m: from 25 m out of step the last metre above 2 m is that swing too (one
-    loaded run left it at 56 s at 1x, at 68 s at 2x), while both must end within 2 m."""
+    the largest gap's integral (``approach_s``): a threshold's crossing time is that swing
+    too, while both must end within 2 m."""
     slow_at, slow_gaps = _fly(1.0)
     fast_at, fast_gaps = _fly(2.0)
-    assert slow_at is not None and fast_at is not None, (slow_at, fast_at)
     assert abs(fast_at - slow_at) <= 0.1 * slow_at, (slow_at, fast_at)
     assert np.all(np.abs(fast_gaps - slow_gaps) <= 0.2), (slow_gaps, fast_gaps)
 
