@@ -28,7 +28,7 @@ the graph's eigenvalues::
     g_i = x_bar_i - m_i >= 0                                 (own gap to the rearmost)
     s_i = x_bar_i - min(fresh neighbours' m_j and x_bar_j)   (signed: < 0 for the rearmost)
     I_i = clip(int k_i s_i dt, 0, v - floor)                 (not wound further at the floor)
-    x_bar_dot_d = clip(v - slope g_i - I_i, floor, v)
+    x_bar_dot_d = clip(v - slope g_i - I_i, floor, v)       (v for the rearmost itself)
 
 Split horizon (as in distance-vector routing): each estimate carries the neighbour it was
 taken from, and a drone ignores a neighbour's estimate that was taken from itself. Without it,
@@ -70,7 +70,14 @@ back, and every drone ended at the cap (38-54 m gaps with k_i = 0.02 on default_
 g_i for a drone ahead and minus its lead on the nearest neighbour for the rearmost, so the
 rearmost unwinds its integral and returns to flying straight at v. The integral is kept in
 [0, v - floor] (it only ever has to slow a drone, and by no more than the amplitude cap can)
-and is not wound further while x_bar_dot_d sits at the floor (conditional integration).
+and is not wound further while x_bar_dot_d sits at the floor (conditional integration). The
+rearmost keeps its integral but does not apply it: applied, it slowed the reference itself.
+Even so the integral does not hold a formation whose airspeeds differ: the gap to a minimum is
+never negative, so a drone's integral unwinds only while it is the rearmost, and among drones
+of near-equal speed the rear role passes from one to the next faster than any integral
+unwinds; the integrals ratchet up and the whole pack slows below its slowest drone's top
+speed. Swept on wind_mismatch_8 (README "Sweeps"): every k_i from 0.0005 to 0.02, with or
+without adaptation, ended 2-370 m apart, against 0.2-0.3 m with adaptation alone.
 """
 
 from __future__ import annotations
@@ -181,8 +188,8 @@ class RearmostConsensus:
         self.rear = np.where(own, x_bar, best)
         gap = x_bar - self.rear  # < 0 only for a faster drone just behind the reference
         self.e = gap
-        if top is None:
-            raw = self.v - self.slope * gap - self.integral
+        if top is None:  # the rearmost flies at v: its integral is kept, not applied
+            raw = np.where(own, self.v, self.v - self.slope * gap - self.integral)
         else:  # achieved speed asked: the reference less the P term, through rho
             self.ff = np.minimum(self.rear_rate, top)  # the slowest waits, it cannot keep up
             lead = gap + self.damping_s * (x_bar_dot - self.ff)  # the gap, damped by its rate

@@ -182,6 +182,10 @@ def test_rearmost_integral_is_signed_bounded_and_unwinds_at_the_rear():
     # integral unwinds to zero (an integral of g >= 0 could never fall)
     x_bar[:] = [90.0, 100.0]
     before = law.integral[0]
+    out = law.desired(x_bar, rate, nb(), 0.01)
+    # the new rearmost flies at v while its integral unwinds: carried into the rear role, the
+    # integral slowed the reference itself (wind_mismatch_8 with k_i 0.002: 180 m apart)
+    assert out[0] == 8.0 and law.integral[0] > 0.0
     for _ in range(2000):
         law.desired(x_bar, rate, nb(), 0.01)
     assert law.integral[0] < before and law.integral[0] == 0.0
