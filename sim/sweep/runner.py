@@ -27,7 +27,7 @@ from sim.batch import batch, structure_key
 from sim.simulator import CONVERGED_GAP_M, Result
 from sim.sweep.spec import Sweep
 
-MAX_AUTO_CHUNK = 250
+MAX_AUTO_CHUNK = 500
 NEVER_WINDOW_S = 60.0  # residual of a run that never converged: over its last 60 s
 METRICS = ("drones", "converged", "converged_s", "residual_rms_m", "residual_max_m",
            "final_max_gap_m", "cap_s_per_drone", "max_abs_omega_radps",
@@ -77,12 +77,13 @@ def fly_chunk(runs: list[tuple[int, int, dict]]) -> list[dict[str, Any]]:
 
 def plan_chunks(sweep: Sweep, workers: int) -> list[list[int]]:
     """Run indices per chunk: runs that share a batch structure, in run order, in chunks of
-    ``chunk_runs`` (default: about four chunks per worker, at most 250 runs)."""
+    ``chunk_runs`` (default: about two chunks per worker, at most 500 runs: a batch of 4 000
+    drones steps 1.6 x as many drone-steps per second as one of 1 000)."""
     groups: dict[tuple, list[int]] = defaultdict(list)
     for run in sweep.runs:
         groups[structure_key(run.cfg)].append(run.index)
     size = sweep.spec.chunk_runs or max(1, min(MAX_AUTO_CHUNK, math.ceil(
-        len(sweep.runs) / (4 * max(workers, 1)))))
+        len(sweep.runs) / (2 * max(workers, 1)))))
     return [idx[k:k + size] for idx in groups.values() for k in range(0, len(idx), size)]
 
 

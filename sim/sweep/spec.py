@@ -99,8 +99,8 @@ class SweepSpec(Strict):
     grid: dict[str, list[Any]] = Field(default_factory=dict)
     random: RandomAxes | None = None
     chunk_runs: Annotated[int, Field(ge=1, le=10_000)] | None = Field(
-        None, description="runs flown as one batch (default: the runs spread over 4 chunks "
-        "per worker, at most 250)")
+        None, description="runs flown as one batch (default: the runs spread over 2 chunks "
+        "per worker, at most 500)")
 
     @model_validator(mode="after")
     def _axes(self) -> SweepSpec:
