@@ -55,8 +55,8 @@ def main() -> None:
         wall = time.perf_counter() - t0
         rows = read_rows(local.out)
         conv = [r["converged_s"] for r in rows.to_pylist() if r["converged"]]
-        print(f"| runs | workers | chunks | drone-steps | wall [s] | runs/s | "
-              f"drone-steps/s | target |")
+        print("| runs | workers | chunks | drone-steps | wall [s] | runs/s | "
+              "drone-steps/s | target |")
         print("|---:|---:|---:|---:|---:|---:|---:|---|")
         print(f"| {args.runs} | {args.workers} | {len(local.chunks)} | {steps:.2e} | "
               f"{wall:.1f} | {args.runs / wall:.1f} | {steps / wall / 1e6:.2f} M | "

@@ -178,8 +178,10 @@ def _serve(args: argparse.Namespace, demo: bool = False) -> int:
         except StoreError as exc:
             raise UsageError("--record-dir", [("--record-dir", str(exc))]) from None
     kw = {"token": args.token} if args.token else {}
+    sweep_dir = getattr(args, "sweep_dir", "sweeps")
     settings = Settings(config_path=config, links=links, host=args.host, port=args.port,
                         record_dir=record, demo_swarm=demo,
+                        sweep_dir=None if sweep_dir in ("", "none") else Path(sweep_dir),
                         demo_speedup=getattr(args, "speedup", 1.0), **kw)
     print(f"dashboard: http://{args.host}:{args.port}/?token={settings.token}", flush=True)
     print(f"token: {settings.token}", flush=True)
@@ -294,6 +296,8 @@ def build_parser() -> argparse.ArgumentParser:
     sv.add_argument("--port", type=int, default=8000)
     sv.add_argument("--token", help="write token (default: FGCS_TOKEN, else generated)")
     sv.add_argument("--record-dir", default="records", help="tlog folder (none: off)")
+    sv.add_argument("--sweep-dir", default="sweeps", help="where the Sessions card finds "
+                    "fgcs sweep's results folders (none: off)")
     sv.set_defaults(func=_serve)
 
     dm = sub.add_parser("demo", help="the dashboard plus a simulated swarm on loopback")
@@ -303,6 +307,8 @@ def build_parser() -> argparse.ArgumentParser:
     dm.add_argument("--speedup", type=float, default=1.0, help="swarm time x wall time")
     dm.add_argument("--token", help="write token (default: FGCS_TOKEN, else generated)")
     dm.add_argument("--record-dir", default="none", help="tlog folder (default: none)")
+    dm.add_argument("--sweep-dir", default="sweeps", help="fgcs sweep's results folders, "
+                    "listed in the Sessions card (none: off)")
     dm.set_defaults(func=lambda a: _serve(a, demo=True))
 
     rp = sub.add_parser("replay", help="replay a tlog through the station's pipeline (sends "

@@ -295,6 +295,21 @@ async function loadSessions() {
         ${s.current ? "" : `<button class="small write" data-replay="${s.id}">replay</button>`}</td></tr>`).join("");
 }
 
+async function loadSweeps() {
+  const r = await Api.get("/api/sweeps");
+  const body = $("sweeps").querySelector("tbody");
+  if (!r.ok) { body.innerHTML = `<tr><td colspan="6">${esc(Api.problems(r).join("; "))}</td></tr>`; return; }
+  const tok = encodeURIComponent(Api.token());
+  body.innerHTML = r.data.length ? r.data.map(s => `<tr data-sweep="${esc(s.folder)}">
+    <td title="${esc(s.description)}">${esc(s.name)}</td>
+    <td>${s.created_unix_s ? new Date(s.created_unix_s * 1000).toISOString().slice(0, 19).replace("T", " ") : ""}</td>
+    <td>${esc(s.base)}</td><td>${s.runs_done}/${s.runs}${s.chunks_done < s.chunks ? " (stopped or running)" : ""}</td>
+    <td>${esc(s.axes.join(", "))}</td>
+    <td>${s.report ? `<a target="_blank" href="/api/sweeps/${encodeURIComponent(s.folder)}/report?token=${tok}">report</a>`
+                   : "<span class=\"hint\">fgcs sweep report</span>"}</td></tr>`).join("")
+    : `<tr><td colspan="6" class="hint">no sweeps (fgcs sweep SPEC writes them to sweeps/)</td></tr>`;
+}
+
 // ---- replay -----------------------------------------------------------------------------
 const clock = t => `${Math.floor(t / 60)}:${String(Math.floor(t % 60)).padStart(2, "0")}`;
 let seeking = false;  // the operator holds the slider: do not move it under them
@@ -380,7 +395,7 @@ function wire() {
   $("link-form").addEventListener("submit", addLink);
   $("link-scheme").onchange = serialPicker;
   $("swarm-start").onclick = () => swarm(true);
-  $("sessions-refresh").onclick = loadSessions;
+  $("sessions-refresh").onclick = () => { loadSessions(); loadSweeps(); };
   $("swarm-stop").onclick = () => swarm(false);
   $("links").addEventListener("click", async ev => {
     const name = ev.target.dataset.remove;
@@ -400,6 +415,7 @@ async function start() {
   $("viser-link").href = `/viser/?token=${encodeURIComponent(Api.token())}`;
   await loadFormation();
   loadSessions();
+  loadSweeps();
   connect();
 }
 

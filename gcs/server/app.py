@@ -34,7 +34,17 @@ from gcs.core.station import Station
 from gcs.server import viser_proxy
 from gcs.server.auth import websocket_role
 from gcs.server.live import LiveHub
-from gcs.server.routes import commands, events, formation, links, replay, sessions, swarm, vehicles
+from gcs.server.routes import (
+    commands,
+    events,
+    formation,
+    links,
+    replay,
+    sessions,
+    swarm,
+    sweeps,
+    vehicles,
+)
 from gcs.server.routes.swarm import stop_process
 from gcs.server.settings import Settings
 from wire.messages import Flags
@@ -120,7 +130,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     if settings.cors_origins:
         app.add_middleware(CORSMiddleware, allow_origins=settings.cors_origins,
                            allow_methods=["*"], allow_headers=["Authorization", "Content-Type"])
-    for r in (vehicles, links, formation, commands, events, swarm, sessions, replay,
+    for r in (vehicles, links, formation, commands, events, swarm, sessions, sweeps, replay,
               viser_proxy):
         app.include_router(r.router)
 

@@ -26,11 +26,28 @@ pytestmark = needs_chromium
 
 
 @pytest.fixture(scope="module")
-def server():
+def sweeps(tmp_path_factory):
+    """A finished sweep with its report, as `fgcs sweep` and `fgcs sweep report` leave it."""
+    from sim.sweep.report import write_report
+    from sim.sweep.runner import run_sweep
+    from sim.sweep.spec import load_sweep
+
+    root = tmp_path_factory.mktemp("sweeps")
+    spec = root / "tiny.yaml"
+    spec.write_text(yaml.safe_dump({"name": "tiny", "base": str(ROOT / "configs" /
+                                                                 "delta_3.yaml"),
+                                    "duration_s": 5, "seeds": 2}))
+    write_report(run_sweep(load_sweep(spec), root / "tiny", progress=False,
+                           say=lambda s: None).out)
+    return root
+
+
+@pytest.fixture(scope="module")
+def server(sweeps):
     port = free_tcp_port()
     proc = subprocess.Popen([FGCS, "demo", "--port", str(port), "--speedup", "2", "--token",
-                             TOKEN], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+                             TOKEN, "--sweep-dir", str(sweeps)], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     base = f"http://127.0.0.1:{port}"
     wait_until_up(proc, base, "the demo server")
     yield base
@@ -169,3 +186,16 @@ def test_a_wrong_token_asks_for_the_right_one_and_stops_retrying(page, server):
     assert other.locator("#token-banner").is_hidden()
     other.context.close()
     assert errors == []
+
+
+def test_the_sessions_card_lists_sweeps_with_their_report(page):
+    row = page.locator("#sweeps tr[data-sweep='tiny']")
+    row.wait_for(timeout=10_000)
+    assert "2/2" in row.inner_text() and "delta_3" in row.inner_text()
+    with page.context.expect_page() as opened:
+        row.locator("a", has_text="report").click()
+    report = opened.value
+    report.wait_for_load_state()
+    assert report.locator("h1").inner_text() == "Sweep tiny"
+    report.close()
+    shot(page, "sweeps")
