@@ -4,10 +4,12 @@ What it shows, from the rows alone (``sim.sweep.runner``):
 
 - the best settings: each setting (the axis values, over its seeds) ranked by how many seeds
   converged, then its worst seed's convergence time, then its worst residual;
-- per axis, the median and worst convergence time over everything else, against its values;
-- per pair of axes, a heatmap of the median convergence time and of the share converged.
+- per axis, the worst seed's convergence time of the best and of the median setting of the
+  other axes, against its values (what the axis allows at best, and typically);
+- per pair of axes, a heatmap of the best such time and of the share of runs converged.
 
-A run that never converged counts as its duration in medians and worsts (and says so).
+A run that never converged counts as its duration in medians and worsts (and says so). The
+figures are also written as PNG files to ``DIR/figures/``.
 """
 
 from __future__ import annotations
@@ -33,6 +35,10 @@ def _png(fig) -> str:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
     return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode()
+
+
+def _slug(title: str) -> str:
+    return "".join(c if c.isalnum() else "_" for c in title.split(":")[0])[:80].strip("_")
 
 
 def _label(v) -> str:
@@ -82,47 +88,56 @@ def write_report(out: Path) -> Path:
     figures = []
     for a in axes:
         vals = _order(r[a] for r in rows)
-        med = [np.median([r["t"] for r in rows if r[a] == v]) for v in vals]
-        worst = [max(r["t"] for r in rows if r[a] == v) for v in vals]
+        at = [[st for st in table if st["values"][a] == v] for v in vals]
+        best = [min(st["worst_s"] for st in sts) for sts in at]
+        med = [float(np.median([st["worst_s"] for st in sts])) for sts in at]
         fig, ax = plt.subplots(figsize=(5, 3.2))
         x = np.arange(len(vals))
-        ax.plot(x, med, "o-", label="median")
-        ax.plot(x, worst, "s--", label="worst")
+        ax.plot(x, best, "o-", label="best setting")
+        ax.plot(x, med, "s--", label="median setting")
         ax.axhline(duration, color="grey", lw=0.8, ls=":", label="never (duration)")
         ax.set_xticks(x, [_label(v) for v in vals], rotation=30 if len(vals) > 6 else 0)
         ax.set_xlabel(a)
         ax.set_ylim(0, duration * 1.05)
-        ax.set_ylabel("converged (< 1 m for good) [s]")
+        ax.set_ylabel("worst seed: converged [s]")
         ax.legend(fontsize=8)
-        figures.append((f"convergence time against {a}", _png(fig)))
+        figures.append((f"worst seed's convergence time against {a}: the best and the median "
+                        "setting of the other axes", _png(fig)))
         plt.close(fig)
     for a, b in list(itertools.combinations(axes, 2))[:MAX_PAIRS]:
         va, vb = _order(r[a] for r in rows), _order(r[b] for r in rows)
-        cells = defaultdict(list)
-        for r in rows:
-            cells[(r[a], r[b])].append(r)
-        med = np.full((len(vb), len(va)), np.nan)
+        best = np.full((len(vb), len(va)), np.nan)
         share = np.full((len(vb), len(va)), np.nan)
-        for (x, y), rs in cells.items():
-            i, j = vb.index(y), va.index(x)
-            med[i, j] = np.median([r["t"] for r in rs])
-            share[i, j] = np.mean([r["converged"] for r in rs])
+        for i, y in enumerate(vb):
+            for j, x in enumerate(va):
+                sts = [st for st in table if st["values"][a] == x and st["values"][b] == y]
+                if sts:
+                    best[i, j] = min(st["worst_s"] for st in sts)
+                    share[i, j] = (sum(st["converged"] for st in sts)
+                                   / sum(st["seeds"] for st in sts))
         fig, axs = plt.subplots(1, 2, figsize=(10, 3.6))
-        for ax, data, title, cmap in ((axs[0], med, "median convergence time [s]", "viridis_r"),
-                                      (axs[1], share, "share converged", "RdYlGn")):
+        for ax, data, title, cmap in (
+                (axs[0], best, "worst seed, best setting of the others [s]", "viridis_r"),
+                (axs[1], share, "share of runs converged", "RdYlGn")):
             im = ax.imshow(data, origin="lower", aspect="auto", cmap=cmap)
             ax.set_xticks(range(len(va)), [_label(v) for v in va], rotation=30)
             ax.set_yticks(range(len(vb)), [_label(v) for v in vb])
             ax.set_xlabel(a)
             ax.set_ylabel(b)
             ax.set_title(title, fontsize=9)
+            lo, hi = np.nanmin(data), np.nanmax(data)
             for (i, j), v in np.ndenumerate(data):
-                if not math.isnan(v):
-                    ax.text(j, i, f"{v:.0f}" if data is med else f"{v:.0%}", ha="center",
-                            va="center", fontsize=7, color="white" if data is med else "black")
+                if not math.isnan(v):  # dark text on the light end of viridis_r
+                    light = data is not best or hi == lo or (v - lo) / (hi - lo) < 0.5
+                    ax.text(j, i, f"{v:.0f}" if data is best else f"{v:.0%}", ha="center",
+                            va="center", fontsize=7, color="black" if light else "white")
             fig.colorbar(im, ax=ax)
         figures.append((f"{a} x {b}", _png(fig)))
         plt.close(fig)
+    folder = out / "figures"  # the same figures as files, for papers and READMEs
+    folder.mkdir(exist_ok=True)
+    for title, src in figures:
+        (folder / f"{_slug(title)}.png").write_bytes(base64.b64decode(src.split(",", 1)[1]))
     path = out / "report.html"
     path.write_text(_html(meta, rows, axes, table, figures, duration))
     return path
