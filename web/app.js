@@ -84,11 +84,15 @@ const batteryText = tel => tel.battery_pct === null || tel.battery_pct === undef
 
 function renderFleet(s) {
   const body = $("fleet").querySelector("tbody");
+  const alertOf = new Map();  // sysid -> worst severity (alerts come errors first)
+  for (const a of s.alerts) if (a.sysid !== null && !alertOf.has(a.sysid)) alertOf.set(a.sysid, a.severity);
   const rows = s.vehicles.map(v => {
     const st = v.status || {};
     const tel = v.telemetry || {};
     const hb = v.heartbeat || {};
-    const cls = v.lost || v.conflict ? "bad" : (st.flags & FLAGS.STALE_NEIGHBOUR) ? "warn" : "ok";
+    const worst = alertOf.get(v.sysid);  // the row takes its drone's worst shown alert
+    const cls = v.lost || v.conflict || worst === "error" ? "bad"
+      : worst === "warning" || (st.flags & FLAGS.STALE_NEIGHBOUR) ? "warn" : "ok";
     return `<tr data-sysid="${v.sysid}" class="${cls}${selected.has(v.sysid) ? " sel" : ""}">
       <td><input type="checkbox" data-select="${v.sysid}" ${selected.has(v.sysid) ? "checked" : ""}></td>
       <td>${v.sysid}</td><td title="${esc(v.link || "")}">${esc(v.link || "-")}</td><td>${fmt(v.heartbeat_age_s)}</td>
@@ -107,8 +111,11 @@ function renderFleet(s) {
 }
 
 function renderAlerts(alerts) {
+  // errors first, then warnings, then info; per drone within each (the station sorts them)
   $("alerts").innerHTML = alerts.map(a =>
-    `<li class="${a.severity}" data-kind="${a.kind}">${esc(a.text)}</li>`).join("") ||
+    `<li class="${a.severity}" data-kind="${a.kind}" data-sysid="${a.sysid ?? ""}"
+         title="raised ${a.times} time${a.times === 1 ? "" : "s"} this session">${esc(a.text)}${
+      a.times > 1 ? ` <small>(×${a.times})</small>` : ""}</li>`).join("") ||
     "<li class='none'>none</li>";
   $("alert-count").textContent = alerts.length ? `(${alerts.length})` : "";
 }

@@ -13,6 +13,15 @@ drones in the formation that had been within ``DIVERGING_M`` of each other (in t
 recent history: the alert is about drifting apart, not the convergence from the start) and
 whose gap grew by more than ``DIVERGING_GROWTH_M`` over the last ``DIVERGING_WINDOW_S`` of the
 drones' time to above ``DIVERGING_M``.
+
+``alerts(station)`` is the raw condition; what the views show and the session records is the
+``AlertBoard``'s: the per-drone flag warnings (``DEBOUNCED``: outside Omega_b, amplitude at
+the cap, a stale neighbour) flicker with the oscillation and the path capture, so they are
+shown once they have held for ``RAISE_AFTER_S`` and cleared once gone for ``CLEAR_AFTER_S``
+(station seconds; "outside Omega_b" was raised 25 times in a 108 s flight). Errors (lost,
+conflict, link down, refused frames, diverging, a split graph, ...) carry their own timing
+and pass at once. Each shown alert says since when (``since_s``, station clock) and how many
+times it has been raised this session (``times``).
 """
 
 from __future__ import annotations
@@ -28,6 +37,49 @@ REFUSED_S = 10.0  # station s a refused (unsigned, forged, replayed) frame keeps
 DIVERGING_M = 3.0
 DIVERGING_GROWTH_M = 2.0
 DIVERGING_WINDOW_S = 5.0
+DEBOUNCED = frozenset({"outside_omega_b", "amplitude_cap", "stale_neighbour"})
+RAISE_AFTER_S = 2.0  # station s a debounced condition must hold before it is shown
+CLEAR_AFTER_S = 3.0  # station s it must be gone before it clears
+SEVERITY_ORDER = {"error": 0, "warning": 1, "info": 2}
+
+
+class AlertBoard:
+    """The alerts shown: raw conditions with hysteresis for the ``DEBOUNCED`` kinds."""
+
+    def __init__(self) -> None:
+        self._seen: dict[tuple, float] = {}  # key -> station s its condition began (pending)
+        self._up: dict[tuple, dict] = {}  # key -> the shown alert
+        self._gone: dict[tuple, float] = {}  # key -> station s its condition went away
+        self._times: dict[tuple, int] = {}  # key -> raises this session
+
+    def update(self, raw: list[dict], now_s: float) -> tuple[list[dict], list[dict]]:
+        """Take this round's raw alerts at station time ``now_s``; returns (raised, cleared)."""
+        present = {(a["kind"], a["sysid"]): a for a in raw}
+        raised, cleared = [], []
+        for key, a in present.items():
+            self._gone.pop(key, None)
+            if key in self._up:
+                self._up[key].update(text=a["text"], severity=a["severity"])
+                continue
+            first = self._seen.setdefault(key, now_s)
+            if a["kind"] not in DEBOUNCED or now_s - first >= RAISE_AFTER_S:
+                self._times[key] = self._times.get(key, 0) + 1
+                self._up[key] = {**a, "since_s": now_s, "times": self._times[key]}
+                raised.append(self._up[key])
+        for key in [k for k in self._seen if k not in present]:
+            del self._seen[key]
+        for key in [k for k in self._up if k not in present]:
+            gone = self._gone.setdefault(key, now_s)
+            if key[0] not in DEBOUNCED or now_s - gone >= CLEAR_AFTER_S:
+                cleared.append(self._up.pop(key))
+                del self._gone[key]
+        return raised, cleared
+
+    def shown(self) -> list[dict]:
+        """Errors first, then warnings, then info; per drone within each."""
+        return sorted(self._up.values(), key=lambda a: (SEVERITY_ORDER[a["severity"]],
+                                                        a["sysid"] is not None,
+                                                        a["sysid"] or 0, a["kind"]))
 
 
 def diverging(history) -> list[tuple[tuple[int, int], float, float]]:

@@ -26,7 +26,7 @@ from collections import deque
 from pathlib import Path
 
 from formation.config import FormationConfig
-from gcs.core.alerts import alerts
+from gcs.core.alerts import AlertBoard, alerts
 from gcs.core.fleet import Fleet, Vehicle
 from gcs.core.handlers import Handlers
 from gcs.core.monitor import GroundMonitor
@@ -108,7 +108,7 @@ class Station(Handlers):
         self.db_path = db_path
         self.recorder = None  # opened in start(): gcs.records.store
         self.texts = TextInbox()  # STATUSTEXT reassembly and rate limit (gcs.core.statustext)
-        self._alerts_up: dict[tuple[str, int | None], str] = {}  # (kind, sysid) -> text
+        self.alert_board = AlertBoard()  # what the views show (hysteresis: gcs.core.alerts)
 
     def reconfigure(self, cfg: FormationConfig) -> None:
         """Switch to a new (already applied) config: relay edges, config ids, ground monitor.
@@ -180,7 +180,7 @@ class Station(Handlers):
     def relay_once(self, now_s: float) -> int:
         """One relay round (redundancy and conflicts are judged once a second, in ``run``)."""
         self.fleet.check_lost(now_s)
-        self.watch_alerts()
+        self.watch_alerts(now_s)
         self.monitor.flush()
         if self.recorder is not None:
             unix_s = time.time()
@@ -221,19 +221,16 @@ class Station(Handlers):
             self._timesync[ts1] = (v.sysid, now_s)
             route.link.send(mavlink.MAVLink_timesync_message(0, ts1), route.key)
 
-    def watch_alerts(self) -> None:
-        """Record each alert as an event when it is raised and when it clears (each relay
-        round, right after the lost check), so sessions and reports keep what the dashboard
-        showed, to a relay period."""
-        raised = {(a["kind"], a["sysid"]): a for a in alerts(self)}
-        for key, a in raised.items():
-            if key not in self._alerts_up:  # logged as a warning when its severity is error
-                self.fleet.event("alert", key[1], f"raised: {a['text']}",
-                                 logging.WARNING if a["severity"] == "error" else None)
-        for key, text in self._alerts_up.items():
-            if key not in raised:
-                self.fleet.event("alert", key[1], f"cleared: {text}")
-        self._alerts_up = {k: a["text"] for k, a in raised.items()}
+    def watch_alerts(self, now_s: float) -> None:
+        """Update the alert board (each relay round, right after the lost check, at station
+        time ``now_s``) and record each alert as an event when it is raised and when it
+        clears, so sessions and reports keep what the dashboard showed, to a relay period."""
+        raised, cleared = self.alert_board.update(alerts(self), now_s)
+        for a in raised:  # logged as a warning when its severity is error
+            self.fleet.event("alert", a["sysid"], f"raised: {a['text']}",
+                             logging.WARNING if a["severity"] == "error" else None)
+        for a in cleared:
+            self.fleet.event("alert", a["sysid"], f"cleared: {a['text']}")
 
     def _record_gap(self, now_s: float) -> None:
         """Largest edge gap from the drones' own x_bar reports, each extrapolated to now: over

@@ -14,7 +14,6 @@ import time
 
 from fastapi import WebSocket, WebSocketDisconnect
 
-from gcs.core.alerts import alerts
 from gcs.server.schemas import LiveState
 from wire.loop import ticks
 
@@ -52,7 +51,7 @@ class LiveHub:
             snap = station.snapshot(player.now_s)
             snap.update(t_unix_s=(player.replay.t0_unix_s or 0.0) + player.now_s,
                         revision="replay", pending=[], replay=player.state())
-        snap.update(alerts=alerts(station), config_name=station.cfg.name,
+        snap.update(alerts=station.alert_board.shown(), config_name=station.cfg.name,
                     events=station.fleet.events_total)
         return LiveState.model_validate(snap).model_dump_json()
 

@@ -148,6 +148,8 @@ class Alert(Contract):
     severity: Literal["info", "warning", "error"]
     sysid: int | None
     text: str
+    since_s: float  # station clock: when it was raised
+    times: int  # raised this many times this session
 
 
 class LiveState(Contract):

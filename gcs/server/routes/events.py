@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from fastapi import APIRouter, Request
 
-from gcs.core.alerts import alerts
 from gcs.server.auth import Reader
 from gcs.server.deps import Station
+from gcs.server.schemas import Alert
 
 router = APIRouter(prefix="/api", tags=["events"])
 
@@ -23,9 +23,10 @@ def events(station: Station, _: Reader, since: int = 0) -> dict:
                        if first + k >= since]}
 
 
-@router.get("/alerts")
+@router.get("/alerts", response_model=list[Alert])
 def current_alerts(station: Station, _: Reader) -> list[dict]:
-    return alerts(station)
+    """The alerts the dashboard shows: raw conditions with hysteresis (``gcs.core.alerts``)."""
+    return station.alert_board.shown()
 
 
 @router.get("/whoami")
