@@ -1,22 +1,30 @@
-# Quick start: `make demo`, `make test`. Both create .venv when missing and install the
-# project with its test extras into it.
+# Quick start: `make demo`, `make test`. Both create .venv when missing; `make demo` installs
+# what the station runs on (the `station` extra), `make test` adds the test extras (pytest,
+# Playwright, MAVProxy, Dask...: about six times the size).
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
+RUNTIME := $(VENV)/.installed-runtime
 STAMP := $(VENV)/.installed
 
 .PHONY: demo figures test lint bench clean
 
-$(STAMP): pyproject.toml
-	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+$(VENV)/bin/python:
+	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[test]'
-	touch $(STAMP)
 
-demo: $(STAMP)
+$(RUNTIME): pyproject.toml | $(VENV)/bin/python
+	$(BIN)/python -m pip install --quiet -e '.[station]'
+	touch $(RUNTIME)
+
+$(STAMP): pyproject.toml | $(VENV)/bin/python
+	$(BIN)/python -m pip install --quiet -e '.[test]'
+	touch $(RUNTIME) $(STAMP)
+
+demo: $(RUNTIME)
 	$(BIN)/fgcs demo --config configs/default_8.yaml
 
-figures: $(STAMP)
+figures: $(RUNTIME)
 	$(BIN)/fgcs simulate configs/paper_sim_8.yaml --duration 400
 	$(BIN)/fgcs simulate configs/default_8.yaml
 	$(BIN)/fgcs reproduce --out figures
@@ -35,6 +43,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/replay_speed.py
 	$(BIN)/python benchmarks/stock_tracking.py
 	$(BIN)/python benchmarks/formation_holding.py
+	$(BIN)/python benchmarks/sweep_speed.py
 
 clean:
 	rm -rf $(VENV) figures .pytest_cache

@@ -182,6 +182,7 @@ def _serve(args: argparse.Namespace, demo: bool = False) -> int:
     settings = Settings(config_path=config, links=links, host=args.host, port=args.port,
                         record_dir=record, demo_swarm=demo,
                         sweep_dir=None if sweep_dir in ("", "none") else Path(sweep_dir),
+                        status_lines=not args.quiet,
                         demo_speedup=getattr(args, "speedup", 1.0), **kw)
     print(f"dashboard: http://{args.host}:{args.port}/?token={settings.token}", flush=True)
     print(f"token: {settings.token}", flush=True)
@@ -298,6 +299,7 @@ def build_parser() -> argparse.ArgumentParser:
     sv.add_argument("--record-dir", default="records", help="tlog folder (none: off)")
     sv.add_argument("--sweep-dir", default="sweeps", help="where the Sessions card finds "
                     "fgcs sweep's results folders (none: off)")
+    sv.add_argument("--quiet", action="store_true", help="no status line a second")
     sv.set_defaults(func=_serve)
 
     dm = sub.add_parser("demo", help="the dashboard plus a simulated swarm on loopback")
@@ -309,6 +311,7 @@ def build_parser() -> argparse.ArgumentParser:
     dm.add_argument("--record-dir", default="none", help="tlog folder (default: none)")
     dm.add_argument("--sweep-dir", default="sweeps", help="fgcs sweep's results folders, "
                     "listed in the Sessions card (none: off)")
+    dm.add_argument("--quiet", action="store_true", help="no status line a second")
     dm.set_defaults(func=lambda a: _serve(a, demo=True))
 
     rp = sub.add_parser("replay", help="replay a tlog through the station's pipeline (sends "

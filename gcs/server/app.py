@@ -16,8 +16,11 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import json
+import queue
 import subprocess
 import sys
+import threading
+import time
 from contextlib import asynccontextmanager
 from pathlib import Path
 
@@ -55,6 +58,33 @@ def _swarm_process(settings: Settings, port: int) -> subprocess.Popen:
         [sys.executable, "-m", "gcs.cli", "sim", "swarm", str(settings.config_path), "--gcs",
          f"udp:127.0.0.1:{port}", "--speedup", f"{settings.demo_speedup:g}",
          "--duration", "1e6"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+
+
+class StatusPrinter:
+    """``fgcs station``'s status line a second on stdout, for ``serve`` and ``demo``. Written
+    by a daemon thread through a one-line slot: a reader that does not read (a pipe nobody
+    drains) drops lines, never stalls the station's loop or its exit."""
+
+    def __init__(self) -> None:
+        self._slot: queue.Queue[str] = queue.Queue(maxsize=1)
+        threading.Thread(target=self._write, daemon=True, name="fgcs-status").start()
+
+    def _write(self) -> None:
+        while True:
+            line = self._slot.get()
+            with contextlib.suppress(OSError, ValueError):
+                print(line, flush=True)
+
+    def say(self, line: str) -> None:
+        with contextlib.suppress(queue.Full):
+            self._slot.put_nowait(line)
+
+    async def run(self, station: Station, stop: asyncio.Event) -> None:
+        start = time.monotonic()
+        while not stop.is_set():
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(stop.wait(), 1.0)
+            self.say(station.status_line(time.monotonic() - start))
 
 
 async def _pending_loop(manager: FormationManager, stop: asyncio.Event) -> None:
@@ -99,6 +129,8 @@ async def lifespan(app: FastAPI):
             tg.create_task(station.run(stop))
             tg.create_task(hub.run(app.state, s.live_hz, stop))
             tg.create_task(_pending_loop(app.state.manager, stop))
+            if s.status_lines:
+                tg.create_task(StatusPrinter().run(station, stop))
             from airborne.stock.serve import hosted
 
             app.state.agents = hosted(cfg, bound) if bound[1] else []

@@ -146,3 +146,27 @@ def test_usage_errors_name_the_argument_not_a_formation_config(tmp_path):
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "invalid formation config" not in r.stderr
     assert r.stderr.startswith("error: --db: ") and "no such session database" in r.stderr
+
+
+def test_demo_prints_the_station_status_line_a_second(tmp_path):
+    """As `fgcs station` does: the operator sees the drones come in and the formation converge
+    in the terminal too (--quiet turns them off)."""
+    from tests.web.browser import free_tcp_port
+
+    port = free_tcp_port()
+    demo = subprocess.Popen([FGCS, "demo", "--port", str(port), "--speedup", "4",
+                             "--sweep-dir", "none"], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    lines = []
+    try:
+        deadline = time.monotonic() + 90
+        while not any("drones 8/8" in ln for ln in lines):
+            assert time.monotonic() < deadline and demo.poll() is None, (lines, demo.poll())
+            lines.append(demo.stdout.readline().strip())
+    finally:
+        demo.terminate()
+        demo.wait(timeout=20)
+    assert lines[0].startswith(f"dashboard: http://127.0.0.1:{port}/?token=")
+    status = [ln for ln in lines if ln.startswith("t ")]
+    assert status and all(" s  drones " in ln and " max gap " in ln and " relayed " in ln
+                          for ln in status), status
