@@ -13,6 +13,7 @@ GUIDED as ArduPlane numbers it) at 1 Hz, FORMATION_STATUS and component 191's ow
 from the agent.
 Rates follow MAV_CMD_SET_MESSAGE_INTERVAL (interval us; -1 stops, 0 restores the default),
 answered with COMMAND_ACK. TIMESYNC requests are answered (the station's transit estimates).
+The autopilot's parameters (read-only), AUTOPILOT_VERSION and FTP NAKs: ``sim.autopilot``.
 """
 
 from __future__ import annotations
@@ -29,11 +30,11 @@ from airborne.component import (  # noqa: F401 (re-export)
     for_agent,
     statustext,
 )
+from sim.autopilot import AUTOPILOT_COMPID, AutopilotComponent
 from sim.dynamics import Unicycles
 from wire import formation_dialect as mavlink
 from wire.messages import AGENT_COMPID
 
-AUTOPILOT_COMPID = 1
 DEFAULT_INTERVALS_S = {
     "HEARTBEAT": 1.0,
     "AGENT_HEARTBEAT": 1.0,  # the formation component's own (component 191)
@@ -74,8 +75,16 @@ class SimulatedDrone:
         self.omega = 0.0
         self.t_s = 0.0
         self.component = AgentComponent(agent)
+        self.autopilot = AutopilotComponent(sysid, float(plant.airspeed[0]), plant.omega_limit)
         self._handlers = dict.fromkeys(AgentComponent.HANDLES, self.component.handle)
-        self._handlers.update(COMMAND_LONG=self._on_command, TIMESYNC=self._on_timesync)
+        ap = self.autopilot
+        for name, answer in (("PARAM_REQUEST_LIST", ap.param_list),
+                             ("PARAM_REQUEST_READ", ap.param_read),
+                             ("PARAM_SET", ap.param_set)):  # both components may answer
+            self._handlers[name] = (lambda m, t, answer=answer:
+                                    self.component.handle(m, t) + answer(m))
+        self._handlers.update(COMMAND_LONG=self._on_command, TIMESYNC=self._on_timesync,
+                              FILE_TRANSFER_PROTOCOL=lambda m, t: ap.ftp(m))
 
     # -- simulation --------------------------------------------------------------------------
     def step(self, t_s: float, dt_s: float) -> None:
@@ -165,8 +174,13 @@ class SimulatedDrone:
     def _on_command(self, msg, t_s):
         if msg.command == mavlink.MAV_CMD_FORMATION_ENGAGE and for_agent(msg):
             return self.component.handle(msg, t_s)
-        ok = mavlink.MAV_RESULT_UNSUPPORTED
-        if msg.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
+        ok, extra = mavlink.MAV_RESULT_UNSUPPORTED, []
+        if (msg.command == mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES
+                or (msg.command == mavlink.MAV_CMD_REQUEST_MESSAGE
+                    and int(msg.param1) == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION)):
+            ok, extra = mavlink.MAV_RESULT_ACCEPTED, [(AUTOPILOT_COMPID,
+                                                       self.autopilot.version(self.sysid))]
+        elif msg.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
             name = next((n for n, i in MSG_IDS.items() if i == int(msg.param1)), None)
             ok = mavlink.MAV_RESULT_DENIED
             if name is not None:
@@ -181,7 +195,7 @@ class SimulatedDrone:
                 ok = mavlink.MAV_RESULT_ACCEPTED if us >= -1 else mavlink.MAV_RESULT_DENIED
         ack = mavlink.MAVLink_command_ack_message(msg.command, ok, 0, 0, msg.get_srcSystem(),
                                                   msg.get_srcComponent())
-        return [(AUTOPILOT_COMPID, ack)]
+        return [(AUTOPILOT_COMPID, ack), *extra]
 
 
 def due(intervals_s: dict[str, float | None], next_s: dict[str, float], t_s: float) -> list[str]:

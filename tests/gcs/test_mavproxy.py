@@ -198,3 +198,18 @@ def test_mavproxy_signs_from_a_passphrase_and_its_other_frames_are_refused(tmp_p
     assert station.proc.returncode == 0, station.out
     assert re.search(r"forged or replayed frames on link udpin:127\.0\.0\.1:\d+ from "
                      r"127\.0\.0\.1:\d+: \d+ refused", station.out), station.out
+
+
+def test_mavproxy_with_default_settings_gets_the_autopilots_own_parameters(tmp_path):
+    """MAVProxy fetches the autopilot's (component 1) parameters on its own, trying FTP first
+    with its ftp module: the NAK makes it fall back to the parameter protocol at once."""
+    port = free_udp_port()
+    mp = MavProxy(f"udpin:127.0.0.1:{port}", tmp_path, "--default-modules=param,ftp")
+    swarm = _process("sim", "swarm", DELTA, "--drones", "2", "--gcs", f"udp:127.0.0.1:{port}",
+                     "--duration", "600", tmp_path=tmp_path)
+    try:
+        mp.expect(r"Received 3 parameters", since=mp.expect(r"Detected vehicle 2:1 ").end())
+        mp.ask_until("param show SYSID_THISMAV", r"SYSID_THISMAV\s+2\.0")
+    finally:
+        mp.close()
+        _stop(swarm)
