@@ -46,14 +46,17 @@ $("token-form").addEventListener("submit", ev => {
 });
 
 let shownEpoch = null;
-let lastPlotT = null;  // a paused replay repeats its time: plot each instant once  // "live", or the replay's source and epoch: a change clears the plots
+let lastPlotT = null;
+let historyLoading = null;  // a paused replay repeats its time: plot each instant once  // "live", or the replay's source and epoch: a change clears the plots
 
 function render(s) {
   last = s;
   const epoch = s.replay ? `${s.replay.source}#${s.replay.epoch}` : "live";
   if (shownEpoch !== null && epoch !== shownEpoch) { Plots.clear(); lastPlotT = null; }
   if (shownEpoch === null || (epoch === "live") !== (shownEpoch === "live")) loadFormation();
+  const opening = epoch === "live" && shownEpoch !== "live";
   shownEpoch = epoch;
+  if (opening) historyLoading = loadHistory().finally(() => { historyLoading = null; });
   renderReplay(s.replay);
   $("config-name").textContent = s.config_name;
   $("revision").textContent = s.revision;
@@ -129,27 +132,51 @@ function renderLinks(links) {
 }
 
 function plot(s) {
-  const t = s.t_unix_s;
+  const t = s.flight_s;  // the formation's time: flight seconds, not clock labels
+  if (historyLoading) return;  // the history goes first: plots run left to right
   if (lastPlotT !== null && t <= lastPlotT) return;
   lastPlotT = t;
-  const err = {}, rate = {}, amp = {}, speed = {}, styles = {};
-  for (const e of s.edges) err[`${e.a}-${e.b}`] = e.error_m;
-  const shown = s.vehicles.filter(v => !selected.size || selected.has(v.sysid));
-  shown.forEach(v => {
-    const c = Plots.colour(v.sysid - 1);
-    const st = v.status;
-    if (!st) return;
-    rate[`x̄̇ ${v.sysid}`] = st.x_bar_dot_mps; styles[`x̄̇ ${v.sysid}`] = { stroke: c };
-    rate[`x̄̇d ${v.sysid}`] = st.x_bar_dot_d_mps; styles[`x̄̇d ${v.sysid}`] = { stroke: c, dash: true };
-    amp[`A ${v.sysid}`] = st.amplitude_m; styles[`A ${v.sysid}`] = { stroke: c };
-    speed[`gs ${v.sysid}`] = (v.telemetry || {}).groundspeed_mps ?? null;
-    styles[`gs ${v.sysid}`] = { stroke: c };
-  });
+  const drones = {};
+  for (const v of s.vehicles) {
+    if (!v.status) continue;
+    drones[v.sysid] = { x_bar_dot_mps: v.status.x_bar_dot_mps,
+                        x_bar_dot_d_mps: v.status.x_bar_dot_d_mps,
+                        amplitude_m: v.status.amplitude_m,
+                        groundspeed_mps: (v.telemetry || {}).groundspeed_mps ?? null };
+  }
+  const edges = {};
+  for (const e of s.edges) edges[`${e.a}-${e.b}`] = e.error_m;
+  plotSample(t, edges, drones);
+}
+
+// One instant of the plots, live or from the station's history (GET /api/history).
+function plotSample(t, edges, drones) {
+  const rate = {}, amp = {}, speed = {}, styles = {};
+  for (const [sysid, d] of Object.entries(drones)) {
+    const id = Number(sysid);
+    if (selected.size && !selected.has(id)) continue;
+    const c = Plots.colour(id - 1);
+    rate[`x̄̇ ${id}`] = d.x_bar_dot_mps; styles[`x̄̇ ${id}`] = { stroke: c };
+    rate[`x̄̇d ${id}`] = d.x_bar_dot_d_mps; styles[`x̄̇d ${id}`] = { stroke: c, dash: true };
+    amp[`A ${id}`] = d.amplitude_m; styles[`A ${id}`] = { stroke: c };
+    speed[`gs ${id}`] = d.groundspeed_mps ?? null; styles[`gs ${id}`] = { stroke: c };
+  }
   if (nominalV !== null) { speed.v = nominalV; styles.v = { stroke: "#000", dash: true }; }
-  Plots.push("plot-error", t, err, {});
+  Plots.push("plot-error", t, edges, {});
   Plots.push("plot-rate", t, rate, styles);
   Plots.push("plot-amp", t, amp, styles);
   Plots.push("plot-speed", t, speed, styles);
+}
+
+// A page opened mid-flight starts from the station's last 10 minutes.
+async function loadHistory() {
+  const r = await Api.get("/api/history");
+  if (!r.ok) return;
+  for (const sample of r.data.samples) {
+    if (lastPlotT !== null && sample.flight_s <= lastPlotT) continue;
+    lastPlotT = sample.flight_s;
+    plotSample(sample.flight_s, sample.edges, sample.drones);
+  }
 }
 
 // ---- config, edges, gains -----------------------------------------------------------

@@ -8,8 +8,8 @@ const Plots = (() => {
                    "#e377c2", "#7f7f7f", "#bcbd22", "#17becf"];
   const panels = {};
   let paused = false;
-  let windowS = 120;
-  const MAX_POINTS = 3000;
+  let windowS = 600;  // the station's history: the last 10 minutes
+  const MAX_POINTS = 7000;  // 10 min of history at 1 Hz and live at 10 Hz
 
   function colour(k) { return COLOURS[k % COLOURS.length]; }
 
@@ -27,8 +27,10 @@ const Plots = (() => {
       p.styles[k].dash ? { dash: [6, 4] } : {})));
     const opts = {
       width: Math.max(p.el.clientWidth, 300), height: 170, series,
-      scales: { x: { time: true } }, legend: { live: false },
-      axes: [{ grid: { stroke: "#eee" } }, { grid: { stroke: "#eee" }, size: 50 }],
+      scales: { x: { time: false } }, legend: { live: false },
+      axes: [{ grid: { stroke: "#eee" }, label: "flight time [s]", labelSize: 14, size: 36,
+               values: (u, ticks) => ticks.map(v => v.toFixed(0)) },
+             { grid: { stroke: "#eee" }, size: 50 }],
     };
     p.plot = new uPlot(opts, data(p), p.el);
   }
@@ -51,7 +53,7 @@ const Plots = (() => {
     }
     p.t.push(tS);
     for (const k of p.keys) p.cols[k].push(k in values ? values[k] : null);
-    const cutoff = tS - Math.max(windowS, 300);  // keep 300 s so a longer window can show
+    const cutoff = tS - Math.max(windowS, 600);  // keep 600 s so a longer window can show
     let drop = 0;
     while (drop < p.t.length && (p.t[drop] < cutoff || p.t.length - drop > MAX_POINTS)) drop++;
     if (drop) {
@@ -83,6 +85,9 @@ const Plots = (() => {
     setPaused(v) { paused = v; },
     setWindow(s) { windowS = s; },
     get paused() { return paused; },
+    // the x range a panel shows and its first sample's time, in flight seconds (for tests)
+    view(id) { const p = panels[id]; return p && p.plot ? { min: p.plot.scales.x.min,
+      max: p.plot.scales.x.max, first: p.t[0] } : null; },
     resize() { for (const p of Object.values(panels)) if (p.plot) p.plot.setSize({ width: Math.max(p.el.clientWidth, 300), height: 170 }); },
   };
 })();

@@ -51,5 +51,6 @@ def snapshot(station, now: float) -> dict:
     return {"links": links, "vehicles": vehicles, "ground_stations": ground,
             "state": station.monitor.state,
             "max_gap_m": station.max_gap_m(), "relayed": station.relayed,
+            "flight_s": station.history.flight_s,
             "edges": [{"a": a, "b": b, "error_m": station.monitor.edge_error_m.get((a, b))}
                       for a, b in station.edges]}

@@ -29,6 +29,7 @@ from formation.config import FormationConfig
 from gcs.core.alerts import AlertBoard, alerts
 from gcs.core.fleet import Fleet, Vehicle
 from gcs.core.handlers import Handlers
+from gcs.core.history import History
 from gcs.core.monitor import GroundMonitor
 from gcs.core.relay import Relay
 from gcs.core.requests import Requests
@@ -109,6 +110,7 @@ class Station(Handlers):
         self.recorder = None  # opened in start(): gcs.records.store
         self.texts = TextInbox()  # STATUSTEXT reassembly and rate limit (gcs.core.statustext)
         self.alert_board = AlertBoard()  # what the views show (hysteresis: gcs.core.alerts)
+        self.history = History()  # what the plots open with, in flight seconds
 
     def reconfigure(self, cfg: FormationConfig) -> None:
         """Switch to a new (already applied) config: relay edges, config ids, ground monitor.
@@ -181,6 +183,7 @@ class Station(Handlers):
         """One relay round (redundancy and conflicts are judged once a second, in ``run``)."""
         self.fleet.check_lost(now_s)
         self.watch_alerts(now_s)
+        self.history.update(self, now_s)
         self.monitor.flush()
         if self.recorder is not None:
             unix_s = time.time()

@@ -252,6 +252,7 @@ class Replay:
         while now >= self._next_relay_s:  # what run() does live, minus anything it sends
             st.fleet.check_lost(self._next_relay_s)
             st.watch_alerts(self._next_relay_s)
+            st.history.update(st, self._next_relay_s)
             st.monitor.flush()
             st._record_gap(self._next_relay_s)
             self._next_relay_s += 1.0 / st.relay_hz

@@ -163,6 +163,7 @@ class LiveState(Contract):
     relayed: int
     edges: list[EdgeState]
     t_unix_s: float
+    flight_s: float  # the formation's time (gcs.core.history): the plots' axis
     revision: int | Literal["replay"]
     pending: list[int]
     replay: dict | None  # the player's state while a recording is shown

@@ -199,3 +199,33 @@ def test_the_sessions_card_lists_sweeps_with_their_report(page):
     assert report.locator("h1").inner_text() == "Sweep tiny"
     report.close()
     shot(page, "sweeps")
+
+
+def test_a_page_opened_mid_flight_starts_from_the_history_in_flight_seconds(page, server):
+    """A second operator opening the dashboard sees the formation's past at once (the station
+    keeps 10 minutes at 1 Hz), on an axis of flight seconds: the demo flies at 2x, so 8 s of
+    the station's time are about 16 s of flight."""
+    import json
+
+    def history():
+        req = urllib.request.Request(f"{server}/api/history",
+                                     headers={"Authorization": f"Bearer {TOKEN}"})
+        return json.loads(urllib.request.urlopen(req, timeout=5).read())
+
+    first = history()
+    time.sleep(8.0)
+    later = history()
+    assert len(later["samples"]) >= len(first["samples"]) + 6  # about one a station second
+    flown = later["flight_s"] - first["flight_s"]
+    assert 1.6 * 8.0 < flown < 2.4 * 8.0 + 4.0, flown  # the drones' time, not the wall's
+    times = [s["flight_s"] for s in later["samples"]]
+    assert times == sorted(times)
+    other = page.context.new_page()
+    other.goto(f"{server}/?token={TOKEN}")
+    other.wait_for_function("Number(document.querySelector('#plot-error').dataset.points) "
+                            f">= {len(later['samples'])}", timeout=10_000)
+    view = other.evaluate("Plots.view('plot-error')")
+    # flight seconds (not a Unix time), a 10-minute window, the history's first sample kept
+    assert later["flight_s"] - 1.0 < view["max"] < later["flight_s"] + 30.0, view
+    assert view["max"] - view["min"] == 600 and view["first"] <= times[0] + 1e-6, view
+    other.close()

@@ -23,6 +23,13 @@ def events(station: Station, _: Reader, since: int = 0) -> dict:
                        if first + k >= since]}
 
 
+@router.get("/history")
+def history(station: Station, _: Reader) -> dict:
+    """The plots' last 10 minutes (station time), a sample a second, in flight seconds
+    (``gcs.core.history``): what a dashboard opened mid-flight starts from."""
+    return station.history.export()
+
+
 @router.get("/alerts", response_model=list[Alert])
 def current_alerts(station: Station, _: Reader) -> list[dict]:
     """The alerts the dashboard shows: raw conditions with hysteresis (``gcs.core.alerts``)."""

@@ -1,0 +1,56 @@
+"""What the dashboard's plots open with: the formation's last ``HISTORY_S`` of station time,
+one sample a second, in flight seconds.
+
+Flight time is the drones' time as the formation flies it: the station's own seconds times
+the fleet's measured clock rate (``Fleet.clock_rate``: 2 for a swarm at 2x, 1 for real
+aircraft), summed round by round from the station's start. One axis for every drone, whose
+boot clocks differ, and the same as the reports' on a simulation run faster than real time.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+HISTORY_S = 600.0  # station s of samples kept: the plots open with the last 10 minutes
+SAMPLE_S = 1.0  # station s between samples
+
+
+class History:
+    """Decimated samples of the plotted values: edge errors and, per drone, x_bar_dot,
+    x_bar_dot_d, amplitude and ground speed."""
+
+    def __init__(self) -> None:
+        self.flight_s = 0.0
+        self.samples: deque[dict] = deque()
+        self._last_now: float | None = None
+        self._next_s: float | None = None
+
+    def update(self, station, now_s: float) -> None:
+        """Advance flight time to station time ``now_s``; sample once a ``SAMPLE_S``."""
+        if self._last_now is not None and now_s > self._last_now:
+            self.flight_s += station.fleet_clock_rate() * (now_s - self._last_now)
+        self._last_now = now_s
+        if self._next_s is not None and now_s < self._next_s:
+            return
+        self._next_s = now_s + SAMPLE_S
+        drones = {}
+        for v in station.vehicles.values():
+            s = v.status
+            if v.lost or s is None:
+                continue
+            drones[str(v.sysid)] = {"x_bar_dot_mps": s.x_bar_dot_mps,
+                                    "x_bar_dot_d_mps": s.x_bar_dot_d_mps,
+                                    "amplitude_m": s.amplitude_m,
+                                    "groundspeed_mps": v.telemetry.get("groundspeed_mps")}
+        self.samples.append({
+            "station_s": now_s, "flight_s": self.flight_s,
+            "edges": {f"{a}-{b}": station.monitor.edge_error_m.get((a, b))
+                      for a, b in station.edges},
+            "drones": drones})
+        while self.samples and self.samples[0]["station_s"] < now_s - HISTORY_S:
+            self.samples.popleft()
+
+    def export(self) -> dict:
+        return {"flight_s": self.flight_s,
+                "samples": [{k: v for k, v in s.items() if k != "station_s"}
+                            for s in self.samples]}
