@@ -87,6 +87,11 @@ const batteryText = tel => tel.battery_pct === null || tel.battery_pct === undef
 
 function renderFleet(s) {
   const body = $("fleet").querySelector("tbody");
+  const gapOf = new Map();  // sysid -> largest |x̄ gap| to its neighbours [m]
+  for (const e of s.edges) {
+    if (e.error_m === null || e.error_m === undefined) continue;
+    for (const id of [e.a, e.b]) gapOf.set(id, Math.max(gapOf.get(id) ?? 0, Math.abs(e.error_m)));
+  }
   const alertOf = new Map();  // sysid -> worst severity (alerts come errors first)
   for (const a of s.alerts) if (a.sysid !== null && !alertOf.has(a.sysid)) alertOf.set(a.sysid, a.severity);
   const rows = s.vehicles.map(v => {
@@ -97,17 +102,20 @@ function renderFleet(s) {
     const cls = v.lost || v.conflict || worst === "error" ? "bad"
       : worst === "warning" || (st.flags & FLAGS.STALE_NEIGHBOUR) ? "warn" : "ok";
     return `<tr data-sysid="${v.sysid}" class="${cls}${selected.has(v.sysid) ? " sel" : ""}">
-      <td><input type="checkbox" data-select="${v.sysid}" ${selected.has(v.sysid) ? "checked" : ""}></td>
-      <td>${v.sysid}</td><td title="${esc(v.link || "")}">${esc(v.link || "-")}</td><td>${fmt(v.heartbeat_age_s)}</td>
-      <td>${fmt(v.loss_pct)}%</td><td>${esc(hb.autopilot_name || "-")}</td>
+      <td class="pin"><input type="checkbox" data-select="${v.sysid}" ${selected.has(v.sysid) ? "checked" : ""}></td>
+      <td class="pin pin2" data-col="sysid">${v.sysid}</td>
+      <td>${fmt(st.x_bar_m)}</td><td data-gap="${gapOf.get(v.sysid) ?? ""}">${fmt(gapOf.get(v.sysid), 2)}</td>
+      <td>${fmt(st.amplitude_m, 2)}</td><td>${fmt(st.phi_m, 2)}</td><td>${fmt(st.e_m, 2)}</td>
+      <td>${modeOf(v)}</td>
       <td data-mode="${esc(hb.mode || "")}">${esc(hb.mode || "-")}${hb.armed === false ? " (disarmed)" : ""}</td>
       <td data-control="${v.in_control === null ? "" : v.in_control}">${v.in_control === null ? "on board" : v.in_control ? "agent" : "autopilot"}</td>
-      <td>${modeOf(v)}</td><td>${fmt(st.x_bar_m)}</td>
-      <td>${fmt(st.amplitude_m, 2)}</td><td>${fmt(st.phi_m, 2)}</td><td>${fmt(st.e_m, 2)}</td>
-      <td>${fmt(tel.groundspeed_mps, 2)}</td><td data-rev="${st.revision ?? ""}">${st.revision ?? "-"}</td>
-      <td data-gps="${tel.gps_fix_type ?? ""}">${gpsText(tel)}</td>
+      <td>${fmt(tel.alt_m, 0)}</td><td>${fmt(tel.groundspeed_mps, 2)}</td>
       <td data-battery="${tel.battery_pct ?? ""}" class="${tel.sensors_unhealthy ? "warn" : ""}"
-        title="${tel.sensors_unhealthy ? "sensors enabled but unhealthy: 0x" + tel.sensors_unhealthy.toString(16) : ""}">${batteryText(tel)}</td></tr>`;
+        title="${tel.sensors_unhealthy ? "sensors enabled but unhealthy: 0x" + tel.sensors_unhealthy.toString(16) : ""}">${batteryText(tel)}</td>
+      <td data-gps="${tel.gps_fix_type ?? ""}">${gpsText(tel)}</td>
+      <td class="link" title="${esc(v.link || "")}">${esc(v.link || "-")}</td><td>${fmt(v.heartbeat_age_s)}</td>
+      <td>${fmt(v.loss_pct)}%</td><td>${esc(hb.autopilot_name || "-")}</td>
+      <td data-rev="${st.revision ?? ""}">${st.revision ?? "-"}</td></tr>`;
   });
   body.innerHTML = rows.join("");
   $("fleet-count").textContent = `${s.vehicles.filter(v => !v.lost).length} live / ${s.vehicles.length}`;

@@ -65,7 +65,9 @@ const Plots = (() => {
     if (added || !p.plot) rebuild(p);
     if (!paused) {
       p.plot.setData(data(p), false);
-      p.plot.setScale("x", { min: tS - windowS, max: tS });
+      // the window, or the whole flight while it is shorter (no empty space on the left)
+      const min = Math.max(tS - windowS, p.t[0]);
+      p.plot.setScale("x", { min: min < tS ? min : tS - 1, max: tS });
     }
   }
 

@@ -227,5 +227,29 @@ def test_a_page_opened_mid_flight_starts_from_the_history_in_flight_seconds(page
     view = other.evaluate("Plots.view('plot-error')")
     # flight seconds (not a Unix time), a 10-minute window, the history's first sample kept
     assert later["flight_s"] - 1.0 < view["max"] < later["flight_s"] + 30.0, view
-    assert view["max"] - view["min"] == 600 and view["first"] <= times[0] + 1e-6, view
+    assert view["first"] <= times[0] + 1e-6, view
+    assert view["min"] == max(view["max"] - 600, view["first"]), view  # the flight or 10 min
     other.close()
+
+
+def test_the_fleet_table_on_a_1366_px_screen_shows_the_formation_first_sysid_pinned(page,
+                                                                                     server):
+    small = page.context.browser.new_context(viewport={"width": 1366, "height": 768}).new_page()
+    small.goto(f"{server}/?token={TOKEN}")
+    small.wait_for_selector("#fleet tbody tr:nth-child(8) td[data-gap]", timeout=20_000)
+    box = small.locator("#fleet").locator("xpath=..").bounding_box()  # the scrolling card
+    heads = small.locator("#fleet thead th")
+    names = [h.inner_text() for h in heads.all()]
+    assert names[1:7] == ["sysid", "x̄ [m]", "gap [m]", "A [m]", "φ [m]", "e [m]"], names
+    for k in range(1, 7):  # the formation's columns are in view without scrolling
+        b = heads.nth(k).bounding_box()
+        assert b["x"] + b["width"] <= box["x"] + box["width"] + 1, (names[k], b, box)
+    gaps = [float(td.get_attribute("data-gap") or "nan")
+            for td in small.locator("#fleet td[data-gap]").all()]
+    assert all(g >= 0 for g in gaps if g == g) and any(g == g for g in gaps)
+    small.locator("#fleet").locator("xpath=..").evaluate("el => el.scrollLeft = el.scrollWidth")
+    small.wait_for_timeout(200)
+    sysid = small.locator("#fleet tbody tr:first-child td[data-col='sysid']").bounding_box()
+    assert box["x"] <= sysid["x"] < box["x"] + 60, (sysid, box)  # pinned while scrolled
+    small.screenshot(path=str(ARTIFACTS / "dashboard_1366.png"))
+    small.context.close()
