@@ -10,7 +10,8 @@ ellipse as a closed polyline), the ±A envelope along each path at its drone's c
 amplitude, the drones as **one** batched mesh node (a dart pointing along the course), trails
 in frozen chunks plus one open chunk (only the open chunk is re-sent), the communication graph
 between drones coloured by the ground monitor's edge error, and labels for the drones listed
-in the GUI (all by default up to 20 drones). Nodes are created once and then updated by
+in the GUI (all by default up to 20 drones), a ground grid under them; the camera follows the
+formation (``gcs.server.camera``). Nodes are created once and then updated by
 property; envelopes are re-sent only when the amplitude moved by 0.25 m. Ellipse envelopes are
 the ellipses with semi-axes ± A, an approximation of the true offset curves.
 
@@ -29,6 +30,7 @@ import math
 import numpy as np
 
 from gcs.core.geometry import path_points
+from gcs.server.camera import Follow
 from gcs.server.deps import view
 from guidance.pathset import LineSpec
 from wire.loop import ticks
@@ -81,7 +83,9 @@ class Scene:
         self._graph_node = None
         self.frame = 0
         self._shown: tuple = ()
+        self._where = np.zeros((0, 3), np.float32)  # the drones drawn last [m]
         self._gui()
+        self.follow = Follow(self.server)
 
     def _frame_camera(self, cfg) -> None:
         """Start the camera above and behind the paths' origins, looking along them."""
@@ -262,8 +266,10 @@ class Scene:
             where = {i: p for (i, _), p in zip(tracks, pos, strict=True)}
             self._graph(where, station.edges, mon.edge_error_m)
             self.frame += 1
+            self._where = pos
             if self.frame % LABEL_EVERY_FRAMES == 0:
                 self._labels(where)
+                self.follow.update(pos)
 
     # Node handles are created once and then updated through their properties: creating a
     # node costs ~0.5 ms (viser builds its handle with type hints), an update a message.
@@ -351,7 +357,9 @@ class Scene:
 
     def stats(self) -> dict:
         return {"drones": self.n_drones, "clients": len(self.server.get_clients()),
-                "trail_chunks": sum(len(t["frozen"]) for t in self.trails.values())}
+                "trail_chunks": sum(len(t["frozen"]) for t in self.trails.values()),
+                "following": bool(self.follow.on.value),
+                "in_view": self.follow.in_view(self._where)}  # per viewer, drones it sees
 
     def stop(self) -> None:
         self.server.stop()

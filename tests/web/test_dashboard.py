@@ -165,6 +165,19 @@ def test_the_viser_page_connects_through_the_proxy_and_shows_8_drones(page, serv
     assert "/viser/ws?token=" in next(t for t in logs if t.startswith("Connected!"))
     stats = scene()
     assert stats["drones"] == 8 and stats["proxied"]["clients"] >= 1
+    # the camera follows the formation: after a minute of flight (the drones 500 m down
+    # their lines from where the camera started), every drone is in this viewer's image
+    end = time.monotonic() + 60
+    while (flight := json.load(urllib.request.urlopen(urllib.request.Request(
+            f"{server}/api/history", headers={"Authorization": f"Bearer {TOKEN}"}),
+            timeout=5))["flight_s"]) < 60.0:
+        assert time.monotonic() < end, flight
+        viser_page.wait_for_timeout(500)
+    end = time.monotonic() + 15
+    while 8 not in (seen := scene()["in_view"]):
+        assert time.monotonic() < end, seen
+        viser_page.wait_for_timeout(300)
+    assert scene()["following"] is True
     viser_page.wait_for_timeout(2000)  # a few frames of trails
     viser_page.screenshot(path=str(ARTIFACTS / "viser_scene.png"))
     viser_page.close()
