@@ -116,6 +116,17 @@ def _last_per_drone(s: Series, name: str) -> dict[str, float | None]:
     return out
 
 
+def from_session_start(rows: list[dict], events: list[dict]) -> tuple[list[dict], list[dict]]:
+    """Shift times so the session starts at 0 s: an alert raised before the first status
+    sample (a link down at start) read as a negative time."""
+    known = [e["t_s"] for e in events if e.get("t_s") is not None]
+    start = min([r["t_s"] for r in rows] + known)
+    if start >= 0:
+        return rows, events
+    return ([{**r, "t_s": r["t_s"] - start} for r in rows],
+            [{**e, "t_s": None if e.get("t_s") is None else e["t_s"] - start} for e in events])
+
+
 def alert_spans(events: list[dict]) -> list[dict]:
     """Alerts as spans: {text, sysid, raised_s, cleared_s (None: still up at the end)}, from
     the station's ``alert`` events ("raised: ...", "cleared: ...")."""
@@ -149,18 +160,30 @@ def figures(s: Series, edges, v_mps: float, paths_enu, home) -> dict[str, bytes]
 
     out = {}
     m = metrics(s, edges, np.inf)
-    fig, ax = plt.subplots(figsize=(7, 5))
+    tracks = [pymap3d.geodetic2enu(s.cols["lat_deg"][:, j], s.cols["lon_deg"][:, j], home[2],
+                                   *home)[:2] for j in range(len(s.ids))]
+    east = np.concatenate([e for e, _ in tracks])
+    north = np.concatenate([n for _, n in tracks])
+    ok = np.isfinite(east) & np.isfinite(north)
+    wide = max(float(np.ptp(east[ok])), 1.0) if ok.any() else 1.0
+    tall = max(float(np.ptp(north[ok])), 1.0) if ok.any() else 1.0
+    # the panel shaped like the flown area (equal aspect that fills it, within reason)
+    fig, ax = plt.subplots(figsize=(10, min(max(10 * tall / wide, 3.0), 9.0)))
     for pts in paths_enu:
         ax.plot(pts[:, 0], pts[:, 1], color="0.7", lw=0.8)
     for j, i in enumerate(s.ids):
-        e, n, _ = pymap3d.geodetic2enu(s.cols["lat_deg"][:, j], s.cols["lon_deg"][:, j],
-                                       home[2], *home)
+        e, n = tracks[j]
         ax.plot(e, n, lw=1, label=f"drone {i}")
         marks = np.arange(0, s.t_s.size, max(s.t_s.size // 6, 1))
         ax.plot(e[marks], n[marks], "k.", ms=3)
     ax.set(xlabel="east [m]", ylabel="north [m]", title="tracks (dots: equal time marks)")
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.legend(fontsize=7)
+    if ok.any():  # the tracks, not the paths' full drawn length
+        pad = 0.05 * max(wide, tall)
+        ax.set_xlim(east[ok].min() - pad, east[ok].max() + pad)
+        ax.set_ylim(north[ok].min() - pad, north[ok].max() + pad)
+    ax.set_aspect("equal", adjustable="box")  # the limits kept, the box shaped to them
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, ncol=2)
     out["tracks"] = _png(fig)
     plt.close(fig)
     panels = [("edge_error", "x̄_i − x̄_j [m]", [(m["edge_errors"][:, j], f"{a}-{b}", "-")
@@ -185,6 +208,15 @@ def figures(s: Series, edges, v_mps: float, paths_enu, home) -> dict[str, bytes]
         out[key] = _png(fig)
         plt.close(fig)
     return out
+
+
+STYLE = ("body{font:14px/1.45 system-ui,sans-serif;margin:0 auto;max-width:1100px;padding:0 "
+         "2em 3em;color:#222}header{border-bottom:3px solid #1f77b4;margin-bottom:1em}"
+         "header p{color:#666;margin:0 0 .6em}h1{margin:.6em 0 .1em}h2{border-bottom:1px "
+         "solid #ddd;padding-bottom:.2em;margin-top:1.6em}table{border-collapse:collapse}"
+         "th,td{border:1px solid #ddd;padding:4px 10px;text-align:left;vertical-align:top}"
+         "#metrics th{background:#f4f6f8;width:22em}img{max-width:100%}figure{margin:1em 0}"
+         "#events{columns:2;font-size:12px;color:#444}")
 
 
 def html_report(title: str, m: dict, pngs: dict[str, bytes], events: list[dict]) -> str:
@@ -217,11 +249,11 @@ def html_report(title: str, m: dict, pngs: dict[str, bytes], events: list[dict])
                  "</li>" for e in events if e["kind"] != "alert") or "<li>none</li>"
     table = "".join(f"<tr><th>{html.escape(a)}</th><td>{b}</td></tr>" for a, b in rows)
     return (f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}"
-            "</title><style>body{font:14px system-ui;margin:2em}th{text-align:left;"
-            "padding-right:1em}td{padding-right:1em}img{max-width:100%}</style></head><body>"
-            f"<h1>{html.escape(title)}</h1><table id='metrics'>{table}</table>"
+            f"</title><style>{STYLE}</style></head><body>"
+            f"<header><h1>{html.escape(title)}</h1><p>formation-gcs flight report</p></header>"
+            f"<h2>Results</h2><table id='metrics'>{table}</table>"
             "<h2>Alerts</h2><table id='alerts'><tr><th>raised [s]</th><th>cleared [s]</th>"
-            f"<th>drone</th><th>alert</th></tr>{al}</table>{imgs}"
+            f"<th>drone</th><th>alert</th></tr>{al}</table><h2>Figures</h2>{imgs}"
             f"<h2>Events</h2><ul id='events'>{ev}</ul></body></html>")
 
 
@@ -312,6 +344,7 @@ def write_report(rows, events, cfg, title: str, out_html, png_dir=None) -> dict:
 
     if not rows:
         raise ValueError("no formation status to report on")
+    rows, events = from_session_start(rows, events)
     s = from_rows(rows)
     edges = [(a, b) for a, b in cfg.graph.edges if a in s.ids and b in s.ids]
     g = cfg.gains.gains()

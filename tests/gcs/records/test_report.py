@@ -116,3 +116,32 @@ def test_the_report_gives_link_loss_per_drone_and_alerts_with_their_times(tmp_pa
     assert "link loss per drone" in page
     assert f"2: {m['loss_pct']['2']:.2f} %" in page
     assert "drone 3 lost" in page[page.index("id='alerts'"):page.index("<figure>")]
+
+
+def test_the_report_counts_from_the_session_start_and_fits_its_tracks(tmp_path):
+    """An alert raised before the first status sample (a link down at start) read -2.0 s; the
+    tracks panel was a thin strip in a 7 x 5 box. Now every time is from the session's start
+    and the panel takes the flown area's shape."""
+    from sim.simulator import Simulation
+
+    cfg = load_config(DELTA)
+    res = Simulation(cfg, 0).run(40.0, log_every=50)
+    csv = tmp_path / "run.csv"
+    from sim.output import write_csv
+
+    write_csv(res, csv)
+    rows = report.rows_from_simulation(read_csv(csv), cfg)
+    events = [{"t_s": -2.0, "kind": "alert", "sysid": None,
+               "text": "raised: link udpin:127.0.0.1:1 down: refused"},
+              {"t_s": 5.0, "kind": "alert", "sysid": None,
+               "text": "cleared: link udpin:127.0.0.1:1 down: refused"}]
+    out = tmp_path / "r.html"
+    report.write_report(rows, events, cfg, "start", out, png_dir=tmp_path / "png")
+    page = out.read_text()
+    alerts = page[page.index("id='alerts'"):page.index("<h2>Figures</h2>")]
+    assert "<td>0.00</td><td>7.00</td>" in alerts  # raised at the start, held 7 s
+    assert page.index("id='metrics'") < page.index("id='alerts'") < page.index("<figure>")
+    from matplotlib.image import imread
+
+    h, w = imread(tmp_path / "png" / "tracks.png").shape[:2]
+    assert 0.25 < h / w < 0.9, (h, w)  # not the fixed 7 x 5 box whatever was flown
