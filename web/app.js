@@ -103,7 +103,7 @@ function renderFleet(s) {
       : worst === "warning" || (st.flags & FLAGS.STALE_NEIGHBOUR) ? "warn" : "ok";
     return `<tr data-sysid="${v.sysid}" class="${cls}${selected.has(v.sysid) ? " sel" : ""}">
       <td class="pin"><input type="checkbox" data-select="${v.sysid}" ${selected.has(v.sysid) ? "checked" : ""}></td>
-      <td class="pin pin2" data-col="sysid">${v.sysid}</td>
+      <td class="pin pin2" data-col="sysid"><span class="swatch" style="background:${Plots.colour(v.sysid - 1)}"></span>${v.sysid}</td>
       <td>${fmt(st.x_bar_m)}</td><td data-gap="${gapOf.get(v.sysid) ?? ""}">${fmt(gapOf.get(v.sysid), 2)}</td>
       <td>${fmt(st.amplitude_m, 2)}</td><td>${fmt(st.phi_m, 2)}</td><td>${fmt(st.e_m, 2)}</td>
       <td>${modeOf(v)}</td>

@@ -4,8 +4,7 @@
 "use strict";
 
 const Plots = (() => {
-  const COLOURS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b",
-                   "#e377c2", "#7f7f7f", "#bcbd22", "#17becf"];
+  const COLOURS = DRONE_COLOURS;  // from /flags.js: the 3D scene's and the reports' too
   const panels = {};
   let paused = false;
   let windowS = 600;  // the station's history: the last 10 minutes

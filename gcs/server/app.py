@@ -37,6 +37,7 @@ from gcs.core.station import Station
 from gcs.server import viser_proxy
 from gcs.server.auth import websocket_role
 from gcs.server.live import LiveHub
+from gcs.server.palette import DRONE_COLOURS
 from gcs.server.routes import (
     commands,
     events,
@@ -209,4 +210,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
 
 FLAGS_JS = ("// FORMATION_STATUS.flags bits, from wire.messages.Flags\nconst FLAGS = Object.freeze("
-            + json.dumps({k: v for k, v in vars(Flags).items() if k.isupper()}) + ");\n")
+            + json.dumps({k: v for k, v in vars(Flags).items() if k.isupper()}) + ");\n"
+            "// one colour per drone in every view (gcs.server.palette)\n"
+            "const DRONE_COLOURS = Object.freeze(" + json.dumps(list(DRONE_COLOURS)) + ");\n")

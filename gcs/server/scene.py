@@ -32,6 +32,7 @@ import numpy as np
 from gcs.core.geometry import path_points
 from gcs.server.camera import Follow
 from gcs.server.deps import view
+from gcs.server.palette import drone_hex, drone_rgb
 from guidance.pathset import LineSpec
 from wire.loop import ticks
 
@@ -41,7 +42,6 @@ LABEL_EVERY_FRAMES = 5  # label positions at a fifth of the frame rate
 MAX_DEFAULT_LABELS = 20  # label every drone by default only up to this many
 CHUNK_POINTS = 30
 MAX_CHUNKS = 30  # per drone: 30 min of trail at one point every 2 s
-TRAIL_RGB = (240, 150, 60)
 DART_SCALE = 4.0  # a 5 m dart x 4: visible at formation scale
 
 DART_V = np.array([[3.0, 0, 0], [-2.0, 2.5, 0], [-1.2, 0, 0.4], [-2.0, -2.5, 0]], np.float32)
@@ -84,6 +84,9 @@ class Scene:
         self.frame = 0
         self._shown: tuple = ()
         self._where = np.zeros((0, 3), np.float32)  # the drones drawn last [m]
+        self._ids: list[int] = []  # their sysids, in that order
+        self._order: list[int] = []  # the order the batched node was built in
+        self._colours = np.zeros((0, 3), np.uint8)
         self._gui()
         self.follow = Follow(self.server)
 
@@ -117,6 +120,11 @@ class Scene:
         self.apply_btn = gui.add_button("Apply proposal", disabled=True)
         self.discard_btn = gui.add_button("Discard proposal", disabled=True)
         self.result_md = gui.add_markdown("")
+        ids = [d.id for d in view(self.app_state).cfg.drones]
+        self.legend = gui.add_html("<div style='font-size:12px'>" + " ".join(
+            f"<span style='white-space:nowrap'><span style='display:inline-block;width:9px;"
+            f"height:9px;background:{drone_hex(i)}'></span> {i}</span>" for i in ids)
+            + "</div>")  # the dashboard's colours, drone by drone
         apply_gains.on_click(lambda _: self._propose_gains())
         self.apply_btn.on_click(lambda _: self._submit(self.proposal) if self.proposal else None)
         self.discard_btn.on_click(lambda _: self._set_proposal(None))
@@ -259,6 +267,8 @@ class Scene:
             specs = {d.id: d.path.spec() for d in cfg.drones}
             pos = np.array([[t.east_m, t.north_m, 0.0] for _, t in tracks], np.float32)
             wxyz = np.array([_yaw_wxyz(t.course_rad) for _, t in tracks], np.float32)
+            self._ids = [i for i, _ in tracks]
+            self._colours = np.array([drone_rgb(i) for i in self._ids], np.uint8)
             self._drones(pos, wxyz)
             for (i, t), p in zip(tracks, pos, strict=True):
                 self._envelope(i, specs[i], float(amp.get(i, 0.0)))
@@ -299,14 +309,14 @@ class Scene:
                 "/graph", pts, cols, thickness=3.0, thickness_units="screen")
 
     def _drones(self, pos: np.ndarray, wxyz: np.ndarray) -> None:
-        if self.drones_node is None or self.n_drones != len(pos):
+        if self.drones_node is None or self.n_drones != len(pos) or self._order != self._ids:
             if self.drones_node is not None:
                 self.drones_node.remove()
             self.drones_node = self.server.scene.add_batched_meshes_simple(
                 "/drones", DART_V, DART_F, batched_wxyzs=wxyz, batched_positions=pos,
                 batched_scales=np.full(len(pos), DART_SCALE, np.float32),
-                batched_colors=(200, 40, 40), lod="off")
-            self.n_drones = len(pos)
+                batched_colors=self._colours, lod="off")
+            self.n_drones, self._order = len(pos), list(self._ids)
         else:
             self.drones_node.batched_positions = pos
             self.drones_node.batched_wxyzs = wxyz
@@ -328,13 +338,13 @@ class Scene:
         sc = self.server.scene
         if len(tr["open"]) >= 2:
             tr["open_node"] = sc.add_line_segments(
-                f"/trails/{sysid}/open", segments(np.array(tr["open"])), TRAIL_RGB,
+                f"/trails/{sysid}/open", segments(np.array(tr["open"])), drone_rgb(sysid),
                 thickness=1.5, thickness_units="screen")
         if len(tr["open"]) >= CHUNK_POINTS:  # freeze: a new node that is never re-sent
             tr["k"] += 1
             name = f"/trails/{sysid}/chunk{tr['k']}"
             tr["frozen"].append(sc.add_line_segments(name, segments(np.array(tr["open"])),
-                                                     TRAIL_RGB, thickness=1.5,
+                                                     drone_rgb(sysid), thickness=1.5,
                                                      thickness_units="screen"))
             tr["open"] = [tr["open"][-1]]
             while len(tr["frozen"]) > MAX_CHUNKS:
