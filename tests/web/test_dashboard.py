@@ -225,12 +225,20 @@ def test_a_page_opened_mid_flight_starts_from_the_history_in_flight_seconds(page
                                      headers={"Authorization": f"Bearer {TOKEN}"})
         return json.loads(urllib.request.urlopen(req, timeout=5).read())
 
-    first = history()
+    def boot_s():  # drone 1's own clock, from its last FORMATION_STATUS
+        req = urllib.request.Request(f"{server}/api/vehicles/1",
+                                     headers={"Authorization": f"Bearer {TOKEN}"})
+        return json.loads(urllib.request.urlopen(req, timeout=5).read())["status"][
+            "time_boot_ms"] / 1000.0
+
+    first, boot0 = history(), boot_s()
     time.sleep(8.0)
-    later = history()
+    later, boot1 = history(), boot_s()
     assert len(later["samples"]) >= len(first["samples"]) + 6  # about one a station second
-    flown = later["flight_s"] - first["flight_s"]
-    assert 1.6 * 8.0 < flown < 2.4 * 8.0 + 4.0, flown  # the drones' time, not the wall's
+    flown, drone = later["flight_s"] - first["flight_s"], boot1 - boot0
+    # the drones' time, not the wall's: as much as drone 1's own clock advanced (the swarm
+    # flies at 2x, slower on a busy machine), to a status period and a relay round or two
+    assert abs(flown - drone) < 0.1 * drone + 1.5 and drone > 8.0 * 1.2, (flown, drone)
     times = [s["flight_s"] for s in later["samples"]]
     assert times == sorted(times)
     other = page.context.new_page()
