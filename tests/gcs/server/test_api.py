@@ -86,11 +86,18 @@ def test_every_route_but_health_needs_a_token(client):
 def test_the_dashboard_reads_its_flag_bits_from_the_dialect(client):
     r = client.get("/flags.js")  # a static asset: no token, says nothing about the fleet
     assert r.status_code == 200 and r.headers["content-type"].startswith("text/javascript")
-    flags = json.loads(r.text[r.text.index("(") + 1:r.text.rindex(")")])
+    line = next(ln for ln in r.text.splitlines() if ln.startswith("const FLAGS"))
+    flags = json.loads(line[line.index("(") + 1:line.rindex(")")])
     assert flags == {k: v for k, v in vars(Flags).items() if k.isupper()}
     assert flags["ENGAGED"] == mavlink.FORMATION_STATUS_FLAGS_ENGAGED
     app_js = (CONFIGS.parent / "web" / "app.js").read_text()
     assert "FLAGS.ENGAGED" in app_js and not re.search(r"flags\s*&\s*\d", app_js)
+    # and one colour per drone: the plots take the palette the 3D scene draws with
+    from gcs.server.palette import DRONE_COLOURS
+
+    line = next(ln for ln in r.text.splitlines() if ln.startswith("const DRONE_COLOURS"))
+    assert json.loads(line[line.index("(") + 1:line.rindex(")")]) == list(DRONE_COLOURS)
+    assert "COLOURS = DRONE_COLOURS" in (CONFIGS.parent / "web" / "plots.js").read_text()
 
 
 def test_a_broken_config_is_refused_with_field_paths_and_changes_nothing(client):
