@@ -20,8 +20,9 @@ from wire.clock import PeerClock
 CFG = Path(__file__).resolve().parents[2] / "configs" / "arduplane_3.yaml"
 LATENCY_WALL_S = 0.010  # each way, autopilot <-> agent
 OUT_OF_STEP_M = 25.0  # the outer planes start this far ahead of and behind the middle one
-FLIGHT_S = 120.0  # after engaging: ~55 s to converge, ~15 s to settle, then the steady part
-STEADY_S = 50.0
+FLIGHT_S = 160.0  # after engaging: ~55 s to converge, ~15 s to settle, then the steady part
+STEADY_S = 90.0  # four swings of the formation's slow limit cycle: 50 s (2.5 swings) left the
+# means 0.1 m apart at one speed, and the comparison missed by 1.6 cm once unloaded
 APPROACH_S = 70.0  # the approach: the largest gap's integral over this, from engaging
 
 
