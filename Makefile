@@ -1,6 +1,6 @@
 # Quick start: `make demo`, `make test`. Both create .venv when missing; `make demo` installs
-# what the station runs on (the `station` extra), `make test` adds the test extras (pytest,
-# Playwright, MAVProxy, Dask...: about six times the size).
+# what the station runs on (the `station` extra: a 0.5 GB venv), `make test` adds the test
+# extras (pytest, Playwright, MAVProxy, Dask, pyarrow: 1.9 GB in all).
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
