@@ -265,12 +265,16 @@ def test_the_fleet_table_on_a_1366_px_screen_shows_the_formation_first_sysid_pin
     for k in range(1, 7):  # the formation's columns are in view without scrolling
         b = heads.nth(k).bounding_box()
         assert b["x"] + b["width"] <= box["x"] + box["width"] + 1, (names[k], b, box)
-    gaps = [float(td.get_attribute("data-gap") or "nan")
-            for td in small.locator("#fleet td[data-gap]").all()]
-    assert all(g >= 0 for g in gaps if g == g) and any(g == g for g in gaps)
+    # read in one go in the page: the rows are re-rendered ten times a second, so an element
+    # looked up from here can be replaced before it is measured
+    gaps = small.evaluate("""[...document.querySelectorAll('#fleet td[data-gap]')]
+        .map(td => td.dataset.gap === '' ? null : Number(td.dataset.gap))""")
+    assert all(g >= 0 for g in gaps if g is not None) and any(g is not None for g in gaps)
     small.locator("#fleet").locator("xpath=..").evaluate("el => el.scrollLeft = el.scrollWidth")
     small.wait_for_timeout(200)
-    sysid = small.locator("#fleet tbody tr:first-child td[data-col='sysid']").bounding_box()
+    sysid = small.evaluate("""(() => { const r = document.querySelector(
+        "#fleet tbody tr:first-child td[data-col='sysid']").getBoundingClientRect();
+        return {x: r.x, width: r.width}; })()""")
     assert box["x"] <= sysid["x"] < box["x"] + 60, (sysid, box)  # pinned while scrolled
     small.screenshot(path=str(ARTIFACTS / "dashboard_1366.png"))
     small.context.close()
