@@ -11,7 +11,6 @@ local ones. Wall times on this 2-core VM vary by about +-15 % from run to run.
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 import tempfile
 import time
@@ -22,17 +21,10 @@ sys.path.insert(0, str(ROOT))
 
 import yaml  # noqa: E402
 
-from sim.sweep.runner import read_rows, run_sweep  # noqa: E402
+from sim.sweep.runner import read_rows, run_sweep, same_rows  # noqa: E402
 from sim.sweep.spec import load_sweep  # noqa: E402
 
 TARGET_S = 30.0
-
-
-def same(a, b) -> bool:
-    ra, rb = a.to_pylist(), b.to_pylist()
-    return len(ra) == len(rb) and all(
-        all(x[k] == y[k] or (isinstance(x[k], float) and math.isnan(x[k]) and math.isnan(y[k]))
-            for k in x) for x, y in zip(ra, rb, strict=True))
 
 
 def main() -> None:
@@ -73,7 +65,7 @@ def main() -> None:
                                **quiet)
             dask_wall = time.perf_counter() - t0
         print(f"Dask LocalCluster ({args.workers} workers): {dask_wall:.1f} s, rows identical "
-              f"to the local run: {same(rows, read_rows(remote.out))}")
+              f"to the local run: {same_rows(rows, read_rows(remote.out))}")
 
 
 if __name__ == "__main__":

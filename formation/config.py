@@ -342,10 +342,12 @@ class FormationConfig(Strict):
 class ConfigError(ValueError):
     """An invalid formation config; ``problems`` is a list of (field path, message)."""
 
+    what = "formation config"  # what was invalid, in the message's first line
+
     def __init__(self, source: str, problems: list[tuple[str, str]]) -> None:
         self.source, self.problems = source, problems
         lines = "\n".join(f"  {p}: {m}" if p else f"  {m}" for p, m in problems)
-        super().__init__(f"invalid formation config {source}:\n{lines}")
+        super().__init__(f"invalid {self.what} {source}:\n{lines}")
 
 
 _FIELD = re.compile(r"[a-z_][a-z0-9_]*(\[\d+\])?(\.[a-z_][a-z0-9_]*(\[\d+\])?)*")

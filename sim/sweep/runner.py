@@ -284,6 +284,16 @@ def estimate(sweep: Sweep, workers: int) -> dict[str, float]:
             "drone_steps_per_s": rate, "estimated_s": steps / (rate * max(workers, 1))}
 
 
+def same_rows(a, b) -> bool:
+    """Two results tables hold the same rows, NaN equal to NaN (a run that never converged):
+    what "the same wherever it ran" means."""
+    ra, rb = a.to_pylist(), b.to_pylist()
+    return a.schema == b.schema and len(ra) == len(rb) and all(
+        x.keys() == y.keys() and all(
+            x[k] == y[k] or (isinstance(x[k], float) and math.isnan(x[k]) and math.isnan(y[k]))
+            for k in x) for x, y in zip(ra, rb, strict=True))
+
+
 def read_rows(out: Path):
     """Every finished row of a results folder as a pyarrow Table, in run order."""
     import pyarrow as pa
@@ -296,4 +306,5 @@ def read_rows(out: Path):
     return table.sort_by("run")
 
 
-__all__ = ["ConfigError", "SweepError", "estimate", "fly_chunk", "read_rows", "run_sweep"]
+__all__ = ["ConfigError", "SweepError", "estimate", "fly_chunk", "read_rows", "run_sweep",
+           "same_rows"]

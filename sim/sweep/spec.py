@@ -49,10 +49,7 @@ class SpecError(ConfigError):
     """An invalid sweep spec (or a run of it that makes an invalid config): exit status 2,
     each problem as (field path in the spec, message)."""
 
-    def __init__(self, source: str, problems: list[tuple[str, str]]) -> None:
-        super().__init__(source, problems)
-        lines = "\n".join(f"  {p}: {m}" if p else f"  {m}" for p, m in problems)
-        self.args = (f"invalid sweep spec {source}:\n{lines}",)
+    what = "sweep spec"
 
 
 class Strict(BaseModel):

@@ -11,9 +11,8 @@ from pathlib import Path
 
 import yaml
 
-from sim.sweep.runner import read_rows, run_sweep
+from sim.sweep.runner import read_rows, run_sweep, same_rows
 from sim.sweep.spec import load_sweep
-from tests.sim.sweep.test_runner import same_rows
 
 FGCS = shutil.which("fgcs") or str(Path(sys.executable).with_name("fgcs"))
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"

@@ -9,7 +9,7 @@ import pytest
 import yaml
 
 from gcs.cli import main
-from sim.sweep.runner import read_rows, run_sweep
+from sim.sweep.runner import read_rows, run_sweep, same_rows
 from sim.sweep.spec import load_sweep
 
 CONFIGS = Path(__file__).resolve().parents[3] / "configs"
@@ -21,15 +21,6 @@ def _spec(tmp_path, **body) -> Path:
     p = tmp_path / "spec.yaml"
     p.write_text(yaml.safe_dump(data))
     return p
-
-
-def same_rows(a, b) -> bool:
-    """Row for row, NaN equal to NaN (a run that never converged)."""
-    ra, rb = a.to_pylist(), b.to_pylist()
-    return a.schema == b.schema and len(ra) == len(rb) and all(
-        x.keys() == y.keys() and all(
-            x[k] == y[k] or (isinstance(x[k], float) and math.isnan(x[k]) and math.isnan(y[k]))
-            for k in x) for x, y in zip(ra, rb, strict=True))
 
 
 def test_each_row_is_what_fgcs_simulate_says_of_that_run(tmp_path, capsys):
