@@ -28,7 +28,13 @@ gains:
   k_n_radps: 0.6
   omega_max_radps: 0.35   # what 45 deg of bank turns at 0.7 efficiency and 20 m/s
   amplitude: {law: exact, a_max_m: 18.0}
-  consensus: {law: paper, slope_mps_per_m: 0.07}
+  consensus:
+    law: rearmost           # the drones ahead wait for the rearmost's estimate (README)
+    slope_mps_per_m: 0.06   # 0.07 converged as fast but swung +-1 m for good (slope x the
+                            # window's 5 s lag at the edge of stable); 0.05 took 123 s
+    window_periods: 1.0     # a whole period: in a crosswind x ripples at w
+    speed_adapt_s: 20.0     # each plane learns its achieved / model speed: an airspeed bias
+                            # (a few tenths of m/s on real planes) leaves no gap (12 m before)
 sim:
   dt_s: 0.02
   duration_s: 240.0

@@ -218,6 +218,10 @@ class ArduPlaneSim(Strict):
     gps_jitter_s: float = Field(
         0.05, ge=0, le=0.5,
         description="plus up to this much, uniform")
+    tecs_time_const_s: float = Field(
+        5.0, gt=0, le=30,
+        description="TECS_TIME_CONST: the airspeed loop's integrator regains, over about this "
+                    "long, the speed a bank's load factor bleeds")
 
 
 class SimConfig(Strict):

@@ -7,8 +7,17 @@ Plant (ENU, heading psi [rad] from east CCW, bank phi [rad], right wing down pos
           \dot\psi = -\eta\, g \tan\phi / V,\qquad \dot p = V(\cos\psi, \sin\psi) + w
 
 with ``turn_efficiency`` eta (0.7 was measured on a real plane: it turns slower than g tan(phi)/V,
-so an agent must close its loop on measured course), airspeed V pulled to its target with a
-2 s time constant and bled by banking (load factor), altitude held by a first-order loop.
+so an agent must close its loop on measured course), altitude held by a first-order loop, and
+the airspeed held by a TECS-like loop on the *indicated* airspeed ``V - b``:
+
+.. math:: e = V^* - (V - b),\qquad \dot V = e/\tau_V + I - d(\phi),\qquad \dot I = e / (\tau_V T)
+
+with ``b`` the plane's airspeed-sensor bias (the config's ``airspeed_offset_mps``: it holds
+AIRSPEED_CRUISE indicated and flies that much faster or slower), tau_V = 2 s, T =
+``tecs_time_const_s`` (TECS_TIME_CONST, 5 s), I the throttle integrator (bounded as the
+throttle is) and d(phi) = 0.15 g (1/cos(phi) - 1) the induced drag of a bank's load factor: a
+turn bleeds speed and the integrator wins it back over ~T, an oscillation costs a little
+mean speed at first and none once I has settled. VFR_HUD reports the indicated airspeed.
 
 Position as ArduPlane reports it: GPS fixes at ``gps_hz`` reach the EKF ``gps_latency_s`` (plus
 up to ``gps_jitter_s``) late; GLOBAL_POSITION_INT is the EKF's output, the last fix that has
@@ -16,9 +25,9 @@ arrived carried forward to now with the current velocity (its output predictor),
 the reported position is off by what the velocity change over the latency makes. Modelled as
 well: wind (steady and gusts, ``sim.wind``), the roll lag, per-plane true airspeed (the config's
 ``airspeed_offset_mps``: the plane holds its AIRSPEED_CRUISE on a biased sensor). Not modelled:
-TECS's pitch/throttle dynamics (airspeed follows its target at 2 s), the EKF's own errors, GPS
-noise, sensor failures, the scheduler's timing. Reached over UDP (``udpin:`` of its agent) or
-over TCP (it listens, as SITL does: ``sim.swarm``).
+TECS's pitch channel (height is traded for speed nowhere: altitude holds on its own loop), the
+EKF's own errors, GPS noise, sensor failures, the scheduler's timing. Reached over UDP
+(``udpin:`` of its agent) or over TCP (it listens, as SITL does: ``sim.swarm``).
 
 ArduPlane behaviour implemented (4.x, ``ArduPlane/mode_guided.cpp`` and ``GCS_MAVLink_Plane``):
 
@@ -62,6 +71,8 @@ MODES = {m: e.name.removeprefix("PLANE_MODE_") for m, e in mavlink.enums["PLANE_
 GUIDED, LOITER, RTL, AUTO, CIRCLE, FBWA = 15, 12, 11, 10, 1, 5
 LOITERING = {GUIDED, LOITER, RTL, AUTO, CIRCLE}
 OVERRIDE_TIMEOUT_S = 3.0
+SPEED_TAU_S = 2.0  # the airspeed loop's proportional time constant [s]
+THROTTLE_I_MAX = 0.3 * G  # the throttle integrator's authority [m/s^2]
 STREAMS = {n: getattr(mavlink, f"MAVLINK_MSG_ID_{n}") for n in
            ("GLOBAL_POSITION_INT", "ATTITUDE", "VFR_HUD", "SYS_STATUS")}
 R = mavlink
@@ -76,11 +87,16 @@ class ArduPlane:
 
     def __init__(self, sysid: int, pose: tuple[float, float, float], airspeed_mps: float,
                  home: tuple[float, float, float], wind: Wind, p: ArduPlaneSim,
-                 mode: int = FBWA, remote: tuple[str, int] | None = None) -> None:
+                 mode: int = FBWA, remote: tuple[str, int] | None = None,
+                 airspeed_bias_mps: float = 0.0) -> None:
+        """``airspeed_mps`` is AIRSPEED_CRUISE (indicated); it flies ``airspeed_bias_mps``
+        faster than it reads."""
         self.sysid, self.home, self.wind, self.cfg = sysid, home, wind, p
         self.px, self.py, self.psi = (float(v) for v in pose)
         self.phi = 0.0
-        self.v = float(airspeed_mps)
+        self.bias_mps = float(airspeed_bias_mps)
+        self.v = float(airspeed_mps) + self.bias_mps  # true airspeed [m/s]
+        self.throttle_i = 0.0  # the speed loop's integrator [m/s^2]
         self.alt_m = self.alt_target_m = p.alt_m
         self.remote = remote  # where its telemetry goes (SITL's --out): the agent's udpin
         self.params = {"ROLL_LIMIT_DEG": p.roll_limit_deg, "AIRSPEED_CRUISE": airspeed_mps,
@@ -170,8 +186,7 @@ class ArduPlane:
         pitch_forced = self.mode == GUIDED and self._fresh(self.forced_pitch)
         target_v = (self.cfg.airspeed_min_mps if pitch_forced
                     else self.speed_target or self.params["AIRSPEED_CRUISE"])
-        bleed = 0.15 * G * (1.0 / math.cos(self.phi) - 1.0)
-        self.v += ((target_v - self.v) / 2.0 - bleed) * dt_s
+        self._speed_step(target_v, dt_s)
         self.psi -= self.cfg.turn_efficiency * G * math.tan(self.phi) / self.v * dt_s
         self.psi = wrap_pi(self.psi)
         vx, vy = self.ground_velocity()
@@ -187,6 +202,17 @@ class ArduPlane:
             self._gps.append((end_s + late, end_s, self.px, self.py))
             self._gps_next_s = max(self._gps_next_s + 1.0 / p.gps_hz, end_s)
             del self._gps[:-16]
+
+    def indicated_airspeed(self) -> float:
+        return self.v - self.bias_mps
+
+    def _speed_step(self, target_v: float, dt_s: float) -> None:
+        """The TECS-like airspeed loop (module docstring), one explicit Euler step."""
+        e = target_v - self.indicated_airspeed()
+        drag = 0.15 * G * (1.0 / math.cos(self.phi) - 1.0)
+        self.v += (e / SPEED_TAU_S + self.throttle_i - drag) * dt_s
+        i = self.throttle_i + e / (SPEED_TAU_S * self.cfg.tecs_time_const_s) * dt_s
+        self.throttle_i = max(-THROTTLE_I_MAX, min(THROTTLE_I_MAX, i))
 
     def reported_position(self, t_s: float) -> tuple[float, float]:
         """The EKF's position at ``t_s`` [ENU m]: the newest fix that has arrived, carried
@@ -225,7 +251,7 @@ class ArduPlane:
             rate = -self.cfg.turn_efficiency * G * math.tan(self.phi) / self.v
             return R.MAVLink_attitude_message(ms, self.phi, 0.0, wrap_pi(yaw), 0.0, 0.0, -rate)
         if name == "VFR_HUD":
-            return R.MAVLink_vfr_hud_message(self.v, math.hypot(vx, vy),
+            return R.MAVLink_vfr_hud_message(self.indicated_airspeed(), math.hypot(vx, vy),
                                              round(math.degrees(yaw)) % 360, 55,
                                              self.home[2] + self.alt_m, self.climb)
         if name == "SYS_STATUS":

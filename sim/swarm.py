@@ -116,9 +116,12 @@ def _stock(cfg: FormationConfig, d, sim: Simulation, k: int, home, rng) -> ArduP
     wind = Wind(1, w.east_mps, w.north_mps, w.gust_std_mps, w.gust_tau_s, rng)
     ap = cfg.sim.arduplane
     where = (url.group(2), int(url.group(3)))
-    plane = ArduPlane(d.id, (p.px[k], p.py[k], p.theta[k]), float(p.airspeed[k]), home, wind,
-                      ap, getattr(mavlink, f"PLANE_MODE_{ap.start_mode}"),
-                      where if url.group(1) == "udpin" else None)
+    # it holds the formation's v on its airspeed sensor, biased by the drone's offset
+    cruise = cfg.gains.v_mps
+    plane = ArduPlane(d.id, (p.px[k], p.py[k], p.theta[k]), cruise, home, wind, ap,
+                      getattr(mavlink, f"PLANE_MODE_{ap.start_mode}"),
+                      where if url.group(1) == "udpin" else None,
+                      airspeed_bias_mps=float(p.airspeed[k]) - cruise)
     plane.listen = where if url.group(1) == "tcp" else None
     return plane
 

@@ -160,9 +160,36 @@ def test_a_roll_target_is_flown_clamped_and_times_out_after_3_s_into_loitering()
         assert math.degrees(plane.phi) == pytest.approx(-45.0, abs=1.0)  # 2.5 s: still held
         await fly_for(swarm, 40.0)  # past 3 s: back to loitering where GUIDED was entered
         cx, cy = plane.loiter_centre
-        assert math.hypot(plane.px - cx, plane.py - cy) == pytest.approx(60.0, abs=15.0)
+        # WP_LOITER_RAD 60 m, or the tightest circle 45 deg of bank turns at 0.7 efficiency
+        # and the cruise speed the airspeed loop holds (70.5 m at 22 m/s)
+        tightest_m = plane.v ** 2 / (0.7 * 9.80665 * math.tan(math.radians(45.0)))
+        assert plane.v == pytest.approx(22.0, abs=0.5)  # the speed the bank bled, regained
+        assert math.hypot(plane.px - cx, plane.py - cy) == pytest.approx(
+            max(60.0, tightest_m), abs=15.0)
         assert plane.phi > 0  # ArduPlane loiters clockwise: right bank
     run(t)
+
+
+def test_the_airspeed_loop_holds_cruise_on_a_biased_sensor_and_wins_back_a_turns_bleed():
+    """TECS-like: the plane holds AIRSPEED_CRUISE *indicated*, so with a sensor bias of
+    +0.4 m/s it flies 22.4 m/s and says 22.0 in VFR_HUD; a sustained 35 deg bank bleeds speed
+    (load factor), which the throttle integrator wins back within TECS_TIME_CONST-ish."""
+    async def t(gcs, plane, swarm):
+        await gcs.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_VFR_HUD, 250000)
+        await fly_for(swarm, 20.0)
+        assert plane.v == pytest.approx(22.4, abs=0.02)
+        hud = await gcs.wait("VFR_HUD")
+        assert hud.airspeed == pytest.approx(22.0, abs=0.02)
+        await gcs.command(M.MAV_CMD_DO_SET_MODE, 1, M.PLANE_MODE_GUIDED)
+        lowest, speeds = plane.v, []
+        for _ in range(600):  # 30 s at 20 Hz of a 35 deg bank
+            gcs.send(roll_target(35.0))
+            await fly_for(swarm, 0.05)
+            lowest = min(lowest, plane.v)
+            speeds.append(plane.v)
+        assert lowest < 22.4 - 0.4  # the bank bled it (a first-order loop would hold it there)
+        assert speeds[-1] == pytest.approx(22.4, abs=0.1)  # and it is regained
+    run(t, plane_kw={"airspeed_bias_mps": 0.4})
 
 
 def test_a_roll_only_target_without_the_attitude_bit_forces_pitch_and_slows_the_plane():
