@@ -254,6 +254,9 @@ class StationConfig(Strict):
         description="relay rate of each edge, in the drones' clock")
     lost_after_s: Seconds = Field(3.0, description="silence after which a drone is lost")
     sysid: Annotated[int, Field(ge=250, le=255)] = 255
+    basemap: str | None = Field(
+        None, description="a raster PMTiles v3 file drawn under the dashboard's map, relative "
+        "to this config file (fgcs serve --basemap overrides it); none: a metric grid")
 
 
 class StockConfig(Strict):

@@ -178,6 +178,15 @@ def _serve(args: argparse.Namespace, demo: bool = False) -> int:
         except StoreError as exc:
             raise UsageError("--record-dir", [("--record-dir", str(exc))]) from None
     kw = {"token": args.token} if args.token else {}
+    if args.basemap:
+        kw["basemap"] = Path(args.basemap)
+    try:  # before the server starts: the file named and what is wrong with it
+        from gcs.server.app import basemap_path
+
+        basemap_path(Settings(config_path=config, **kw), cfg)
+    except ValueError as exc:
+        where = "--basemap" if args.basemap else "station.basemap"
+        raise UsageError(where, [(where, str(exc))]) from None
     sweep_dir = getattr(args, "sweep_dir", "sweeps")
     settings = Settings(config_path=config, links=links, host=args.host, port=args.port,
                         record_dir=record, demo_swarm=demo,
@@ -300,6 +309,9 @@ def build_parser() -> argparse.ArgumentParser:
     sv.add_argument("--sweep-dir", default="sweeps", help="where the Sessions card finds "
                     "fgcs sweep's results folders (none: off)")
     sv.add_argument("--quiet", action="store_true", help="no status line a second")
+    sv.add_argument("--basemap", metavar="FILE.pmtiles", help="a raster PMTiles file drawn "
+                    "under the map card, served offline (default: the config's station.basemap, "
+                    "else a metric grid)")
     sv.set_defaults(func=_serve)
 
     dm = sub.add_parser("demo", help="the dashboard plus a simulated swarm on loopback")
@@ -312,6 +324,9 @@ def build_parser() -> argparse.ArgumentParser:
     dm.add_argument("--sweep-dir", default="sweeps", help="fgcs sweep's results folders, "
                     "listed in the Sessions card (none: off)")
     dm.add_argument("--quiet", action="store_true", help="no status line a second")
+    dm.add_argument("--basemap", metavar="FILE.pmtiles", help="a raster PMTiles file drawn "
+                    "under the map card, served offline (default: the config's station.basemap, "
+                    "else a metric grid)")
     dm.set_defaults(func=lambda a: _serve(a, demo=True))
 
     rp = sub.add_parser("replay", help="replay a tlog through the station's pipeline (sends "

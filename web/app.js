@@ -3,6 +3,14 @@
 
 const $ = id => document.getElementById(id);
 const selected = new Set();
+// the map card (map.js, a module) shares the fleet table's selection
+window.Dashboard = {
+  selected,
+  toggle(id) {
+    if (selected.has(id)) selected.delete(id); else selected.add(id);
+    if (last) renderFleet(last);
+  },
+};
 let last = null;        // newest state from the WebSocket
 let configIds = [];
 let nominalV = null;

@@ -37,12 +37,14 @@ from gcs.core.station import Station
 from gcs.server import viser_proxy
 from gcs.server.auth import websocket_role
 from gcs.server.live import LiveHub
+from gcs.server.mapview import check_basemap
 from gcs.server.palette import DRONE_COLOURS
 from gcs.server.routes import (
     commands,
     events,
     formation,
     links,
+    maps,
     replay,
     sessions,
     swarm,
@@ -95,10 +97,24 @@ async def _pending_loop(manager: FormationManager, stop: asyncio.Event) -> None:
             await asyncio.wait_for(stop.wait(), 1.0)
 
 
+def basemap_path(s: Settings, cfg) -> Path | None:
+    """``--basemap``, else the config's ``station.basemap`` (relative to the config file),
+    checked to be a raster PMTiles v3 file (ValueError naming what is wrong)."""
+    if s.basemap is not None:
+        path = Path(s.basemap)
+    elif cfg.station.basemap:
+        path = Path(s.config_path).parent / cfg.station.basemap
+    else:
+        return None
+    check_basemap(path)
+    return path
+
+
 @asynccontextmanager
 async def lifespan(app: FastAPI):
     s: Settings = app.state.settings
     cfg = load_config(s.config_path)
+    app.state.basemap = basemap_path(s, cfg)
     links = s.links if s.links is not None else cfg.station.links
     forwards = s.forwards if s.forwards is not None else cfg.station.forwards
     station = Station(cfg, links, s.relay_hz or cfg.station.relay_hz, sysid=cfg.station.sysid,
@@ -164,7 +180,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.add_middleware(CORSMiddleware, allow_origins=settings.cors_origins,
                            allow_methods=["*"], allow_headers=["Authorization", "Content-Type"])
     for r in (vehicles, links, formation, commands, events, swarm, sessions, sweeps, replay,
-              viser_proxy):
+              maps, viser_proxy):
         app.include_router(r.router)
 
     def openapi() -> dict:

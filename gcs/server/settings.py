@@ -30,6 +30,7 @@ class Settings(BaseModel):
     read_token: str | None = Field(default_factory=lambda: os.environ.get("FGCS_READ_TOKEN"))
     record_dir: Path | None = Path("records")
     sweep_dir: Path | None = Path("sweeps")  # fgcs sweep's default results folder
+    basemap: Path | None = None  # a raster PMTiles file under the map (else the config's)
     status_lines: bool = False  # fgcs serve / demo: fgcs station's status line a second
     relay_hz: float | None = None
     live_hz: float = 10.0  # WebSocket fleet state rate

@@ -1,0 +1,200 @@
+"""The map card in a real browser: `fgcs demo --basemap` with a raster PMTiles file this test
+writes itself (the `pmtiles` package), served by byte range; MapLibre in Debian's chromium
+draws its tiles under the eight drones. Without a basemap: a metric grid. A bad basemap is
+one line and exit status 2."""
+
+import io
+import math
+import subprocess
+import urllib.request
+
+import pymap3d
+import pytest
+
+from tests.web.browser import (
+    ARTIFACTS,
+    FGCS,
+    ROOT,
+    free_tcp_port,
+    launch,
+    needs_chromium,
+    new_page,
+    wait_until_up,
+)
+
+TOKEN = "map-test-token"
+HOME = (37.1773, -3.5986)  # default_8's home (lat, lon)
+TILE_RGB = (255, 0, 255)  # magenta: nothing else on the page is
+
+
+def _tile_xy(lat_deg: float, lon_deg: float, z: int) -> tuple[int, int]:
+    n = 2 ** z
+    x = int((lon_deg + 180.0) / 360.0 * n)
+    lat = math.radians(lat_deg)
+    y = int((1.0 - math.asinh(math.tan(lat)) / math.pi) / 2.0 * n)
+    return x, y
+
+
+def write_basemap(path) -> int:
+    """A raster PMTiles v3 file of solid magenta PNG tiles, zooms 12-19, three tiles either side
+    of home; returns the number of tiles."""
+    from PIL import Image
+    from pmtiles.tile import Compression, TileType, zxy_to_tileid
+    from pmtiles.writer import Writer
+
+    buf = io.BytesIO()
+    Image.new("RGB", (256, 256), TILE_RGB).save(buf, format="PNG")
+    png = buf.getvalue()
+    ids = []
+    for z in range(12, 20):
+        cx, cy = _tile_xy(*HOME, z)
+        ids += [zxy_to_tileid(z, x, y) for x in range(cx - 3, cx + 4)
+                for y in range(cy - 3, cy + 4)]
+    with open(path, "wb") as f:
+        w = Writer(f)
+        for tid in sorted(ids):
+            w.write_tile(tid, png)
+        w.finalize({"tile_type": TileType.PNG, "tile_compression": Compression.NONE,
+                    "min_zoom": 12, "max_zoom": 19,
+                    "min_lon_e7": int((HOME[1] - 0.1) * 1e7),
+                    "min_lat_e7": int((HOME[0] - 0.1) * 1e7),
+                    "max_lon_e7": int((HOME[1] + 0.1) * 1e7),
+                    "max_lat_e7": int((HOME[0] + 0.1) * 1e7),
+                    "center_zoom": 16, "center_lon_e7": int(HOME[1] * 1e7),
+                    "center_lat_e7": int(HOME[0] * 1e7)}, {"name": "test magenta"})
+    return len(ids)
+
+
+def _get(url: str, headers=None):
+    req = urllib.request.Request(url, headers={"Authorization": f"Bearer {TOKEN}",
+                                               **(headers or {})})
+    with urllib.request.urlopen(req, timeout=5) as r:
+        return r.status, r.headers, r.read()
+
+
+def _demo(*extra):
+    port = free_tcp_port()
+    proc = subprocess.Popen([FGCS, "demo", "--port", str(port), "--speedup", "2", "--token",
+                             TOKEN, "--quiet", *extra], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    base = f"http://127.0.0.1:{port}"
+    wait_until_up(proc, base, "the demo server")
+    return proc, base
+
+
+def _stop(proc) -> None:
+    proc.terminate()
+    proc.wait(timeout=20)
+
+
+@needs_chromium
+def test_the_map_draws_drones_over_an_offline_pmtiles_basemap_read_by_range(tmp_path):
+    from PIL import Image
+    from playwright.sync_api import sync_playwright
+
+    tiles = tmp_path / "magenta.pmtiles"
+    write_basemap(tiles)
+    proc, base = _demo("--basemap", str(tiles))
+    try:
+        # the station serves the file by byte range, as the page's pmtiles reader asks
+        status, headers, body = _get(f"{base}/api/basemap", {"Range": "bytes=0-126"})
+        assert status == 206 and len(body) == 127 and body[:7] == b"PMTiles"
+        assert headers["Content-Range"] == f"bytes 0-126/{tiles.stat().st_size}"
+        ARTIFACTS.mkdir(parents=True, exist_ok=True)
+        with sync_playwright() as p:
+            browser = launch(p)
+            errors = []
+            page = new_page(browser, errors)
+            page.goto(f"{base}/?token={TOKEN}")
+            page.wait_for_function("document.querySelectorAll('.map-drone').length === 8",
+                                   timeout=30000)
+            page.wait_for_function("formationMap.isSourceLoaded('basemap') && "
+                                   "formationMap.areTilesLoaded()", timeout=30000)
+            page.wait_for_timeout(500)  # the frame after the last tile
+            shot = page.locator("#map").screenshot(path=str(ARTIFACTS / "map-basemap.png"))
+            raw = Image.open(io.BytesIO(shot)).convert("RGB").tobytes()
+            px = [raw[k:k + 3] for k in range(0, len(raw), 3)]
+            magenta = px.count(bytes(TILE_RGB)) / len(px)
+            assert magenta > 0.3, magenta  # the tiles are drawn (under paths and drones)
+            assert page.locator("#map-info").inner_text() == "basemap: PMTiles"
+            # every drone is inside the map (fit and follow by default), north up
+            box = page.locator("#map").bounding_box()
+            for m in page.locator(".map-drone").all():
+                b = m.bounding_box()
+                assert box["x"] <= b["x"] + b["width"] / 2 <= box["x"] + box["width"]
+                assert box["y"] <= b["y"] + b["height"] / 2 <= box["y"] + box["height"]
+            assert page.evaluate("formationMap.getBearing()") == 0
+            # a click on a drone selects it in the fleet table too
+            page.locator(".map-drone[data-sysid='3']").click()
+            page.wait_for_function(
+                "document.querySelector('#fleet input[data-select=\"3\"]').checked")
+            page.wait_for_selector(".map-drone.sel[data-sysid='3']", timeout=3000)
+            browser.close()
+            assert errors == []
+    finally:
+        _stop(proc)
+
+
+@needs_chromium
+def test_without_a_basemap_the_map_is_a_metric_grid_and_its_geometry_is_the_enu_plane():
+    from playwright.sync_api import sync_playwright
+
+    proc, base = _demo()
+    try:
+        _, _, body = _get(f"{base}/api/map")
+        import json
+
+        d = json.loads(body)
+        assert d["basemap"] is False and d["grid_m"] == 100.0
+        assert len(d["grid"]["features"]) > 4 and len(d["paths"]["features"]) == 8
+        for f in d["drones"]["features"]:  # WGS84 of the monitor's own ENU fix
+            lon, lat = f["geometry"]["coordinates"]
+            e, n, _ = pymap3d.geodetic2enu(lat, lon, 720.0, HOME[0], HOME[1], 720.0)
+            p = f["properties"]
+            assert abs(e - p["east_m"]) < 0.05 and abs(n - p["north_m"]) < 0.05
+        assert {(f["properties"]["a"], f["properties"]["b"]) for f in d["edges"]["features"]} \
+            <= {(1, 2), (2, 3), (3, 4), (3, 5), (4, 6), (5, 7), (6, 8)}
+        status, *_ = _get_status(f"{base}/api/basemap")
+        assert status == 404
+        with sync_playwright() as p:
+            browser = launch(p)
+            errors = []
+            page = new_page(browser, errors)
+            page.goto(f"{base}/?token={TOKEN}")
+            page.wait_for_function("document.querySelectorAll('.map-drone').length === 8",
+                                   timeout=30000)
+            assert page.locator("#map-info").inner_text() == "grid 100 m"
+            assert page.evaluate("formationMap.querySourceFeatures('grid').length") > 4
+            page.locator("#map").screenshot(path=str(ARTIFACTS / "map-grid.png"))
+            browser.close()
+            assert errors == []
+    finally:
+        _stop(proc)
+
+
+def _get_status(url: str):
+    try:
+        return _get(url)
+    except urllib.error.HTTPError as e:
+        return e.code, e.headers, e.read()
+
+
+@pytest.mark.parametrize("content, says", [
+    (b"not a tile archive at all" * 10, "not a PMTiles file"),
+    (None, "tile type 1 is not raster"),
+])
+def test_a_bad_basemap_is_one_line_and_exit_status_2(tmp_path, content, says):
+    bad = tmp_path / "bad.pmtiles"
+    if content is None:  # a vector archive: the header of a real one, tile type MVT
+        write_basemap(bad)
+        raw = bytearray(bad.read_bytes())
+        raw[99] = 1
+        bad.write_bytes(bytes(raw))
+    else:
+        bad.write_bytes(content)
+    r = subprocess.run([FGCS, "serve", "--basemap", str(bad), "--port", str(free_tcp_port()),
+                        "--link", "udpin:127.0.0.1:0"], cwd=ROOT, capture_output=True,
+                       text=True, timeout=60)
+    assert r.returncode == 2, r.stderr
+    assert says in r.stderr and "--basemap" in r.stderr
+    assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr

@@ -1,0 +1,134 @@
+// The map card: drones as heading arrows with their sysid, trails, paths with their ±A
+// envelopes, graph edges coloured by gap, north up, a scale bar, fit and follow. MapLibre GL JS
+// (vendored ES module); the station sends GeoJSON in WGS84 (GET /api/map, twice a second) and,
+// with --basemap, a raster PMTiles file by byte range (GET /api/basemap); otherwise a metric
+// grid on the local ENU plane. Selection is the fleet table's (Dashboard.selected).
+import * as maplibregl from "/static/vendor/maplibre/maplibre-gl.mjs";
+
+const POLL_MS = 500;
+const TRAIL_S = 120;  // of each drone's track, in the page's own seconds
+const EMPTY = { type: "FeatureCollection", features: [] };
+const FitMap = { padding: 60, maxZoom: 18, duration: 0 };
+
+let map = null;
+let follow = true;
+let fitted = false;
+let lastBounds = null;
+const trails = new Map();   // sysid -> [[lon, lat, t_page_s]]
+const markers = new Map();  // sysid -> maplibregl.Marker
+
+function style(hasBasemap) {
+  const sources = {
+    grid: { type: "geojson", data: EMPTY }, paths: { type: "geojson", data: EMPTY },
+    envelopes: { type: "geojson", data: EMPTY }, trails: { type: "geojson", data: EMPTY },
+    edges: { type: "geojson", data: EMPTY },
+  };
+  const layers = [{ id: "background", type: "background", paint: { "background-color": "#f4f5f2" } }];
+  if (hasBasemap) {
+    sources.basemap = { type: "raster", url: `pmtiles://${location.origin}/api/basemap`, tileSize: 256 };
+    layers.push({ id: "basemap", type: "raster", source: "basemap" });
+  }
+  layers.push(
+    { id: "grid", type: "line", source: "grid", paint: { "line-color": "#c9ccc4", "line-width": 1 } },
+    { id: "envelopes", type: "line", source: "envelopes",
+      paint: { "line-color": "#78aaff", "line-width": 1, "line-dasharray": [3, 2] } },
+    { id: "paths", type: "line", source: "paths", paint: { "line-color": "#555", "line-width": 1.5 } },
+    { id: "trails", type: "line", source: "trails",
+      paint: { "line-color": ["get", "colour"], "line-width": 2, "line-opacity": 0.7 } },
+    { id: "edges", type: "line", source: "edges",
+      paint: { "line-color": ["get", "colour"], "line-width": 3, "line-opacity": 0.85 } },
+  );
+  return { version: 8, sources, layers };
+}
+
+function marker(f) {
+  const el = document.createElement("div");
+  el.className = "map-drone";
+  el.dataset.sysid = f.properties.sysid;
+  el.innerHTML = `<svg viewBox="-12 -12 24 24" width="26" height="26"><path d="M0,-11 L7,9 L0,5 L-7,9 Z"/></svg><span>${f.properties.sysid}</span>`;
+  el.addEventListener("click", ev => { ev.stopPropagation(); window.Dashboard?.toggle(f.properties.sysid); });
+  // anchored at the arrow's centre (the element's top 26 px), the label hangs below it
+  return new maplibregl.Marker({ element: el, anchor: "top", offset: [0, -13] })
+    .setLngLat(f.geometry.coordinates).addTo(map);
+}
+
+function drawDrones(drones, now) {
+  const seen = new Set();
+  const selected = window.Dashboard ? window.Dashboard.selected : new Set();
+  for (const f of drones.features) {
+    const id = f.properties.sysid;
+    seen.add(id);
+    const m = markers.get(id) || marker(f);
+    markers.set(id, m);
+    m.setLngLat(f.geometry.coordinates);
+    const el = m.getElement();
+    // the arrow turns with the course (the map stays north up), the label stays upright
+    el.querySelector("svg").style.transform = `rotate(${f.properties.course_deg}deg)`;
+    el.dataset.course = f.properties.course_deg;
+    el.style.color = f.properties.colour;
+    el.classList.toggle("lost", f.properties.lost);
+    el.classList.toggle("sel", selected.has(id));
+    const trail = trails.get(id) || [];
+    trail.push([...f.geometry.coordinates, now]);
+    while (trail.length && now - trail[0][2] > TRAIL_S) trail.shift();
+    trails.set(id, trail);
+  }
+  for (const [id, m] of markers) if (!seen.has(id)) { m.remove(); markers.delete(id); trails.delete(id); }
+  map.getSource("trails").setData({ type: "FeatureCollection", features: [...trails].map(([id, t]) => ({
+    type: "Feature", properties: { sysid: id, colour: DRONE_COLOURS[(id - 1) % DRONE_COLOURS.length] },
+    geometry: { type: "LineString", coordinates: t.map(p => [p[0], p[1]]) } })) });
+}
+
+function fit(bounds) {
+  if (!bounds) return;
+  const [[w, s], [e, n]] = bounds;
+  map.fitBounds([[w, s], [e, n]], FitMap);
+}
+
+async function poll() {
+  const r = await Api.get("/api/map");
+  if (!r.ok || !map.isStyleLoaded()) return;
+  const d = r.data;
+  for (const k of ["paths", "envelopes", "edges"]) map.getSource(k).setData(d[k]);
+  map.getSource("grid").setData(d.grid || EMPTY);
+  drawDrones(d.drones, performance.now() / 1000);
+  lastBounds = d.bounds;
+  document.getElementById("map-info").textContent = d.basemap ? "basemap: PMTiles"
+    : `grid ${d.grid_m >= 1000 ? `${d.grid_m / 1000} km` : `${d.grid_m} m`}`;
+  if (!fitted || follow) { fit(d.bounds); fitted = true; }
+}
+
+async function start() {
+  const el = document.getElementById("map");
+  if (!el) return;
+  const first = await Api.get("/api/map");
+  const hasBasemap = first.ok && first.data.basemap;
+  if (hasBasemap) {
+    const protocol = new pmtiles.Protocol();
+    maplibregl.addProtocol("pmtiles", protocol.tile);
+    const auth = new Headers({ Authorization: `Bearer ${Api.token()}` });
+    protocol.add(new pmtiles.PMTiles(new pmtiles.FetchSource(`${location.origin}/api/basemap`, auth)));
+  }
+  map = new maplibregl.Map({ container: el, style: style(hasBasemap), attributionControl: false,
+    center: first.ok ? first.data.home : [0, 0], zoom: 15, dragRotate: false, pitchWithRotate: false,
+    maxPitch: 0 });
+  map.touchZoomRotate.disableRotation();
+  map.keyboard.disableRotation();
+  map.addControl(new maplibregl.NavigationControl({ showCompass: false }), "top-right");
+  map.addControl(new maplibregl.ScaleControl({ unit: "metric", maxWidth: 120 }), "bottom-left");
+  map.on("dragstart", () => { setFollow(false); });
+  map.on("load", () => { window.mapReady = true; poll(); setInterval(poll, POLL_MS); });
+  window.formationMap = map;  // for tests and the console
+}
+
+function setFollow(on) {
+  follow = on;
+  document.getElementById("map-follow").checked = on;
+}
+
+document.getElementById("map-fit")?.addEventListener("click", () => fit(lastBounds));
+document.getElementById("map-follow")?.addEventListener("change", ev => {
+  setFollow(ev.target.checked);
+  if (follow) fit(lastBounds);
+});
+start();
