@@ -77,6 +77,7 @@ function render(s) {
   Graph.draw($("graph"), configIds.length ? configIds : s.vehicles.map(v => v.sysid),
              s.edges, s.vehicles, selected, proposed);
   plot(s);
+  window.FormationMap?.live(s);  // the map card (map.js)
 }
 
 function modeOf(v) {

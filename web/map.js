@@ -1,14 +1,16 @@
 // The map card: drones as heading arrows with their sysid, trails, paths with their ±A
 // envelopes, graph edges coloured by gap, north up, a scale bar, fit and follow. MapLibre GL JS
-// (vendored ES module); the station sends GeoJSON in WGS84 (GET /api/map, twice a second) and,
-// with --basemap, a raster PMTiles file by byte range (GET /api/basemap); otherwise a metric
-// grid on the local ENU plane. Selection is the fleet table's (Dashboard.selected).
+// (vendored ES module). Drones, edges and trails move with the live state (app.js hands each
+// /ws message to FormationMap.live, 10 Hz); the geometry that changes slowly (paths, envelopes,
+// grid, the formation's bounds) comes from GET /api/map once a second, in WGS84. With
+// --basemap the station serves a raster PMTiles file by byte range (GET /api/basemap);
+// otherwise a metric grid on the local ENU plane. Selection is the fleet table's.
 import * as maplibregl from "/static/vendor/maplibre/maplibre-gl.mjs";
 
-const POLL_MS = 500;
+const POLL_MS = 1000;
 const TRAIL_S = 120;  // of each drone's track, in the page's own seconds
 const EMPTY = { type: "FeatureCollection", features: [] };
-const FitMap = { padding: 60, maxZoom: 18, duration: 0 };
+const FitMap = { padding: 60, maxZoom: 18 };
 
 let map = null;
 let follow = true;
@@ -16,6 +18,8 @@ let fitted = false;
 let lastBounds = null;
 const trails = new Map();   // sysid -> [[lon, lat, t_page_s]]
 const markers = new Map();  // sysid -> maplibregl.Marker
+const TRAIL_DRAW_S = 0.5;
+let lastTrailDraw = 0;
 
 function style(hasBasemap) {
   const sources = {
@@ -41,61 +45,76 @@ function style(hasBasemap) {
   return { version: 8, sources, layers };
 }
 
-function marker(f) {
+function marker(id) {
   const el = document.createElement("div");
   el.className = "map-drone";
-  el.dataset.sysid = f.properties.sysid;
-  el.innerHTML = `<svg viewBox="-12 -12 24 24" width="26" height="26"><path d="M0,-11 L7,9 L0,5 L-7,9 Z"/></svg><span>${f.properties.sysid}</span>`;
-  el.addEventListener("click", ev => { ev.stopPropagation(); window.Dashboard?.toggle(f.properties.sysid); });
+  el.dataset.sysid = id;
+  el.innerHTML = `<svg viewBox="-12 -12 24 24" width="26" height="26"><path d="M0,-11 L7,9 L0,5 L-7,9 Z"/></svg><span>${id}</span>`;
+  el.addEventListener("click", ev => { ev.stopPropagation(); window.Dashboard?.toggle(id); });
   // anchored at the arrow's centre (the element's top 26 px), the label hangs below it
   return new maplibregl.Marker({ element: el, anchor: "top", offset: [0, -13] })
-    .setLngLat(f.geometry.coordinates).addTo(map);
+    .setLngLat([0, 0]).addTo(map);
 }
 
-function drawDrones(drones, now) {
-  const seen = new Set();
+// one live state (the /ws message app.js renders): markers, trails and edges
+function live(s) {
+  if (!map || !map.isStyleLoaded()) return;
+  const now = performance.now() / 1000;
+  const at = new Map();  // sysid -> [lon, lat]
   const selected = window.Dashboard ? window.Dashboard.selected : new Set();
-  for (const f of drones.features) {
-    const id = f.properties.sysid;
-    seen.add(id);
-    const m = markers.get(id) || marker(f);
+  for (const v of s.vehicles) {
+    const tel = v.telemetry || {};
+    if (tel.lat_deg === undefined || tel.lat_deg === null) continue;
+    const id = v.sysid, p = [tel.lon_deg, tel.lat_deg];
+    at.set(id, p);
+    const m = markers.get(id) || marker(id);
     markers.set(id, m);
-    m.setLngLat(f.geometry.coordinates);
+    m.setLngLat(p);
     const el = m.getElement();
     // the arrow turns with the course (the map stays north up), the label stays upright
-    el.querySelector("svg").style.transform = `rotate(${f.properties.course_deg}deg)`;
-    el.dataset.course = f.properties.course_deg;
-    el.style.color = f.properties.colour;
-    el.classList.toggle("lost", f.properties.lost);
+    const course = tel.course_deg ?? 0;
+    if (el.dataset.course !== String(course)) {
+      el.querySelector("svg").style.transform = `rotate(${course}deg)`;
+      el.dataset.course = course;
+    }
+    el.style.color = DRONE_COLOURS[(id - 1) % DRONE_COLOURS.length];
+    el.classList.toggle("lost", !!v.lost);
     el.classList.toggle("sel", selected.has(id));
     const trail = trails.get(id) || [];
-    trail.push([...f.geometry.coordinates, now]);
+    trail.push([p[0], p[1], now]);
     while (trail.length && now - trail[0][2] > TRAIL_S) trail.shift();
     trails.set(id, trail);
   }
-  for (const [id, m] of markers) if (!seen.has(id)) { m.remove(); markers.delete(id); trails.delete(id); }
-  map.getSource("trails").setData({ type: "FeatureCollection", features: [...trails].map(([id, t]) => ({
-    type: "Feature", properties: { sysid: id, colour: DRONE_COLOURS[(id - 1) % DRONE_COLOURS.length] },
-    geometry: { type: "LineString", coordinates: t.map(p => [p[0], p[1]]) } })) });
+  for (const [id, m] of markers) if (!at.has(id)) { m.remove(); markers.delete(id); trails.delete(id); }
+  if (now - lastTrailDraw > TRAIL_DRAW_S) {  // trails grow slowly: redrawn twice a second
+    lastTrailDraw = now;
+    map.getSource("trails").setData({ type: "FeatureCollection", features: [...trails].map(([id, t]) => ({
+      type: "Feature", properties: { colour: DRONE_COLOURS[(id - 1) % DRONE_COLOURS.length] },
+      geometry: { type: "LineString", coordinates: t.map(q => [q[0], q[1]]) } })) });
+  }
+  map.getSource("edges").setData({ type: "FeatureCollection", features: s.edges
+    .filter(e => at.has(e.a) && at.has(e.b)).map(e => ({
+      type: "Feature", properties: { a: e.a, b: e.b, error_m: e.error_m, colour: Graph.colourOf(e.error_m) },
+      geometry: { type: "LineString", coordinates: [at.get(e.a), at.get(e.b)] } })) });
 }
 
-function fit(bounds) {
+function fit(bounds, duration_ms = 0) {
   if (!bounds) return;
-  const [[w, s], [e, n]] = bounds;
-  map.fitBounds([[w, s], [e, n]], FitMap);
+  map.fitBounds(bounds, { ...FitMap, duration: duration_ms });
 }
 
 async function poll() {
   const r = await Api.get("/api/map");
   if (!r.ok || !map.isStyleLoaded()) return;
   const d = r.data;
-  for (const k of ["paths", "envelopes", "edges"]) map.getSource(k).setData(d[k]);
+  for (const k of ["paths", "envelopes"]) map.getSource(k).setData(d[k]);
   map.getSource("grid").setData(d.grid || EMPTY);
-  drawDrones(d.drones, performance.now() / 1000);
   lastBounds = d.bounds;
   document.getElementById("map-info").textContent = d.basemap ? "basemap: PMTiles"
     : `grid ${d.grid_m >= 1000 ? `${d.grid_m / 1000} km` : `${d.grid_m} m`}`;
-  if (!fitted || follow) { fit(d.bounds); fitted = true; }
+  if (!fitted) fit(d.bounds, 0);
+  else if (follow) fit(d.bounds, POLL_MS * 0.8);
+  fitted = true;
 }
 
 async function start() {
@@ -126,6 +145,7 @@ function setFollow(on) {
   document.getElementById("map-follow").checked = on;
 }
 
+window.FormationMap = { live };
 document.getElementById("map-fit")?.addEventListener("click", () => fit(lastBounds));
 document.getElementById("map-follow")?.addEventListener("change", ev => {
   setFollow(ev.target.checked);

@@ -24,18 +24,10 @@ import numpy as np
 import pymap3d
 
 from gcs.core.geometry import path_points
-from gcs.server.palette import drone_hex
+from gcs.server.palette import drone_hex, error_hex
 from guidance.pathset import LineSpec
 
 GRID_CELLS_MAX = 40  # per axis: a coarser step beyond this
-
-
-def edge_colour(err_m: float | None) -> str:
-    """The graph card's colours (web/graph.js): green < 1 m, amber < 5 m, red beyond."""
-    if err_m is None or not math.isfinite(err_m):
-        return "#999999"
-    a = abs(err_m)
-    return "#2ca02c" if a < 1 else "#e6a100" if a < 5 else "#d62728"
 
 
 class Geo:
@@ -115,7 +107,7 @@ def map_state(station, basemap: bool = False) -> dict:
             edges.append(_feature("LineString",
                                   geo.line(np.array([where[a], where[b]])), a=a, b=b,
                                   error_m=None if err is None else round(float(err), 2),
-                                  colour=edge_colour(err)))
+                                  colour=error_hex(err)))
     pts = np.array(list(where.values()) or anchors, float)
     corners = geo.lonlat(pts[:, 0], pts[:, 1])
     grid, step = _grid(geo, np.concatenate([pts, np.array(anchors, float)]))

@@ -32,7 +32,7 @@ import numpy as np
 from gcs.core.geometry import path_points
 from gcs.server.camera import Follow
 from gcs.server.deps import view
-from gcs.server.palette import drone_hex, drone_rgb
+from gcs.server.palette import drone_hex, drone_rgb, error_colour
 from guidance.pathset import LineSpec
 from wire.loop import ticks
 
@@ -54,13 +54,6 @@ def _yaw_wxyz(theta: float) -> tuple[float, float, float, float]:
 
 def segments(poly: np.ndarray) -> np.ndarray:
     return np.stack([poly[:-1], poly[1:]], axis=1)
-
-
-def error_colour(err: float | None) -> tuple[int, int, int]:
-    if err is None:
-        return (150, 150, 150)
-    a = abs(err)
-    return (44, 160, 44) if a < 1 else (230, 161, 0) if a < 5 else (214, 39, 40)
 
 
 class Scene:

@@ -116,7 +116,8 @@ def test_the_map_draws_drones_over_an_offline_pmtiles_basemap_read_by_range(tmp_
             px = [raw[k:k + 3] for k in range(0, len(raw), 3)]
             magenta = px.count(bytes(TILE_RGB)) / len(px)
             assert magenta > 0.3, magenta  # the tiles are drawn (under paths and drones)
-            assert page.locator("#map-info").inner_text() == "basemap: PMTiles"
+            page.wait_for_function(
+                "document.getElementById('map-info').textContent === 'basemap: PMTiles'")
             # every drone is inside the map (fit and follow by default), north up
             box = page.locator("#map").bounding_box()
             for m in page.locator(".map-drone").all():
@@ -163,8 +164,11 @@ def test_without_a_basemap_the_map_is_a_metric_grid_and_its_geometry_is_the_enu_
             page.goto(f"{base}/?token={TOKEN}")
             page.wait_for_function("document.querySelectorAll('.map-drone').length === 8",
                                    timeout=30000)
-            assert page.locator("#map-info").inner_text() == "grid 100 m"
-            assert page.evaluate("formationMap.querySourceFeatures('grid').length") > 4
+            # the geometry arrives once a second, the drones with the live state
+            page.wait_for_function(
+                "document.getElementById('map-info').textContent === 'grid 100 m'")
+            # drawn: in the source's tiles (between a setData and its re-tiling there are none)
+            page.wait_for_function("formationMap.querySourceFeatures('grid').length > 4")
             page.locator("#map").screenshot(path=str(ARTIFACTS / "map-grid.png"))
             browser.close()
             assert errors == []
