@@ -1,11 +1,15 @@
 """Station with its web app under load: N drones, K dashboard clients and one viser client.
 
-Run: ``python benchmarks/station_web.py [--drones 100] [--clients 5] [--seconds 20]``. Starts
-``fgcs serve`` (viser on) as a subprocess, N simulated drones in a second process (as in
-``station_load.py``: 10 Hz telemetry), K WebSocket clients on ``/ws`` and one viser client
-through the ``/viser/ws`` proxy in this process, each on its own thread, and measures over the
-window after a warm-up: station CPU % of one core, each client's update rate and the p99 of
-the gaps between its updates. Prints a Markdown table for the README.
+Run: ``python benchmarks/station_web.py [--drones 100] [--clients 5] [--seconds 20]
+[--no-browser]``. Starts ``fgcs serve`` (viser on) as a subprocess, N simulated drones in a
+second process (as in ``station_load.py``: 10 Hz telemetry), K WebSocket clients on ``/ws`` and
+one viser client through the ``/viser/ws`` proxy in this process, each on its own thread, and
+measures over the window after a warm-up: station CPU % of one core, each client's update rate
+and the p99 of the gaps between its updates. Then the same again with Debian's chromium showing
+the dashboard (its map card drawing every drone at the /ws rate) as one more client: the
+browser's main thread busy (the Performance API's long-task time over the window, the share
+of it spent in tasks of 50 ms and more) and the station's CPU beside the first run's. Prints a
+Markdown table for the README.
 """
 
 from __future__ import annotations
@@ -58,7 +62,43 @@ def listen(url: str, arrivals: list, stop: threading.Event, subprotocols=None) -
             arrivals.append(time.monotonic())
 
 
-def run(n: int, clients: int, seconds: float, warmup_s: float) -> dict:
+LONG_TASKS_JS = """
+window.__longTaskMs = 0;
+new PerformanceObserver(list => {
+  for (const e of list.getEntries()) window.__longTaskMs += e.duration;
+}).observe({ type: "longtask", buffered: true });
+"""
+
+
+def renderer_cpu_s() -> float:
+    """CPU seconds of every chromium renderer process (the page's main thread and its
+    workers: MapLibre's tiling and the compositor run there)."""
+    total = 0.0
+    for proc in Path("/proc").iterdir():
+        try:
+            cmd = (proc / "cmdline").read_bytes()
+            if b"chromium" in cmd and b"--type=renderer" in cmd:
+                total += cpu_s(int(proc.name))
+        except (OSError, ValueError):
+            continue
+    return total
+
+
+def _browser(base: str):
+    """Chromium on the dashboard, its map drawing: (page, close)."""
+    from playwright.sync_api import sync_playwright
+
+    from tests.web.browser import launch
+
+    pw = sync_playwright().start()
+    browser = launch(pw)
+    page = browser.new_context(viewport={"width": 1500, "height": 1000}).new_page()
+    page.add_init_script(LONG_TASKS_JS)
+    page.goto(f"{base}/?token={TOKEN}")
+    return page, lambda: (browser.close(), pw.stop())
+
+
+def run(n: int, clients: int, seconds: float, warmup_s: float, browser: bool = False) -> dict:
     import viser
 
     cfg = config(n)
@@ -86,10 +126,23 @@ def run(n: int, clients: int, seconds: float, warmup_s: float) -> dict:
                 [f"viser-v{viser.__version__}"])))
             for t in threads:
                 t.start()
+            page, close = _browser(f"http://127.0.0.1:{http}") if browser else (None, None)
             time.sleep(warmup_s)
-            t0, c0 = time.monotonic(), cpu_s(server.pid)
-            time.sleep(seconds)
-            t1, c1 = time.monotonic(), cpu_s(server.pid)
+            if page is not None:
+                page.wait_for_function(f"document.querySelectorAll('.map-drone').length >= {n}",
+                                       timeout=30000)
+                long0 = page.evaluate("window.__longTaskMs")
+            t0, c0, r0 = time.monotonic(), cpu_s(server.pid), renderer_cpu_s()
+            if page is not None:
+                page.wait_for_timeout(seconds * 1000)  # the page's own loop runs meanwhile
+            else:
+                time.sleep(seconds)
+            t1, c1, r1 = time.monotonic(), cpu_s(server.pid), renderer_cpu_s()
+            busy = None
+            if page is not None:
+                busy = 100 * (page.evaluate("window.__longTaskMs") - long0) / ((t1 - t0) * 1000)
+                markers = page.evaluate("document.querySelectorAll('.map-drone').length")
+                close()
             stop.set()
             for t in threads:
                 t.join(timeout=10)
@@ -103,7 +156,9 @@ def run(n: int, clients: int, seconds: float, warmup_s: float) -> dict:
         a = np.array([x for x in arr if t0 <= x <= t1])
         rates.append(a.size / (t1 - t0))
         p99s.append(float(np.percentile(np.diff(a), 99)) * 1000 if a.size > 2 else float("nan"))
-    return {"cpu_pct": 100 * (c1 - c0) / (t1 - t0), "rates": rates, "p99_ms": p99s}
+    return {"cpu_pct": 100 * (c1 - c0) / (t1 - t0), "rates": rates, "p99_ms": p99s,
+            "browser_busy_pct": busy, "markers": markers if browser else None,
+            "renderer_cpu_pct": 100 * (r1 - r0) / (t1 - t0)}
 
 
 def main() -> None:
@@ -112,15 +167,22 @@ def main() -> None:
     ap.add_argument("--clients", type=int, default=5)
     ap.add_argument("--seconds", type=float, default=20.0)
     ap.add_argument("--warmup", type=float, default=8.0)
+    ap.add_argument("--no-browser", action="store_true", help="skip the run with chromium")
     args = ap.parse_args()
-    r = run(args.drones, args.clients, args.seconds, args.warmup)
-    ws_rates, ws_p99 = r["rates"][:-1], r["p99_ms"][:-1]
-    print("| drones | dashboard clients | station CPU (% of a core) | /ws rate per client "
-          "(min-max) | /ws p99 gap (worst) | viser frames/s | viser p99 gap |")
-    print("|---:|---:|---:|---:|---:|---:|---:|")
-    print(f"| {args.drones} | {args.clients} | {r['cpu_pct']:.0f} % | "
-          f"{min(ws_rates):.1f}-{max(ws_rates):.1f} Hz | {max(ws_p99):.0f} ms | "
-          f"{r['rates'][-1]:.1f} | {r['p99_ms'][-1]:.0f} ms |")
+    print("| drones | dashboard clients | browser (map card) | station CPU (% of a core) | "
+          "/ws rate per client (min-max) | /ws p99 gap (worst) | viser frames/s | "
+          "viser p99 gap | browser main thread in long tasks | page CPU (renderer, % of a "
+          "core) |")
+    print("|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|")
+    for browser in (False,) if args.no_browser else (False, True):
+        r = run(args.drones, args.clients, args.seconds, args.warmup, browser)
+        ws_rates, ws_p99 = r["rates"][:-1], r["p99_ms"][:-1]
+        shown = (f"{r['browser_busy_pct']:.1f} % ({r['markers']} drones drawn) | "
+                 f"{r['renderer_cpu_pct']:.0f} %" if browser else "- | -")
+        print(f"| {args.drones} | {args.clients} | {'chromium' if browser else 'none'} | "
+              f"{r['cpu_pct']:.0f} % | {min(ws_rates):.1f}-{max(ws_rates):.1f} Hz | "
+              f"{max(ws_p99):.0f} ms | {r['rates'][-1]:.1f} | {r['p99_ms'][-1]:.0f} ms | "
+              f"{shown} |", flush=True)
 
 
 if __name__ == "__main__":

@@ -71,13 +71,36 @@ function render(s) {
   $("state").textContent = s.state;
   $("state").dataset.state = s.state;
   $("max-gap").textContent = s.max_gap_m === null ? "-" : `${fmt(s.max_gap_m, 2)} m`;
-  renderFleet(s);
   renderAlerts(s.alerts);
   renderLinks(s.links);
-  Graph.draw($("graph"), configIds.length ? configIds : s.vehicles.map(v => v.sysid),
-             s.edges, s.vehicles, selected, proposed);
-  plot(s);
-  window.FormationMap?.live(s);  // the map card (map.js)
+  plot(s);  // every sample is kept; the drawing is paced
+  drawViews();
+}
+
+// The views that cost with many drones (the fleet table, the graph, the plots, the map) are
+// drawn from the newest state at most every 100 ms and, when drawing takes longer, so that
+// it uses at most a fifth of the page's main thread. The cost is measured up to the frame the
+// drawing causes (style, layout and paint included, which the script's own time is not): at
+// 100 drones a draw on every /ws message kept the page's renderer at ~70 % of a core.
+const DRAW_SHARE = 0.2, DRAW_MIN_GAP_MS = 100;
+let drawAt = 0, drawQueued = false;
+function drawViews() {
+  if (drawQueued) return;
+  drawQueued = true;
+  setTimeout(() => {
+    const t0 = performance.now();
+    const s = last;
+    renderFleet(s);
+    Graph.draw($("graph"), configIds.length ? configIds : s.vehicles.map(v => v.sysid),
+               s.edges, s.vehicles, selected, proposed);
+    Plots.draw();
+    window.FormationMap?.live(s);  // the map card (map.js)
+    requestAnimationFrame(() => setTimeout(() => {  // after the frame that shows it
+      const cost = performance.now() - t0;
+      drawAt = performance.now() + Math.max(DRAW_MIN_GAP_MS, cost / DRAW_SHARE - cost);
+      drawQueued = false;
+    }));
+  }, Math.max(0, drawAt - performance.now()));
 }
 
 function modeOf(v) {

@@ -113,7 +113,7 @@ async function poll() {
   document.getElementById("map-info").textContent = d.basemap ? "basemap: PMTiles"
     : `grid ${d.grid_m >= 1000 ? `${d.grid_m / 1000} km` : `${d.grid_m} m`}`;
   if (!fitted) fit(d.bounds, 0);
-  else if (follow) fit(d.bounds, POLL_MS * 0.8);
+  else if (follow) fit(d.bounds, 0);
   fitted = true;
 }
 

@@ -9,6 +9,7 @@ const Plots = (() => {
   let paused = false;
   let windowS = 600;  // the station's history: the last 10 minutes
   const MAX_POINTS = 7000;  // 10 min of history at 1 Hz and live at 10 Hz
+  const TRIM_SLACK = 0.1, TRIM_SLACK_S = 30;
 
   function colour(k) { return COLOURS[k % COLOURS.length]; }
 
@@ -52,17 +53,28 @@ const Plots = (() => {
     }
     p.t.push(tS);
     for (const k of p.keys) p.cols[k].push(k in values ? values[k] : null);
-    const cutoff = tS - Math.max(windowS, 600);  // keep 600 s so a longer window can show
-    let drop = 0;
-    while (drop < p.t.length && (p.t[drop] < cutoff || p.t.length - drop > MAX_POINTS)) drop++;
-    if (drop) {
+    // keep 600 s so a longer window can show; trimmed in batches of TRIM_SLACK (one splice
+    // per sample over 200 series of 7000 points was most of the page's time at 100 drones)
+    const cutoff = tS - Math.max(windowS, 600);
+    if (p.t[0] < cutoff - TRIM_SLACK_S || p.t.length > MAX_POINTS * (1 + TRIM_SLACK)) {
+      let drop = 0;
+      while (drop < p.t.length && (p.t[drop] < cutoff || p.t.length - drop > MAX_POINTS)) drop++;
       p.t.splice(0, drop);
       for (const k of p.keys) p.cols[k].splice(0, drop);
     }
     p.el.dataset.points = String(p.t.length);
     p.el.dataset.last = String(tS);
     if (added || !p.plot) rebuild(p);
-    if (!paused) {
+    p.dirty = true;  // drawn by draw(), paced by the page (app.js)
+  }
+
+  // Redraw the panels that have new samples (uPlot redraws every series of a panel).
+  function draw() {
+    if (paused) return;
+    for (const p of Object.values(panels)) {
+      if (!p.dirty || !p.plot) continue;
+      p.dirty = false;
+      const tS = p.t[p.t.length - 1];
       p.plot.setData(data(p), false);
       // the window, or the whole flight while it is shorter (no empty space on the left)
       const min = Math.max(tS - windowS, p.t[0]);
@@ -81,6 +93,7 @@ const Plots = (() => {
 
   return {
     push,
+    draw,
     clear,
     colour,
     setPaused(v) { paused = v; },
