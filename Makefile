@@ -7,7 +7,7 @@ BIN := $(VENV)/bin
 RUNTIME := $(VENV)/.installed-runtime
 STAMP := $(VENV)/.installed
 
-.PHONY: demo figures test lint bench clean
+.PHONY: demo figures test lint bench screenshots clean
 
 $(VENV)/bin/python:
 	$(PYTHON) -m venv $(VENV)
@@ -44,6 +44,14 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/stock_tracking.py
 	$(BIN)/python benchmarks/formation_holding.py
 	$(BIN)/python benchmarks/sweep_speed.py
+
+# The README's screenshots, taken by the browser tests themselves (so they show what is tested)
+SHOTS := dashboard_1_live:dashboard map-basemap:map viser_scene:scene report:report
+screenshots: $(STAMP)
+	FGCS_ARTIFACTS=test-artifacts $(BIN)/python -m pytest -q tests/web/test_dashboard.py \
+		tests/web/test_map.py tests/web/test_replay_page.py
+	mkdir -p docs/screenshots
+	for s in $(SHOTS); do cp test-artifacts/$${s%%:*}.png docs/screenshots/$${s##*:}.png; done
 
 clean:
 	rm -rf $(VENV) figures .pytest_cache

@@ -27,6 +27,7 @@ from tests.web.browser import (
 pytestmark = needs_chromium
 TOKEN = "replay-browser-token"
 DELTA = ROOT / "configs" / "delta_3.yaml"
+FLIGHT = {}  # the recorded flight's tlog, for the report test
 
 
 @pytest.fixture(scope="module")
@@ -34,6 +35,7 @@ def server(tmp_path_factory):
     d = tmp_path_factory.mktemp("flight")
     station, _ = asyncio.run(fly(load_config(DELTA), 60.0, 4.0, record_dir=d))  # 15 s wall
     tlog = Path(station.links[0].tlog.path)
+    FLIGHT["tlog"] = tlog
     port = free_tcp_port()
     proc = subprocess.Popen([FGCS, "replay", str(tlog), "--serve", "--port", str(port),
                              "--token", TOKEN, "--config", str(DELTA)], cwd=ROOT,
@@ -105,5 +107,28 @@ def test_the_replay_bar_plays_pauses_seeks_and_goes_back_to_live(server):
         assert api(server, "/api/replay") == {"active": False}
         assert page.locator("#engage").evaluate("e => getComputedStyle(e).opacity") == "1"
         shot("4_live")
+        assert errors == []
+        browser.close()
+
+
+def test_the_flight_report_of_that_flight_renders_in_the_browser(server, tmp_path):
+    """`fgcs report` of the recorded tlog, opened as a file: the metrics table first, every
+    figure loaded (the README's report screenshot is this page)."""
+    from playwright.sync_api import sync_playwright
+
+    out = tmp_path / "report.html"
+    r = subprocess.run([FGCS, "report", str(FLIGHT["tlog"]), "--out", str(out), "--config",
+                        str(DELTA)], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    with sync_playwright() as p:
+        browser = launch(p)
+        errors = []
+        page = new_page(browser, errors)
+        page.goto(out.as_uri())
+        page.wait_for_load_state("load")
+        first = page.evaluate("document.querySelector('h1').nextElementSibling?.tagName")
+        assert page.locator("table").count() >= 1 and page.locator("img").count() >= 2, first
+        assert page.evaluate("[...document.images].every(i => i.complete && i.naturalWidth)")
+        page.screenshot(path=str(ARTIFACTS / "report.png"), full_page=False)
         assert errors == []
         browser.close()
