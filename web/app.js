@@ -217,6 +217,7 @@ async function loadHistory() {
     lastPlotT = sample.flight_s;
     plotSample(sample.flight_s, sample.edges, sample.drones);
   }
+  Plots.draw();  // at once: the history shows as one piece, not at the next paced draw
 }
 
 // ---- config, edges, gains -----------------------------------------------------------

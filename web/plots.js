@@ -22,17 +22,38 @@ const Plots = (() => {
 
   function rebuild(p) {
     if (p.plot) p.plot.destroy();
+    p.el.querySelector(".plot-legend")?.remove();
     const series = [{}].concat(p.keys.map(k => Object.assign(
       { label: k, stroke: p.styles[k].stroke, width: 1.5, points: { show: false } },
       p.styles[k].dash ? { dash: [6, 4] } : {})));
     const opts = {
       width: Math.max(p.el.clientWidth, 300), height: 170, series,
-      scales: { x: { time: false } }, legend: { live: false },
+      scales: { x: { time: false } }, legend: { show: false },  // ours: one entry per colour
       axes: [{ grid: { stroke: "#eee" }, label: "flight time [s]", labelSize: 14, size: 36,
                values: (u, ticks) => ticks.map(v => v.toFixed(0)) },
              { grid: { stroke: "#eee" }, size: 50 }],
     };
     p.plot = new uPlot(opts, data(p), p.el);
+    p.el.appendChild(legend(p));
+  }
+
+  // A compact legend: one swatch per colour (a drone's solid and dashed series share one),
+  // labelled by the drone's id or the edge, on as few lines as the panel's width allows.
+  function legend(p) {
+    const el = document.createElement("div");
+    el.className = "plot-legend";
+    const seen = new Set();
+    for (const k of p.keys) {
+      const st = p.styles[k];
+      if (seen.has(st.stroke)) continue;
+      seen.add(st.stroke);
+      const label = /\s(\d+)$/.test(k) ? k.match(/(\d+)$/)[1] : k;
+      const item = document.createElement("span");
+      item.dataset.series = k;
+      item.innerHTML = `<i style="border-color:${st.stroke};${st.dash ? "border-style:dashed" : ""}"></i>${label}`;
+      el.appendChild(item);
+    }
+    return el;
   }
 
   function data(p) {
@@ -86,6 +107,7 @@ const Plots = (() => {
   function clear() {
     for (const [id, p] of Object.entries(panels)) {
       if (p.plot) p.plot.destroy();
+      p.el.querySelector(".plot-legend")?.remove();
       p.el.dataset.points = "0";
       delete panels[id];
     }

@@ -51,9 +51,12 @@ def test_a_bad_spec_exits_2_naming_the_field_and_flies_nothing(tmp_path):
 
 def test_a_stopped_sweep_resumes_without_redoing_finished_chunks(tmp_path):
     spec, out = _spec(tmp_path), tmp_path / "out"
+    # Ctrl-C as an operator's terminal sends it: a test run started in the background (`make
+    # test &`) ignores SIGINT, its children inherit that and the sweep ran to its end
     proc = subprocess.Popen([FGCS, "sweep", str(spec), "--out", str(out), "--workers", "1",
                              "--no-progress"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+                            text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     chunks = out / "chunks"
     deadline = time.monotonic() + 120
     while len(list(chunks.glob("chunk-*.parquet"))) < 2:

@@ -92,6 +92,15 @@ def test_the_dashboard_lists_8_vehicles_and_its_plots_move(page):
     assert int(later) > int(points) > 0
     assert page.locator("#plot-error canvas").count() == 1
     assert page.locator("#graph line[data-edge]").count() == 7
+    # compact legends: one entry per colour (a drone's x̄̇ and x̄̇_d share one), on one line
+    page.wait_for_function("document.querySelectorAll('#plot-rate .plot-legend span')"
+                           ".length === 8")
+    assert page.locator("#plot-rate .plot-legend span").all_inner_texts() == \
+        [str(i) for i in range(1, 9)]
+    assert page.locator("#plot-error .plot-legend span").count() == 7  # one per edge
+    for panel in ("plot-error", "plot-rate", "plot-amp", "plot-speed"):
+        assert page.locator(f"#{panel} .plot-legend").bounding_box()["height"] < 20, panel
+    assert page.locator("#plot-rate .u-legend").count() == 0  # uPlot's own, two rows, gone
     shot(page, "1_live")
 
 

@@ -273,7 +273,12 @@ def test_the_relay_keeps_to_a_link_budget_and_thins_every_edge_alike():
     t0 = time.monotonic()  # the budget's window is the station's whole run, from its start
     asyncio.run(with_station(station, body))  # to its stop: it may relay before and after body
     elapsed["s"] = time.monotonic() - t0
-    for s in socks.values():
+    for i, s in socks.items():  # what the station relayed after the body's last read counts
+        while True:  # too (it was missed, and read as an edge thinned more: 17 against 13)
+            try:
+                heard[i] += Codec(i, 1).decode(s.recv(500))
+            except BlockingIOError:
+                break
         s.close()
     pairs = {}
     for i, msgs in heard.items():
