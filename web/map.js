@@ -13,6 +13,7 @@ const EMPTY = { type: "FeatureCollection", features: [] };
 const FitMap = { padding: 60, maxZoom: 18 };
 
 let map = null;
+let loaded = false;  // the style's first load is done: sources exist
 let follow = true;
 let fitted = false;
 let lastBounds = null;
@@ -58,10 +59,12 @@ function marker(id) {
 
 // one live state (the /ws message app.js renders): markers, trails and edges
 function live(s) {
-  if (!map || !map.isStyleLoaded()) return;
+  if (!loaded) return;
   const now = performance.now() / 1000;
   const at = new Map();  // sysid -> [lon, lat]
   const selected = window.Dashboard ? window.Dashboard.selected : new Set();
+  const alertOf = new Map();  // sysid -> worst severity (the station sends errors first)
+  for (const a of s.alerts || []) if (a.sysid !== null && !alertOf.has(a.sysid)) alertOf.set(a.sysid, a.severity);
   for (const v of s.vehicles) {
     const tel = v.telemetry || {};
     if (tel.lat_deg === undefined || tel.lat_deg === null) continue;
@@ -80,6 +83,12 @@ function live(s) {
     el.style.color = DRONE_COLOURS[(id - 1) % DRONE_COLOURS.length];
     el.classList.toggle("lost", !!v.lost);
     el.classList.toggle("sel", selected.has(id));
+    // a drone's worst alert rings its arrow, as it colours its fleet row
+    const worst = v.lost || v.conflict ? "error" : alertOf.get(id) || "";
+    if (el.dataset.alert !== worst) {
+      el.dataset.alert = worst;
+      el.title = (s.alerts || []).filter(a => a.sysid === id).map(a => a.text).join("\n");
+    }
     const trail = trails.get(id) || [];
     trail.push([p[0], p[1], now]);
     while (trail.length && now - trail[0][2] > TRAIL_S) trail.shift();
@@ -105,7 +114,7 @@ function fit(bounds, duration_ms = 0) {
 
 async function poll() {
   const r = await Api.get("/api/map");
-  if (!r.ok || !map.isStyleLoaded()) return;
+  if (!r.ok || !loaded) return;
   const d = r.data;
   for (const k of ["paths", "envelopes"]) map.getSource(k).setData(d[k]);
   map.getSource("grid").setData(d.grid || EMPTY);
@@ -136,7 +145,9 @@ async function start() {
   map.addControl(new maplibregl.NavigationControl({ showCompass: false }), "top-right");
   map.addControl(new maplibregl.ScaleControl({ unit: "metric", maxWidth: 120 }), "bottom-left");
   map.on("dragstart", () => { setFollow(false); });
-  map.on("load", () => { window.mapReady = true; poll(); setInterval(poll, POLL_MS); });
+  // "loaded" once: isStyleLoaded() is false again while a source re-tiles after setData or
+  // tiles load, and drawing only when it was true left the drones unmoved and unfollowed
+  map.on("load", () => { loaded = window.mapReady = true; poll(); setInterval(poll, POLL_MS); });
   window.formationMap = map;  // for tests and the console
 }
 

@@ -125,6 +125,20 @@ def test_the_map_draws_drones_over_an_offline_pmtiles_basemap_read_by_range(tmp_
                 assert box["x"] <= b["x"] + b["width"] / 2 <= box["x"] + box["width"]
                 assert box["y"] <= b["y"] + b["height"] / 2 <= box["y"] + box["height"]
             assert page.evaluate("formationMap.getBearing()") == 0
+            # a drone's alerts are its arrow's tooltip and its worst severity is marked (warnings
+            # and errors ring it, as they colour its fleet row): the demo's drones ahead sit at
+            # the amplitude cap at first, an info alert, which colours neither
+            page.wait_for_selector(".map-drone[data-alert='info']", timeout=15000)
+            marked = page.evaluate("""() => {  // one read: both views drew the same state
+                const m = document.querySelector(".map-drone[data-alert='info']");
+                const row = m && document.querySelector(
+                    `#fleet tr[data-sysid='${m.dataset.sysid}']`);
+                return m && {sysid: m.dataset.sysid, title: m.title, row: row.className,
+                             ring: getComputedStyle(m.querySelector("svg")).filter};
+            }""")
+            assert marked is not None
+            assert f"drone {marked['sysid']}: amplitude at its cap" in marked["title"], marked
+            assert "ok" in marked["row"].split() and marked["ring"] == "none", marked
             # a click on a drone selects it in the fleet table too
             page.locator(".map-drone[data-sysid='3']").click()
             page.wait_for_function(
