@@ -3,6 +3,7 @@ and of its tlog."""
 
 import asyncio
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -53,7 +54,10 @@ def test_reports_of_a_recorded_session_and_of_its_tlog(tmp_path):
         assert "converged at" in r.stdout
         page = out.read_text()
         assert "time to converge" in page and page.count("data:image/png;base64,") == 5
-        assert "http" not in page.replace("charset", "")  # self-contained: no external asset
+        # self-contained: no external asset. The embedded PNGs are left out of the search:
+        # "http" is four base64 letters, and a figure's data held them once in a clean run
+        text = re.sub(r"data:image/png;base64,[A-Za-z0-9+/=]+", "", page)
+        assert "http" not in text.replace("charset", "")
         assert len(list((tmp_path / f"png_{out.stem}").glob("*.png"))) == 5
     r = subprocess.run([FGCS, "report", "99", "--db", str(tmp_path / "sessions.sqlite")],
                        capture_output=True, text=True, timeout=60)
