@@ -138,7 +138,7 @@ def run(n: int, clients: int, seconds: float, warmup_s: float, browser: bool = F
             else:
                 time.sleep(seconds)
             t1, c1, r1 = time.monotonic(), cpu_s(server.pid), renderer_cpu_s()
-            busy = None
+            busy = markers = None
             if page is not None:
                 busy = 100 * (page.evaluate("window.__longTaskMs") - long0) / ((t1 - t0) * 1000)
                 markers = page.evaluate("document.querySelectorAll('.map-drone').length")
@@ -157,7 +157,7 @@ def run(n: int, clients: int, seconds: float, warmup_s: float, browser: bool = F
         rates.append(a.size / (t1 - t0))
         p99s.append(float(np.percentile(np.diff(a), 99)) * 1000 if a.size > 2 else float("nan"))
     return {"cpu_pct": 100 * (c1 - c0) / (t1 - t0), "rates": rates, "p99_ms": p99s,
-            "browser_busy_pct": busy, "markers": markers if browser else None,
+            "browser_busy_pct": busy, "markers": markers,
             "renderer_cpu_pct": 100 * (r1 - r0) / (t1 - t0)}
 
 

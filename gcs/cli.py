@@ -309,9 +309,6 @@ def build_parser() -> argparse.ArgumentParser:
     sv.add_argument("--sweep-dir", default="sweeps", help="where the Sessions card finds "
                     "fgcs sweep's results folders (none: off)")
     sv.add_argument("--quiet", action="store_true", help="no status line a second")
-    sv.add_argument("--basemap", metavar="FILE.pmtiles", help="a raster PMTiles file drawn "
-                    "under the map card, served offline (default: the config's station.basemap, "
-                    "else a metric grid)")
     sv.set_defaults(func=_serve)
 
     dm = sub.add_parser("demo", help="the dashboard plus a simulated swarm on loopback")
@@ -324,10 +321,11 @@ def build_parser() -> argparse.ArgumentParser:
     dm.add_argument("--sweep-dir", default="sweeps", help="fgcs sweep's results folders, "
                     "listed in the Sessions card (none: off)")
     dm.add_argument("--quiet", action="store_true", help="no status line a second")
-    dm.add_argument("--basemap", metavar="FILE.pmtiles", help="a raster PMTiles file drawn "
-                    "under the map card, served offline (default: the config's station.basemap, "
-                    "else a metric grid)")
     dm.set_defaults(func=lambda a: _serve(a, demo=True))
+    for web in (sv, dm):
+        web.add_argument("--basemap", metavar="FILE.pmtiles", help="a raster PMTiles file "
+                         "drawn under the map card, served offline (default: the config's "
+                         "station.basemap, else a metric grid)")
 
     rp = sub.add_parser("replay", help="replay a tlog through the station's pipeline (sends "
                         "nothing)")

@@ -23,8 +23,7 @@ Position as ArduPlane reports it: GPS fixes at ``gps_hz`` reach the EKF ``gps_la
 up to ``gps_jitter_s``) late; GLOBAL_POSITION_INT is the EKF's output, the last fix that has
 arrived carried forward to now with the current velocity (its output predictor), so in a turn
 the reported position is off by what the velocity change over the latency makes. Modelled as
-well: wind (steady and gusts, ``sim.wind``), the roll lag, per-plane true airspeed (the config's
-``airspeed_offset_mps``: the plane holds its AIRSPEED_CRUISE on a biased sensor). Not modelled:
+well: wind (steady and gusts, ``sim.wind``), the roll lag, the airspeed bias above. Not modelled:
 TECS's pitch channel (height is traded for speed nowhere: altitude holds on its own loop), the
 EKF's own errors, GPS noise, sensor failures, the scheduler's timing. Reached over UDP
 (``udpin:`` of its agent) or over TCP (it listens, as SITL does: ``sim.swarm``).

@@ -10,7 +10,7 @@ import * as maplibregl from "/static/vendor/maplibre/maplibre-gl.mjs";
 const POLL_MS = 1000;
 const TRAIL_S = 120;  // of each drone's track, in the page's own seconds
 const EMPTY = { type: "FeatureCollection", features: [] };
-const FitMap = { padding: 60, maxZoom: 18 };
+const FitMap = { padding: 60, maxZoom: 18, duration: 0 };
 
 let map = null;
 let loaded = false;  // the style's first load is done: sources exist
@@ -107,9 +107,8 @@ function live(s) {
       geometry: { type: "LineString", coordinates: [at.get(e.a), at.get(e.b)] } })) });
 }
 
-function fit(bounds, duration_ms = 0) {
-  if (!bounds) return;
-  map.fitBounds(bounds, { ...FitMap, duration: duration_ms });
+function fit(bounds) {
+  if (bounds) map.fitBounds(bounds, FitMap);
 }
 
 async function poll() {
@@ -121,8 +120,7 @@ async function poll() {
   lastBounds = d.bounds;
   document.getElementById("map-info").textContent = d.basemap ? "basemap: PMTiles"
     : `grid ${d.grid_m >= 1000 ? `${d.grid_m / 1000} km` : `${d.grid_m} m`}`;
-  if (!fitted) fit(d.bounds, 0);
-  else if (follow) fit(d.bounds, 0);
+  if (!fitted || follow) fit(d.bounds);
   fitted = true;
 }
 
