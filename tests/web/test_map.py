@@ -3,9 +3,12 @@ writes itself (the `pmtiles` package), served by byte range; MapLibre in Debian'
 draws its tiles under the eight drones. Without a basemap: a metric grid. A bad basemap is
 one line and exit status 2."""
 
+import contextlib
 import io
+import json
 import math
 import subprocess
+import urllib.error
 import urllib.request
 
 import pymap3d
@@ -68,46 +71,59 @@ def write_basemap(path) -> int:
 def _get(url: str, headers=None):
     req = urllib.request.Request(url, headers={"Authorization": f"Bearer {TOKEN}",
                                                **(headers or {})})
-    with urllib.request.urlopen(req, timeout=5) as r:
-        return r.status, r.headers, r.read()
+    try:
+        with urllib.request.urlopen(req, timeout=5) as r:
+            return r.status, r.headers, r.read()
+    except urllib.error.HTTPError as e:  # an answer too: its status is what is tested
+        return e.code, e.headers, e.read()
 
 
+@contextlib.contextmanager
 def _demo(*extra):
+    """`fgcs demo` (8 drones at 2x) on a free port: its base URL; stopped on leaving."""
     port = free_tcp_port()
     proc = subprocess.Popen([FGCS, "demo", "--port", str(port), "--speedup", "2", "--token",
                              TOKEN, "--quiet", *extra], cwd=ROOT, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
-    base = f"http://127.0.0.1:{port}"
-    wait_until_up(proc, base, "the demo server")
-    return proc, base
+    try:
+        base = f"http://127.0.0.1:{port}"
+        wait_until_up(proc, base, "the demo server")
+        yield base
+    finally:
+        proc.terminate()
+        proc.wait(timeout=20)
 
 
-def _stop(proc) -> None:
-    proc.terminate()
-    proc.wait(timeout=20)
+@contextlib.contextmanager
+def _map_page(base: str):
+    """The dashboard in chromium once its map draws the 8 drones; no page error on leaving."""
+    from playwright.sync_api import sync_playwright
+
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    with sync_playwright() as p:
+        browser = launch(p)
+        errors = []
+        page = new_page(browser, errors)
+        page.goto(f"{base}/?token={TOKEN}")
+        page.wait_for_function("document.querySelectorAll('.map-drone').length === 8",
+                               timeout=30000)
+        yield page
+        browser.close()
+        assert errors == []
 
 
 @needs_chromium
 def test_the_map_draws_drones_over_an_offline_pmtiles_basemap_read_by_range(tmp_path):
     from PIL import Image
-    from playwright.sync_api import sync_playwright
 
     tiles = tmp_path / "magenta.pmtiles"
     write_basemap(tiles)
-    proc, base = _demo("--basemap", str(tiles))
-    try:
+    with _demo("--basemap", str(tiles)) as base:
         # the station serves the file by byte range, as the page's pmtiles reader asks
         status, headers, body = _get(f"{base}/api/basemap", {"Range": "bytes=0-126"})
         assert status == 206 and len(body) == 127 and body[:7] == b"PMTiles"
         assert headers["Content-Range"] == f"bytes 0-126/{tiles.stat().st_size}"
-        ARTIFACTS.mkdir(parents=True, exist_ok=True)
-        with sync_playwright() as p:
-            browser = launch(p)
-            errors = []
-            page = new_page(browser, errors)
-            page.goto(f"{base}/?token={TOKEN}")
-            page.wait_for_function("document.querySelectorAll('.map-drone').length === 8",
-                                   timeout=30000)
+        with _map_page(base) as page:
             page.wait_for_function("formationMap.isSourceLoaded('basemap') && "
                                    "formationMap.areTilesLoaded()", timeout=30000)
             page.wait_for_timeout(500)  # the frame after the last tile
@@ -144,21 +160,12 @@ def test_the_map_draws_drones_over_an_offline_pmtiles_basemap_read_by_range(tmp_
             page.wait_for_function(
                 "document.querySelector('#fleet input[data-select=\"3\"]').checked")
             page.wait_for_selector(".map-drone.sel[data-sysid='3']", timeout=3000)
-            browser.close()
-            assert errors == []
-    finally:
-        _stop(proc)
 
 
 @needs_chromium
 def test_without_a_basemap_the_map_is_a_metric_grid_and_its_geometry_is_the_enu_plane():
-    from playwright.sync_api import sync_playwright
-
-    proc, base = _demo()
-    try:
+    with _demo() as base:
         _, _, body = _get(f"{base}/api/map")
-        import json
-
         d = json.loads(body)
         assert d["basemap"] is False and d["grid_m"] == 100.0
         assert len(d["grid"]["features"]) > 4 and len(d["paths"]["features"]) == 8
@@ -169,32 +176,15 @@ def test_without_a_basemap_the_map_is_a_metric_grid_and_its_geometry_is_the_enu_
             assert abs(e - p["east_m"]) < 0.05 and abs(n - p["north_m"]) < 0.05
         assert {(f["properties"]["a"], f["properties"]["b"]) for f in d["edges"]["features"]} \
             <= {(1, 2), (2, 3), (3, 4), (3, 5), (4, 6), (5, 7), (6, 8)}
-        status, *_ = _get_status(f"{base}/api/basemap")
+        status, *_ = _get(f"{base}/api/basemap")
         assert status == 404
-        with sync_playwright() as p:
-            browser = launch(p)
-            errors = []
-            page = new_page(browser, errors)
-            page.goto(f"{base}/?token={TOKEN}")
-            page.wait_for_function("document.querySelectorAll('.map-drone').length === 8",
-                                   timeout=30000)
+        with _map_page(base) as page:
             # the geometry arrives once a second, the drones with the live state
             page.wait_for_function(
                 "document.getElementById('map-info').textContent === 'grid 100 m'")
             # drawn: in the source's tiles (between a setData and its re-tiling there are none)
             page.wait_for_function("formationMap.querySourceFeatures('grid').length > 4")
             page.locator("#map").screenshot(path=str(ARTIFACTS / "map-grid.png"))
-            browser.close()
-            assert errors == []
-    finally:
-        _stop(proc)
-
-
-def _get_status(url: str):
-    try:
-        return _get(url)
-    except urllib.error.HTTPError as e:
-        return e.code, e.headers, e.read()
 
 
 @pytest.mark.parametrize("content, says", [
