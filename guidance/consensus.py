@@ -53,6 +53,13 @@ state every drone averages the slowest drone's real speed with g = 0, whatever i
 offset or the wind; without adaptation the gap is Delta v / slope (15-20 m on default_8 with a
 4 m/s crosswind and +-1 m/s offsets).
 
+What this cannot do: the reference is whoever is rearmost, at that drone's top speed. While a
+fast drone is the rear, fast drones from behind may overtake a slower one ahead, and once that
+one falls to the rear everything ahead of it loses the ground at its top speed minus their own
+speed at the cap (0.5-0.7 m/s on wind_mismatch_8: up to 2x ``sim.bounds``' time). The bound's
+plan meets where its pair's front drone gets at the cap; a law for it needs a max-propagated
+front estimate (x_bar and speed at the cap) beside the rear one (README "Formation holding").
+
 The rearmost drone (g = 0) flies straight at v, as in the paper; feeding forward the rear's
 *measured* rate instead lets a slow transient of the rearmost become a fixed point in which every
 drone, the rearmost included, oscillates at the floor speed (seen in simulation). Copies are
