@@ -175,8 +175,10 @@ def test_the_viser_page_connects_through_the_proxy_and_shows_8_drones(page, serv
     stats = scene()
     assert stats["drones"] == 8 and stats["proxied"]["clients"] >= 1
     # the camera follows the formation: after a minute of flight (the drones 500 m down
-    # their lines from where the camera started), every drone is in this viewer's image
-    end = time.monotonic() + 60
+    # their lines from where the camera started), every drone is in this viewer's image. The
+    # wait is for the flight, not a bound on it: at 2x it is 30 s, but a machine whose cores
+    # are busy flies it slower (a minute and more with four processes on two cores)
+    end = time.monotonic() + 180
     while (flight := json.load(urllib.request.urlopen(urllib.request.Request(
             f"{server}/api/history", headers={"Authorization": f"Bearer {TOKEN}"}),
             timeout=5))["flight_s"]) < 60.0:
@@ -240,14 +242,23 @@ def test_a_page_opened_mid_flight_starts_from_the_history_in_flight_seconds(page
         return json.loads(urllib.request.urlopen(req, timeout=5).read())["status"][
             "time_boot_ms"] / 1000.0
 
-    first, boot0 = history(), boot_s()
+    def tolerance(drone_s):  # a status period and a relay round or two
+        return 0.1 * drone_s + 1.5
+
+    first, boot0, wall0 = history(), boot_s(), time.monotonic()
+    # the swarm flies at 2x, slower on a busy machine: wait until the drones' clock is far
+    # enough ahead of the wall's that an axis in wall seconds would fail the check below
     time.sleep(8.0)
+    while (drone := boot_s() - boot0) - (time.monotonic() - wall0) < tolerance(drone) + 1.0:
+        assert time.monotonic() - wall0 < 60.0, (
+            f"the swarm flew {drone:.1f} s in {time.monotonic() - wall0:.1f} s of wall time: "
+            "too near real time to tell flight seconds from wall seconds")
+        time.sleep(1.0)
     later, boot1 = history(), boot_s()
     assert len(later["samples"]) >= len(first["samples"]) + 6  # about one a station second
     flown, drone = later["flight_s"] - first["flight_s"], boot1 - boot0
-    # the drones' time, not the wall's: as much as drone 1's own clock advanced (the swarm
-    # flies at 2x, slower on a busy machine), to a status period and a relay round or two
-    assert abs(flown - drone) < 0.1 * drone + 1.5 and drone > 8.0 * 1.2, (flown, drone)
+    # the drones' time, not the wall's: as much as drone 1's own clock advanced
+    assert abs(flown - drone) < tolerance(drone), (flown, drone)
     times = [s["flight_s"] for s in later["samples"]]
     assert times == sorted(times)
     other = page.context.new_page()

@@ -24,12 +24,13 @@ R = {"Authorization": f"Bearer {READ}"}
 
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory):
-    """A 30 s flight of delta_3 at 5x (6 s of wall time: the tlog's clock) recorded as
-    session 1 (tlog + store), and its station."""
+    """A 30 s flight of delta_3 at 5x (6 s of wall time, the tlog's clock, or more on a busy
+    machine) recorded as session 1 (tlog + store): its directory, its station and the flight's
+    wall time [s]."""
     d = tmp_path_factory.mktemp("records")
-    station, _ = asyncio.run(fly(load_config(DELTA), 30.0, 5.0, record_dir=d,
-                                 db_path=d / "sessions.sqlite"))
-    return d, station
+    station, swarm = asyncio.run(fly(load_config(DELTA), 30.0, 5.0, record_dir=d,
+                                     db_path=d / "sessions.sqlite"))
+    return d, station, station.ended_s - swarm.started_wall_s
 
 
 def app_on(record_dir):
@@ -45,7 +46,8 @@ def wait_for(cond, timeout_s=10.0):
 
 
 def test_a_session_replays_in_every_view_with_pause_seek_and_speed(recorded):
-    d, live = recorded
+    d, live, wall_s = recorded
+    rate = 30.0 / wall_s  # drone seconds per tlog second: 5, or less on a busy machine
     with TestClient(app_on(d)) as c:
         assert c.get("/api/replay", headers=R).json() == {"active": False}
         # this app's own session (2) is being recorded: once its links are filed (the store's
@@ -60,7 +62,8 @@ def test_a_session_replays_in_every_view_with_pause_seek_and_speed(recorded):
         r = c.post("/api/replay", json={"session_id": 1, "speed": 50}, headers=W)
         assert r.status_code == 201, r.text
         st = r.json()
-        assert st["active"] and st["source"] == "session 1" and 5.5 < st["duration_s"] < 7.0
+        assert st["active"] and st["source"] == "session 1" \
+            and wall_s - 1.0 < st["duration_s"] < wall_s + 0.5
 
         # every view reads the replay: the live station has no drone, the views have three
         wait_for(lambda: len(c.get("/api/vehicles", headers=R).json()) == 3)
@@ -86,14 +89,16 @@ def test_a_session_replays_in_every_view_with_pause_seek_and_speed(recorded):
         assert 3.9 <= r["t_s"] <= 4.0 and r["epoch"] == 2
         later = {v["sysid"]: v["status"]["time_boot_ms"] for v in
                  c.get("/api/vehicles", headers=R).json()}
-        assert all(13_000 < later[i] - boot[i] < 17_000 for i in boot)  # 15 s of drone time
+        assert all(abs(later[i] - boot[i] - 3_000 * rate) < 2_000 for i in boot)  # 3 s of tlog
         time.sleep(0.3)  # paused: time stands still
         assert c.get("/api/replay", headers=R).json()["t_s"] == r["t_s"]
         c.put("/api/replay", json={"seek_s": 1.0}, headers=W)
+        wall0 = time.monotonic()
         r = c.put("/api/replay", json={"paused": False, "speed": 4}, headers=W).json()
         time.sleep(0.5)
         t = c.get("/api/replay", headers=R).json()["t_s"]
-        assert r["t_s"] + 1.0 < t < r["t_s"] + 3.5  # ~4x of 0.5 s
+        elapsed_s = time.monotonic() - wall0  # 0.5 s, or more if this process waited for a core
+        assert r["t_s"] + 1.0 < t <= r["t_s"] + 4.0 * elapsed_s + 0.2  # 4x
         bad = c.put("/api/replay", json={"speed": 60}, headers=W)
         assert bad.status_code == 422 and "speed" in bad.text
 
@@ -117,7 +122,7 @@ def test_a_session_replays_in_every_view_with_pause_seek_and_speed(recorded):
 
 
 def test_an_uploaded_tlog_replays_and_a_damaged_one_says_where_it_stopped(recorded):
-    d, live = recorded
+    d, live, _ = recorded
     raw = Path(live.links[0].tlog.path).read_bytes()
     with TestClient(app_on(d)) as c:
         up = c.post("/api/replay/upload", files={"file": ("qgc-flight.tlog", raw)}, headers=W)
@@ -151,7 +156,7 @@ def test_an_uploaded_tlog_replays_and_a_damaged_one_says_where_it_stopped(record
 
 def test_a_file_without_a_flight_is_refused_and_a_leap_in_time_cannot_hang_the_server(
         recorded):
-    d, live = recorded
+    d, live, _ = recorded
     raw = Path(live.links[0].tlog.path).read_bytes()
     records, at = [], 0
     while at < len(raw):
