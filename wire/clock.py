@@ -7,14 +7,9 @@ wall-clock latency at a fixed rate of 1 is what made a flight's result depend on
 
 Every frame stamped ``remote_s`` that arrives at ``local_s`` bounds the peer's clock from below
 (it was at least ``remote_s`` then: transit and queueing are never negative). The rate is
-measured over the last ``RATE_WINDOW_S`` of local time (from the first stamp until then): a
-swarm or SITL on a loaded machine flies below its speedup, by how much changes with the load,
-and a rate averaged since the first stamp kept the slow start up for good. Under
-``stress-ng --cpu 2`` the station's flight seconds then fell 30 % behind the drones' own
-clocks and the relay sent 14 % fewer values than its rate in drone time. The estimate is
-the tightest bound among the arrivals of the last ``span_s`` (local; ``SPAN_S`` unless asked),
-each advanced at that rate, so a frame that waited in a socket while this side was busy does
-not make the peer look young.
+measured over everything since the first stamp. The estimate is the tightest bound among the
+arrivals of the last ``span_s`` (local; ``SPAN_S`` unless asked), each advanced at that rate,
+so a frame that waited in a socket while this side was busy does not make the peer look young.
 
 The span is short on purpose: a peer's clock need not run at a steady rate. SITL or a swarm
 under ``--speedup`` on a loaded machine stalls and resumes, and a bound advanced at the average
@@ -37,8 +32,6 @@ from collections import deque
 SAMPLES = 30  # recent bounds kept at most
 SPAN_S = 0.1  # local s of arrivals whose bounds count (longer: a peer's stall runs ahead)
 RATE_AFTER_S = 0.5  # local seconds of stamps before the rate is measured
-RATE_WINDOW_S = 10.0  # local s the rate is measured over (a stall's share stays small)
-RATE_ANCHOR_S = 0.5  # local s between the stamps kept as the window's start
 REBOOT_BACK_S = 2.0  # farther back than any reordering: the peer's clock restarted
 AGREE_S = 1.0  # a round trip's clock reading farther than this from the stamps' is not ours
 
@@ -52,7 +45,6 @@ class PeerClock:
         self.latency_s = 0.0  # peer s: the least one-way latency, from round trips
         self.restarts = 0  # the peer's clock went back: it rebooted
         self._first: tuple[float, float] | None = None  # (remote s, local s)
-        self._anchors: deque[tuple[float, float]] = deque()  # (remote s, local s), oldest first
         self._newest = float("-inf")  # newest stamp [remote s]
         self._bounds: deque[tuple[float, float]] = deque(maxlen=samples)  # (local s, remote s)
         self._trips: deque[tuple[float, float]] = deque(maxlen=8)  # (rtt s, missed peer s)
@@ -68,18 +60,12 @@ class PeerClock:
                 or remote_s < self._newest - REBOOT_BACK_S):
             self.restarts += self._first is not None
             self._first = (remote_s, local_s)  # first, or the peer rebooted
-            self._anchors = deque([self._first])
             self._newest = remote_s
             self._bounds.clear()
             self._trips.clear()
             self.latency_s = 0.0
         elif local_s - self._first[1] > RATE_AFTER_S:
-            anchors = self._anchors
-            while len(anchors) > 1 and anchors[1][1] <= local_s - RATE_WINDOW_S:
-                anchors.popleft()  # the window starts at the newest anchor before it
-            self.rate = (remote_s - anchors[0][0]) / (local_s - anchors[0][1])
-            if local_s - anchors[-1][1] >= RATE_ANCHOR_S:
-                anchors.append((remote_s, local_s))
+            self.rate = (remote_s - self._first[0]) / (local_s - self._first[1])
         self._newest = max(self._newest, remote_s)
         self._bounds.append((local_s, remote_s))
         while self._bounds[0][0] < local_s - self.span_s:

@@ -106,27 +106,14 @@ def test_peer_clock_bounds_from_stamps_and_a_round_trip_removes_the_latency():
 def test_a_peer_that_stalls_and_resumes_is_not_taken_for_a_reboot():
     """SITL or a swarm on a loaded machine: the peer's clock stops for 1.5 s (local), then
     runs on from where it stopped. Its stamps never go back, so it did not reboot: the rate
-    measured over the last RATE_WINDOW_S is kept (it was measured again from a second of
-    stamps, and the formation failed), and once the stalled bounds have left the window the
-    estimate is the peer's clock again."""
+    measured since the first stamp is kept (it was measured again from a second of stamps, and
+    the formation failed), and once the stalled bounds have left the window the estimate is
+    the peer's clock again."""
     c = PeerClock()
     for k in range(51):  # 2x, 10 Hz, 0-5 s local
         c.stamped(2.0 * 0.1 * k, 0.1 * k)
     assert abs(c.now(5.0) - 10.0) < 1e-9
     for k in range(40):  # resumed at 6.5 s local from 10.0 s of its own
         c.stamped(10.0 + 0.2 * k, 6.5 + 0.1 * k)
-    assert c.restarts == 0 and c.rate > 1.7  # over the window, stall included
+    assert c.restarts == 0 and c.rate > 1.7  # since the first stamp, stall included
     assert abs(c.now(10.4) - 17.8) < 0.1
-
-
-def test_the_rate_follows_a_peer_that_slows_down_for_good():
-    """A swarm at 2x that a busy machine holds to 1.4x from 20 s on: after one window the
-    rate is the new one (since the first stamp it would still read 1.7 at 40 s), and the clock
-    estimate follows the stamps."""
-    c = PeerClock()
-    remote = 0.0
-    for k in range(1, 401):  # 10 Hz, 40 s local
-        remote += 0.1 * (2.0 if k <= 200 else 1.4)
-        c.stamped(remote, 0.1 * k)
-    assert abs(c.rate - 1.4) < 0.01, c.rate
-    assert abs(c.now(40.0) - remote) < 1e-6
