@@ -351,17 +351,29 @@ class Station(Handlers):
                        f"{[link.describe() for link in self.links + self.forwards]}")
 
     async def run(self, stop: asyncio.Event) -> None:
-        """Relay at ``relay_hz`` of the drones' clocks, 1 Hz housekeeping, until ``stop``."""
+        """Relay at ``relay_hz`` of the drones' clocks, 1 Hz housekeeping, until ``stop``.
+
+        Rounds keep a fixed rate: each is due one period after the previous one was due, not
+        one period after it ran. Waiting a period after each round lost the loop's lateness
+        every time: under ``stress-ng --cpu 2`` the relay sent 4 690-4 844 values where 80 s
+        at 5 Hz over 14 entries are 5 600. A loop more than a period late skips the rounds it
+        missed rather than sending them in a burst."""
         next_s = 0.0
+        due = time.monotonic()
         while not stop.is_set():
             now = time.monotonic()
             if now >= next_s:
                 self._each_second(now)
                 self.monitor.update(now, {i for i, v in self.vehicles.items() if not v.lost})
                 next_s = now + 1.0
-            self.relay_once(now)
+            period = 1.0 / self.relay_hz / self.fleet_clock_rate()
+            if now >= due:
+                self.relay_once(now)
+                due += period
+                if due <= now:  # more than a period late: no burst of the missed rounds
+                    due = now + period
             try:
-                await asyncio.wait_for(stop.wait(), 1.0 / self.relay_hz / self.fleet_clock_rate())
+                await asyncio.wait_for(stop.wait(), max(due - time.monotonic(), 0.0))
             except TimeoutError:
                 pass
 
