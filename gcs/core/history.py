@@ -1,14 +1,19 @@
 """What the dashboard's plots open with: the formation's last ``HISTORY_S`` of station time,
 one sample a second, in flight seconds.
 
-Flight time is the drones' time as the formation flies it: the station's own seconds times
-the fleet's measured clock rate (``Fleet.clock_rate``: 2 for a swarm at 2x, 1 for real
-aircraft), summed round by round from the station's start. One axis for every drone, whose
-boot clocks differ, and the same as the reports' on a simulation run faster than real time.
+Flight time is the drones' time as the formation flies it, summed round by round from the
+station's start: the median over the live drones of how far each one's own clock advanced
+since the round before (``Vehicle.compare_clock``, as estimated from its stamps; never back).
+One axis for every drone, whose boot clocks differ, in drone seconds on a simulation run
+faster than real time. It used to be the station's seconds times the fleet's clock rate, which
+is averaged since the first stamp: under ``stress-ng --cpu 2`` a swarm whose speed the load
+changes then read 10.1 flight seconds where drone 1's clock advanced 14.2. Before any drone
+is heard, or with none advancing, the clock rate stands in (1 for real aircraft).
 """
 
 from __future__ import annotations
 
+import statistics
 from collections import deque
 
 HISTORY_S = 600.0  # station s of samples kept: the plots open with the last 10 minutes
@@ -24,11 +29,25 @@ class History:
         self.samples: deque[dict] = deque()
         self._last_now: float | None = None
         self._next_s: float | None = None
+        # each drone's clock at the last round [drone s], and its clock's restarts then
+        self._clock_s: dict[int, tuple[float, int]] = {}
 
     def update(self, station, now_s: float) -> None:
         """Advance flight time to station time ``now_s``; sample once a ``SAMPLE_S``."""
         if self._last_now is not None and now_s > self._last_now:
-            self.flight_s += station.fleet_clock_rate() * (now_s - self._last_now)
+            advances = []
+            for v in station.vehicles.values():
+                if v.lost or v.status is None or not v.compare_clock.known:
+                    continue
+                t, restarts = v.compare_clock.now(now_s), v.compare_clock.restarts
+                before, seen = self._clock_s.get(v.sysid, (None, restarts))
+                if before is None or seen != restarts:  # new, or it rebooted: from here on
+                    self._clock_s[v.sysid] = (t, restarts)
+                    continue
+                advances.append(max(t - before, 0.0))
+                self._clock_s[v.sysid] = (max(t, before), restarts)
+            self.flight_s += (statistics.median(advances) if advances
+                              else station.fleet_clock_rate() * (now_s - self._last_now))
         self._last_now = now_s
         if self._next_s is not None and now_s < self._next_s:
             return
