@@ -171,8 +171,11 @@ def test_relay_with_20_percent_loss_and_200_ms_delay_still_converges():
                                       "?loss=0.2&delay_ms=200&fault_seed=1"))
     faults = station.links[0].faults
     assert faults.dropped > 0.15 * station.relayed
-    rtts = [statistics.median(v.rtt_s) * v.clock_rate for v in station.vehicles.values()]
-    assert min(rtts) > 0.19 and max(rtts) < 0.3  # drone seconds
+    # the round trip the relay stamps as transit: the least of the last 8 (``one_way_s``), in
+    # drone seconds. Their median also holds the loop's waits: 0.27-0.30 s under stress-ng
+    # (0.2 s of delay and 4x 20 ms of lateness), which is why the transit does not use it
+    rtts = [2 * v.one_way_drone_ms / 1000 for v in station.vehicles.values()]
+    assert min(rtts) > 0.19 and max(rtts) < 0.3
     conv = _converged(station.gap_history)
     batch = Simulation(cfg, 0).run(100.0, log_every=10).converged_at()
     assert conv is not None and conv == pytest.approx(batch, rel=0.15)
