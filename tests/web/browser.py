@@ -1,6 +1,7 @@
 """What every browser test shares: Debian's chromium under Playwright, and an ``fgcs`` server
 process waited for until it answers ``/api/health``."""
 
+import contextlib
 import os
 import shutil
 import socket
@@ -55,3 +56,20 @@ def new_page(browser, errors: list):
     page = browser.new_context(viewport={"width": 1500, "height": 1000}).new_page()
     page.on("pageerror", lambda e: errors.append(str(e)))
     return page
+
+
+@contextlib.contextmanager
+def opened(url: str):
+    """A ``new_page`` of Debian's chromium at ``url``; on leaving, the browser closes and no
+    uncaught page error may have happened."""
+    from playwright.sync_api import sync_playwright
+
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    with sync_playwright() as p:
+        browser = launch(p)
+        errors: list = []
+        page = new_page(browser, errors)
+        page.goto(url)
+        yield page
+        browser.close()
+        assert errors == [], errors

@@ -15,9 +15,9 @@ from tests.web.browser import (
     FGCS,
     ROOT,
     free_tcp_port,
-    launch,
     needs_chromium,
     new_page,
+    opened,
     wait_until_up,
 )
 
@@ -57,18 +57,9 @@ def server(sweeps):
 
 @pytest.fixture(scope="module")
 def page(server):
-    from playwright.sync_api import sync_playwright
-
-    ARTIFACTS.mkdir(parents=True, exist_ok=True)
-    with sync_playwright() as p:
-        browser = launch(p)
-        errors = []
-        pg = new_page(browser, errors)
-        pg.on("dialog", lambda d: d.accept())  # the operator confirms
-        pg.goto(f"{server}/?token={TOKEN}")
+    with opened(f"{server}/?token={TOKEN}") as pg:
+        pg.on("dialog", lambda d: d.accept())  # the operator confirms (on a click, never at load)
         yield pg
-        assert errors == []
-        browser.close()
 
 
 def shot(pg, name):

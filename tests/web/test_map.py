@@ -19,9 +19,8 @@ from tests.web.browser import (
     FGCS,
     ROOT,
     free_tcp_port,
-    launch,
     needs_chromium,
-    new_page,
+    opened,
     wait_until_up,
 )
 
@@ -97,19 +96,10 @@ def _demo(*extra):
 @contextlib.contextmanager
 def _map_page(base: str):
     """The dashboard in chromium once its map draws the 8 drones; no page error on leaving."""
-    from playwright.sync_api import sync_playwright
-
-    ARTIFACTS.mkdir(parents=True, exist_ok=True)
-    with sync_playwright() as p:
-        browser = launch(p)
-        errors = []
-        page = new_page(browser, errors)
-        page.goto(f"{base}/?token={TOKEN}")
+    with opened(f"{base}/?token={TOKEN}") as page:
         page.wait_for_function("document.querySelectorAll('.map-drone').length === 8",
                                timeout=30000)
         yield page
-        browser.close()
-        assert errors == []
 
 
 @needs_chromium

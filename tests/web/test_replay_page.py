@@ -18,9 +18,8 @@ from tests.web.browser import (
     FGCS,
     ROOT,
     free_tcp_port,
-    launch,
     needs_chromium,
-    new_page,
+    opened,
     wait_until_up,
 )
 
@@ -53,15 +52,7 @@ def api(base, path):
 
 
 def test_the_replay_bar_plays_pauses_seeks_and_goes_back_to_live(server):
-    from playwright.sync_api import sync_playwright
-
-    ARTIFACTS.mkdir(parents=True, exist_ok=True)
-    with sync_playwright() as p:
-        browser = launch(p)
-        errors = []
-        page = new_page(browser, errors)
-        page.goto(f"{server}/?token={TOKEN}")
-
+    with opened(f"{server}/?token={TOKEN}") as page:
         page.wait_for_selector("#replay-bar:not([hidden])", timeout=10_000)
         assert page.locator("#replay-pill").is_visible()
         assert "replay of" in page.locator("#replay-source").inner_text()
@@ -107,28 +98,18 @@ def test_the_replay_bar_plays_pauses_seeks_and_goes_back_to_live(server):
         assert api(server, "/api/replay") == {"active": False}
         assert page.locator("#engage").evaluate("e => getComputedStyle(e).opacity") == "1"
         shot("4_live")
-        assert errors == []
-        browser.close()
 
 
 def test_the_flight_report_of_that_flight_renders_in_the_browser(server, tmp_path):
     """`fgcs report` of the recorded tlog, opened as a file: the metrics table first, every
     figure loaded (the README's report screenshot is this page)."""
-    from playwright.sync_api import sync_playwright
-
     out = tmp_path / "report.html"
     r = subprocess.run([FGCS, "report", str(FLIGHT["tlog"]), "--out", str(out), "--config",
                         str(DELTA)], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
-    with sync_playwright() as p:
-        browser = launch(p)
-        errors = []
-        page = new_page(browser, errors)
-        page.goto(out.as_uri())
+    with opened(out.as_uri()) as page:
         page.wait_for_load_state("load")
         first = page.evaluate("document.querySelector('h1').nextElementSibling?.tagName")
         assert page.locator("table").count() >= 1 and page.locator("img").count() >= 2, first
         assert page.evaluate("[...document.images].every(i => i.complete && i.naturalWidth)")
         page.screenshot(path=str(ARTIFACTS / "report.png"), full_page=False)
-        assert errors == []
-        browser.close()

@@ -13,9 +13,8 @@ from tests.web.browser import (
     FGCS,
     ROOT,
     free_tcp_port,
-    launch,
     needs_chromium,
-    new_page,
+    opened,
     wait_until_up,
 )
 
@@ -49,14 +48,7 @@ def server(tmp_path_factory):
 
 
 def test_stock_planes_show_their_autopilot_and_engage_only_in_guided(server):
-    from playwright.sync_api import sync_playwright
-
-    ARTIFACTS.mkdir(parents=True, exist_ok=True)
-    with sync_playwright() as p:
-        browser = launch(p)
-        errors = []
-        page = new_page(browser, errors)
-        page.goto(f"{server}/?token={TOKEN}")
+    with opened(f"{server}/?token={TOKEN}") as page:
         page.wait_for_selector("#fleet tbody tr:nth-child(3) td[data-mode='FLY_BY_WIRE_A']",
                                timeout=20_000)
         row = page.locator("#fleet tbody tr[data-sysid='1']").inner_text()
@@ -78,5 +70,3 @@ def test_stock_planes_show_their_autopilot_and_engage_only_in_guided(server):
             .every(td => td.dataset.control === 'true')""", timeout=10_000)
         assert page.locator("#command-results span.ok").count() == 3
         page.screenshot(path=str(ARTIFACTS / "stock_2_in_control.png"), full_page=True)
-        assert errors == []
-        browser.close()
