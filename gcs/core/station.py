@@ -366,9 +366,9 @@ class Station(Handlers):
                 self._each_second(now)
                 self.monitor.update(now, {i for i, v in self.vehicles.items() if not v.lost})
                 next_s = now + 1.0
-            period = 1.0 / self.relay_hz / self.fleet_clock_rate()
             if now >= due:
                 self.relay_once(now)
+                period = 1.0 / self.relay_hz / self.fleet_clock_rate()
                 due += period
                 if due <= now:  # more than a period late: no burst of the missed rounds
                     due = now + period

@@ -25,12 +25,20 @@ def _status(stamp_s: float):
                            0.0, 0.0, 0.0, 0.0, V_MPS, flags=Flags.ENGAGED).to_message()
 
 
-def _fly(st, rates, rng, start_wall_s=0.0, boot_s=None):
-    """Statuses every 0.1 drone s from each drone (0-40 ms of queueing), a history round every
-    0.1 wall s; ``rates`` is [(until wall s, drone s per wall s)]. Returns the drones' clock
-    advance [s]."""
+def _station():
+    cfg = load_config(CFG)
+    st = replay_station(cfg)
+    for i in cfg.ids:
+        st.fleet.vehicles[i] = Vehicle(i)
+    return st
+
+
+def _fly(st, rates, rng, start_wall_s=0.0):
+    """Statuses every 0.1 drone s from each drone, booted at ``start_wall_s`` (0-40 ms of
+    queueing), a history round every 0.1 wall s; ``rates`` is [(until wall s, drone s per
+    wall s)]. Returns (the drones' clock advance [s], the wall time at the end [s])."""
     ids = sorted(st.fleet.vehicles)
-    clock = dict.fromkeys(ids, 0.0) if boot_s is None else dict(boot_s)
+    clock = dict.fromkeys(ids, 0.0)
     start = dict(clock)
     wall, dt = start_wall_s, 0.01
     next_round = wall
@@ -46,28 +54,23 @@ def _fly(st, rates, rng, start_wall_s=0.0, boot_s=None):
             if wall >= next_round:
                 st.history.update(st, wall)
                 next_round += 0.1
-    return float(np.median([clock[i] - start[i] for i in ids])), clock, wall
+    return float(np.median([clock[i] - start[i] for i in ids])), wall
 
 
 def test_flight_seconds_follow_a_swarm_that_slows_down():
-    st = replay_station(load_config(CFG))
-    for i in load_config(CFG).ids:
-        st.fleet.vehicles[i] = Vehicle(i)
-    flown, _, _ = _fly(st, [(20.0, 2.0), (40.0, 1.4)], np.random.default_rng(3))
+    st = _station()
+    flown, _ = _fly(st, [(20.0, 2.0), (40.0, 1.4)], np.random.default_rng(3))
     assert abs(flown - 68.0) < 0.1
     assert abs(st.history.flight_s - flown) < 0.01 * flown + 0.2, (st.history.flight_s, flown)
 
 
 def test_a_rebooted_fleet_carries_the_flight_time_on():
     """Every drone restarts its clock (a new swarm): the axis neither goes back nor stalls."""
-    st = replay_station(load_config(CFG))
-    for i in load_config(CFG).ids:
-        st.fleet.vehicles[i] = Vehicle(i)
+    st = _station()
     rng = np.random.default_rng(4)
-    first, _, wall = _fly(st, [(10.0, 2.0)], rng)
+    first, wall = _fly(st, [(10.0, 2.0)], rng)
     before = st.history.flight_s
-    second, _, _ = _fly(st, [(wall + 10.0, 2.0)], rng, start_wall_s=wall,
-                        boot_s=dict.fromkeys(st.fleet.vehicles, 0.0))
+    second, _ = _fly(st, [(wall + 10.0, 2.0)], rng, start_wall_s=wall)
     assert abs(before - first) < 0.5
     # the reboot costs at most the round that sees it and the first status after it
     assert abs(st.history.flight_s - before - second) < 1.0, (st.history.flight_s, before, second)
