@@ -55,6 +55,21 @@ def test_a_replay_reproduces_the_live_ground_monitor(live):
     assert again.monitor.transitions[0][1] == "capturing"
 
 
+def test_a_replay_counts_the_loss_the_link_had_not_the_stations_own_frames(live):
+    """The tlog holds what the station sent too: one sequence per peer (its own encoder each),
+    interleaved, which read as one stream of sysid 255 showed 69-77 % loss for a lossless
+    flight. Those are frames it sent, not a stream it received: only the drones' count."""
+    station, path = live
+    _, replay, _ = replayed(path)
+    live_link = station.links[0]
+    assert len(live_link.peers) == 3 and live_link.stats.loss_pct() == 0.0  # loopback
+    assert replay.link.stats.loss_pct() == 0.0
+    streams = replay.link.stats.streams
+    assert {s for s, _ in streams} == {1, 2, 3}  # the drones' streams, all of them
+    for key, tr in live_link.stats.streams.items():
+        assert streams[key].received == tr.received
+
+
 def test_a_tlog_written_by_mavlogdump_replays(live, tmp_path):
     _, path = live
     out = tmp_path / "mavlogdump.tlog"
