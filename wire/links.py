@@ -134,9 +134,11 @@ class Link:
             del self.peers[key]  # garbage from a source never heard right: not a peer
         for msg in msgs:
             st.frames_in += 1
-            if msg.get_srcSystem() != self.sysid:  # ours (a replayed tlog, an echo): we sent
-                # it, one sequence per peer's encoder, not a stream we receive
-                st.tracker(msg.get_srcSystem(), msg.get_srcComponent()).add(msg.get_seq())
+            src = (msg.get_srcSystem(), msg.get_srcComponent())
+            if src != (self.sysid, self.compid):  # our own (a replayed tlog, an echo) we sent,
+                # one sequence per peer's encoder: not a stream we receive (an agent's own
+                # autopilot, same sysid and another compid, is one)
+                st.tracker(*src).add(msg.get_seq())
             if self.tlog is not None:
                 self.tlog.write(bytes(msg.get_msgbuf()), time.time())
             self.sink(msg, self, key, now_s)

@@ -87,6 +87,32 @@ def test_udpin_has_a_peer_per_source_and_counts_sequence_loss():
     assert echo[0].get_srcSystem() == 255 and link.stats.frames_out == 1
 
 
+def test_sequence_loss_skips_our_own_frames_but_not_our_autopilots():
+    """A tlog replayed holds what we sent, one sequence per peer interleaved: not a stream we
+    receive. An agent's link (sysid 3, compid 191) still counts its autopilot (3, 1)."""
+    async def run():
+        sink = Sink()
+        link = UdpLink(parse_link("udpin:127.0.0.1:0"), sink, 3, 191)
+        await link.open()
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        ours = [Codec(3, 191) for _ in range(3)]  # three peers' encoders, in step no more
+        autopilot = Codec(3, 1)
+        for k in range(40):
+            for c in ours[: 1 + k % 3]:
+                s.sendto(c.encode(heartbeat()), link.bound)
+            frame = autopilot.encode(heartbeat())
+            if k % 4:  # the autopilot loses one frame in four
+                s.sendto(frame, link.bound)
+        await until(lambda: len(sink.got) == 79 + 30)
+        s.close()
+        link.close()
+        return link
+
+    link = asyncio.run(run())
+    assert set(link.stats.streams) == {(3, 1)}
+    assert link.stats.loss_pct() == pytest.approx(100 * 9 / 39)  # gaps among seqs 1..39
+
+
 def test_a_link_keeps_its_codecs_reasons_for_damaged_frames():
     async def run():
         link = UdpLink(parse_link("udpin:127.0.0.1:0"), Sink(), 255, 190)
