@@ -133,7 +133,9 @@ def test_deleting_an_edge_marks_the_graph(page):
     page.wait_for_selector("#graph line[data-proposed='removed']", state="attached")
     assert page.locator("#graph line[data-proposed='removed']").get_attribute(
         "data-edge") == "6-8"
-    assert "disconnected" in page.locator("#edges-result").inner_text()
+    # the graph marks the edit as it is sent; the check's answer (the diff) comes after it
+    page.wait_for_function("document.querySelector('#edges-result').textContent"
+                           ".includes('disconnected')", timeout=20_000)
     shot(page, "5_edge_deleted")
     page.fill("#edges", "1-2, 2-3, 3-4, 3-5, 4-6, 5-7, 7-8")  # re-attach 8 through 7
     page.click("#edges-apply")
