@@ -51,6 +51,12 @@ def test_stock_planes_show_their_autopilot_and_engage_only_in_guided(server):
     with opened(f"{server}/?token={TOKEN}") as page:
         page.wait_for_selector("#fleet tbody tr:nth-child(3) td[data-mode='FLY_BY_WIRE_A']",
                                timeout=20_000)
+        # the autopilot's heartbeat (mode) comes first, the agent's status (who flies) after:
+        # under stress-ng drone 1's row still read "no status" when drone 3's mode showed
+        page.wait_for_function("""() => {
+            const tds = [...document.querySelectorAll('#fleet td[data-control]')];
+            return tds.length === 3 && tds.every(td => td.dataset.control !== '');
+        }""", timeout=20_000)
         row = page.locator("#fleet tbody tr[data-sysid='1']").inner_text()
         assert "ArduPilot" in row and "autopilot" in row and "disarmed" not in row
 
