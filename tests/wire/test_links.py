@@ -97,13 +97,14 @@ def test_sequence_loss_skips_our_own_frames_but_not_our_autopilots():
         s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         ours = [Codec(3, 191) for _ in range(3)]  # three peers' encoders, in step no more
         autopilot = Codec(3, 1)
+        sent = 0
         for k in range(40):
             for c in ours[: 1 + k % 3]:
-                s.sendto(c.encode(heartbeat()), link.bound)
+                sent += s.sendto(c.encode(heartbeat()), link.bound) > 0
             frame = autopilot.encode(heartbeat())
             if k % 4:  # the autopilot loses one frame in four
-                s.sendto(frame, link.bound)
-        await until(lambda: len(sink.got) == 79 + 30)
+                sent += s.sendto(frame, link.bound) > 0
+        await until(lambda: len(sink.got) == sent)
         s.close()
         link.close()
         return link
