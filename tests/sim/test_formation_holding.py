@@ -11,24 +11,37 @@ import numpy as np
 import pytest
 
 from formation.config import load_config, parse_config
+from sim.batch import batch
 from sim.bounds import convergence_bound
 from sim.simulator import Simulation
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
+SEEDS = range(5)
 
 
-def _fly(cfg, seed):
-    res = Simulation(cfg, seed).run(log_every=10)
+def _judge(res):
     conv = res.converged_at()
     after = res.max_gap_m[res.gap_t_s > conv] if conv is not None else np.array([np.inf])
     return conv, float(np.sqrt(np.mean(after ** 2))), res
 
 
-@pytest.mark.parametrize("seed", range(5))
-def test_wind_and_airspeed_mismatch_converge_near_the_physical_bound(seed):
+def _fly(cfg, seed):
+    return _judge(Simulation(cfg, seed).run(log_every=10))
+
+
+@pytest.fixture(scope="module")
+def mismatch_flights():
+    """The five seeds flown as one batch (``sim.batch``: each run's figures are a single
+    run's, tests/sim/test_batch.py): 21 s here against 54 s for five flights."""
     cfg = load_config(CONFIGS / "wind_mismatch_8.yaml")
+    return cfg, dict(zip(SEEDS, batch([(cfg, s) for s in SEEDS]).run_batch(), strict=True))
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_wind_and_airspeed_mismatch_converge_near_the_physical_bound(seed, mismatch_flights):
+    cfg, flights = mismatch_flights
     bound = convergence_bound(cfg, seed)
-    conv, rms, _ = _fly(cfg, seed)
+    conv, rms, _ = _judge(flights[seed])
     assert conv is not None, f"seed {seed} never converged (bound {bound.time_s:.0f} s)"
     assert rms < 0.3, rms
     # within twice the physical bound (the issue's 1.5x is met by 6 of seeds 0-9: README)
