@@ -20,9 +20,14 @@ from wire.clock import PeerClock
 CFG = Path(__file__).resolve().parents[2] / "configs" / "arduplane_3.yaml"
 LATENCY_WALL_S = 0.010  # each way, autopilot <-> agent
 OUT_OF_STEP_M = 25.0  # the outer planes start this far ahead of and behind the middle one
-FLIGHT_S = 160.0  # after engaging: ~55 s to converge, ~15 s to settle, then the steady part
-STEADY_S = 90.0  # four swings of the formation's slow limit cycle: 50 s (2.5 swings) left the
-# means 0.1 m apart at one speed, and the comparison missed by 1.6 cm once unloaded
+FLIGHT_S = 170.0  # after engaging: ~45 s to converge, ~45 s more for the rear role's first
+# hand-back, then the steady part
+STEADY_FROM_S = 90.0  # after engaging. From 70 s (the window before) the means held the first
+# hand-back: 25-40 s after the gaps fall below 2 m, drone 2 overshoots to 1.1 m behind drone 3
+# (the rear until then) for ~15 s and the role passes back. That swing made edge 2's mean
+# -0.18 m at both speeds in four unloaded flights, and +0.03 m at 2x on a busy CI machine:
+# 0.22 m from its 1x flight. From 90 s the same four flights read within 0.1 m of zero, 0.06 m
+# apart at most. Eighty seconds is four swings of the slow limit cycle.
 APPROACH_S = 70.0  # the approach: the largest gap's integral over this, from engaging
 
 
@@ -63,7 +68,7 @@ def approach_s(samples, edges, t0: float) -> float:
 
 def steady_gaps(samples, edges, t0: float) -> np.ndarray:
     tail = np.array([[xb[a] - xb[b] for a, b in edges] for t, xb, _ in samples
-                     if t > t0 + FLIGHT_S - STEADY_S])
+                     if t > t0 + STEADY_FROM_S])
     return tail.mean(axis=0)
 
 
@@ -73,9 +78,8 @@ def test_the_stock_path_converges_alike_at_two_speedups():
     4x, 1.5x and 3x) were tried and dropped: on a machine whose two cores are busy, the
     command latency that nothing can stamp (the agent's loop waiting for a core) grows with
     the speedup in the drone's clock as well, and moved the 4x and 3x steady gaps by 0.3-0.5 m
-    (as it would a SITL's), while 1x and 2x agreed to 0.08 m. The steady part is the last
-    50 s, a full swing of the formation's slow limit cycle (+-0.8 m over ~20 s): 30 s from
-    5 s after converging caught it mid-swing and differed by 0.3 m unloaded. The approach is
+    (as it would a SITL's), while 1x and 2x agreed to 0.08 m. The steady part is from
+    ``STEADY_FROM_S`` to the end, after the rear role's first hand-back (see there). The approach is
     the largest gap's integral (``approach_s``): a threshold's crossing time is that swing
     too, while both must end within 2 m."""
     slow_at, slow_gaps = _fly(1.0)
