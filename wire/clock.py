@@ -23,10 +23,23 @@ reading minus the stamps' estimate there is the least one-way latency the stamps
 the link is symmetric), kept as ``latency_s`` and added to the estimate. A stamp more than
 ``REBOOT_BACK_S`` behind the newest one (never behind an extrapolation) means the peer
 rebooted: it starts again.
+
+Arrivals are the kernel's (``arrival_s``): a datagram's local time is when it reached this
+host, not when this side's loop got round to reading it. Stamped when read, every value that
+waited for the loop looked younger than it was by the wait; on one loop hosting three stock
+agents, their autopilots and a station at 4x (arduplane_3), ~1 ms of wall time is 4 ms of drone
+time, and the rearmost estimate each drone used sat 0.04-0.14 m behind the rear's own x_bar,
+spread 0.14-0.18 m (a drone closing on that falls behind the rear and takes its role). With the
+kernel's stamps: 0.02-0.09 m ahead, spread 0.015-0.08 m. Stream links (TCP, serial) have no
+per-datagram stamp and keep the time they are read.
 """
 
 from __future__ import annotations
 
+import socket
+import struct
+import sys
+import time
 from collections import deque
 
 SAMPLES = 30  # recent bounds kept at most
@@ -34,6 +47,38 @@ SPAN_S = 0.1  # local s of arrivals whose bounds count (longer: a peer's stall r
 RATE_AFTER_S = 0.5  # local seconds of stamps before the rate is measured
 REBOOT_BACK_S = 2.0  # farther back than any reordering: the peer's clock restarted
 AGREE_S = 1.0  # a round trip's clock reading farther than this from the stamps' is not ours
+
+
+SIOCGSTAMP = 0x8906  # Linux ioctl: kernel receive time of the last datagram read on a socket
+_TIMEVAL = struct.Struct("@ll")  # struct timeval: seconds, microseconds (CLOCK_REALTIME)
+MAX_QUEUED_S = 5.0  # an older kernel stamp (or one ahead of the wall clock) is not believed
+
+
+def stamp_arrivals(sock: socket.socket) -> None:
+    """Have the kernel stamp every datagram ``sock`` receives (``arrival_s``); no-op where it
+    cannot (not Linux, not a datagram socket)."""
+    arrival_s(sock, 0.0)  # the first SIOCGSTAMP turns stamping on (and has none to give)
+
+
+def arrival_s(sock: socket.socket | None, now_s: float) -> float:
+    """When the datagram just read from ``sock`` reached this host [s, local monotonic].
+
+    The kernel's receive time (``SIOCGSTAMP``, in CLOCK_REALTIME) is carried into the monotonic
+    clock by its age now, so a step of the wall clock moves it only if it falls between the
+    datagram's arrival and now. ``now_s`` (monotonic, read as the datagram was taken) where the
+    kernel gives none: another OS, a stream socket, stamping not yet on, or a stamp older than
+    ``MAX_QUEUED_S`` or in the future (the wall clock stepped)."""
+    if sock is None or sys.platform != "linux":
+        return now_s
+    import fcntl
+
+    try:
+        sec, usec = _TIMEVAL.unpack(fcntl.ioctl(sock.fileno(), SIOCGSTAMP,
+                                                bytes(_TIMEVAL.size)))
+    except OSError:
+        return now_s
+    age_s = time.time() - (sec + usec * 1e-6)
+    return now_s - age_s if 0.0 <= age_s <= MAX_QUEUED_S else now_s
 
 
 class PeerClock:

@@ -2,7 +2,8 @@
 
 A link owns its transport and, per peer, one receive and one send ``Codec`` (pymavlink as a
 codec only: each peer its own parser, sequence numbers and signing streams). What it decodes
-goes to the station's ``sink(msg, link, peer, now_s)``; what the station sends goes out through
+goes to the station's ``sink(msg, link, peer, now_s)`` (``now_s``: a datagram's arrival, from
+the kernel's stamp, ``wire.clock.arrival_s``); what the station sends goes out through
 the link's fault injection (``wire.faults``) and, when recording, into the link's tlog.
 
 Peers: a ``udpin`` link has one per source address that sent a valid frame (signed, where
@@ -27,6 +28,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from wire.clock import arrival_s, stamp_arrivals
 from wire.codec import Codec, signing_key
 from wire.faults import Faults
 from wire.linkstats import Budget, LinkStats
@@ -208,7 +210,7 @@ class _Datagrams(asyncio.DatagramProtocol):
 
     def datagram_received(self, data: bytes, addr) -> None:
         key = addr if self.link.url.scheme == "udpin" else REMOTE
-        self.link.received(data, key, time.monotonic(), addr)
+        self.link.received(data, key, arrival_s(self.link.sock, time.monotonic()), addr)
 
     def error_received(self, exc) -> None:  # ICMP unreachable: the far end is not up (yet)
         self.link.error = f"{type(exc).__name__}: {exc}"
@@ -219,6 +221,7 @@ class UdpLink(Link):
     """``udpin`` (listen, one peer per source address) or ``udpout`` (send to one listener)."""
 
     transport: asyncio.DatagramTransport | None = None
+    sock: socket.socket | None = None  # the transport's, for its kernel arrival stamps
 
     async def open(self) -> None:
         loop = asyncio.get_running_loop()
@@ -235,6 +238,8 @@ class UdpLink(Link):
             self.transport, _ = await loop.create_datagram_endpoint(
                 lambda: _Datagrams(self), remote_addr=where)
             self.peer(REMOTE, where)
+        self.sock = self.transport.get_extra_info("socket")
+        stamp_arrivals(self.sock)  # now_s is when a datagram arrived, not when it was read
         self.up = True
         self._start_tlog()
 

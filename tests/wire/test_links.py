@@ -87,6 +87,44 @@ def test_udpin_has_a_peer_per_source_and_counts_sequence_loss():
     assert echo[0].get_srcSystem() == 255 and link.stats.frames_out == 1
 
 
+def test_a_datagram_read_late_is_stamped_with_its_arrival_on_both_udp_kinds():
+    """The loop is busy for 0.3 s after a frame arrives (a loaded companion computer, or one
+    loop hosting agents, autopilots and a station at 4x): the time the sink gets is the
+    kernel's arrival, so the relayed value's age counts the wait (``wire.clock.arrival_s``)."""
+    async def run(url, bind):
+        stamps = []
+        link = UdpLink(parse_link(url), lambda m, lk, k, now_s: stamps.append(now_s), 255, 190)
+        far = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        far.bind(("127.0.0.1", bind))
+        await link.open()
+        to = link.bound if url.startswith("udpin") else None
+        if to is None:  # udpout: the far end answers the link's first frame
+            link.send(heartbeat())
+            far.settimeout(2.0)
+            _, to = far.recvfrom(300)
+        before = time.monotonic()
+        far.sendto(Codec(1, 1).encode(heartbeat()), to)
+        after = time.monotonic()
+        time.sleep(0.3)  # the loop is busy: the datagram waits in the socket
+        read_from = time.monotonic()
+        await until(lambda: stamps)
+        far.close()
+        link.close()
+        return before, after, read_from, stamps[0]
+
+    port = free_udp_port()
+    for url, bind in (("udpin:127.0.0.1:0", 0), (f"udpout:127.0.0.1:{port}", port)):
+        before, after, read_from, stamp = asyncio.run(run(url, bind))
+        assert before - 0.001 <= stamp <= after + 0.001, (url, before, stamp, after)
+        assert read_from - stamp > 0.25, url
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
 def test_sequence_loss_skips_our_own_frames_but_not_our_autopilots():
     """A tlog replayed holds what we sent, one sequence per peer interleaved: not a stream we
     receive. An agent's link (sysid 3, compid 191) still counts its autopilot (3, 1)."""
