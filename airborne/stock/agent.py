@@ -233,7 +233,7 @@ class StockAgent:
             self._next_status_s = t + 0.1
             # stamped when it leaves, x_bar carried over the autopilot link's lag: the station
             # bounds this drone's clock by the stamps, which would miss that lag otherwise
-            lag_s = max(self.clock.now(now_s) - t, 0.0)
+            lag_s = max(self.clock.now(time.monotonic()) - t, 0.0)  # now_s: the fix's arrival
             self.station.send(self.status(msg.time_boot_ms, lag_s).to_message())
 
     # -- control -------------------------------------------------------------------------------
@@ -363,8 +363,9 @@ class StockAgent:
         comp = getattr(msg, "target_component", None)
         t = self.clock.now(now_s)  # arrival, in the autopilot's clock
         if kind == "TIMESYNC":  # answered here: the station's transit is to this agent
-            if msg.tc1 == 0 and self.clock.known:
-                self.station.send(mavlink.MAVLink_timesync_message(int(t * 1e9), msg.ts1))
+            if msg.tc1 == 0 and self.clock.known:  # in the autopilot's clock, as it leaves
+                tc1 = self.clock.now(time.monotonic())
+                self.station.send(mavlink.MAVLink_timesync_message(int(tc1 * 1e9), msg.ts1))
             return
         engage = kind == "COMMAND_LONG" and msg.command == mavlink.MAV_CMD_FORMATION_ENGAGE
         if engage and comp in (0, AGENT_COMPID):
