@@ -8,9 +8,14 @@ drone's median TIMESYNC round trip. Half a round trip is exact for symmetric lin
 asymmetric ones the *sum* is still exact when all links share the same split (the usual case:
 one radio type), and off by half the difference in asymmetry otherwise.
 
-It goes out on i's primary route, within that link's byte budget; edges are served starting at
-a rotating offset, so a budget-limited radio thins every edge alike instead of starving the
-last ones. Lost, conflicting and unknown drones are neither relayed nor relayed to; a
+It goes out on i's primary route, within that link's byte budget; edges are served least
+recently sent first (a queue in send order), so a budget-limited radio thins every edge alike
+instead of starving the last ones. A start offset rotating by one a round did not: at ~1.6
+messages a round for four edges, the rounds with room for a second message fell unevenly on the
+four offsets, and over 3 s the edges got 14 / 15 / 16 / 17 relays, once 14 to 18; ordering by
+the *round* last sent did no better (ties went by index: 14 / 14 / 17 / 18).
+
+Lost, conflicting and unknown drones are neither relayed nor relayed to; a
 disengaged drone is not relayed (``in_formation``), so in a tree the graph splits and each part
 converges on its own.
 """
@@ -30,7 +35,8 @@ class Relay:
         self.pairs = [p for a, b in edges for p in ((a, b), (b, a))]  # (user i, source j)
         self.sent = sent
         self.skipped = skipped  # over a link's budget
-        self._offset = 0
+        self._sends = 0  # relays sent by this relay, in order
+        self._last_sent = [0] * len(self.pairs)  # each pair's place in that order (0: never)
 
     @staticmethod
     def in_formation(v: Vehicle) -> bool:
@@ -47,10 +53,9 @@ class Relay:
     def once(self, now_s: float) -> int:
         """Send every edge's neighbour state once; returns how many went out."""
         vs = self.fleet.vehicles
-        n = len(self.pairs)
         sent = 0
-        for k in range(n):
-            i, j = self.pairs[(self._offset + k) % n]
+        for k in sorted(range(len(self.pairs)), key=self._last_sent.__getitem__):
+            i, j = self.pairs[k]
             vi, vj = vs.get(i), vs.get(j)
             if not (self.usable(vi) and self.usable(vj)) or not self.in_formation(vj):
                 continue
@@ -61,8 +66,9 @@ class Relay:
             if route.link.send(ns.to_message(), route.key, budgeted=True, now_s=now_s):
                 sent += 1
                 vi.messages_out += 1
+                self._sends += 1
+                self._last_sent[k] = self._sends
             else:
                 self.skipped += 1
-        self._offset = (self._offset + 1) % max(n, 1)
         self.sent += sent
         return sent
