@@ -42,6 +42,11 @@ import sys
 import time
 from collections import deque
 
+try:
+    import fcntl
+except ImportError:  # not a Unix: arrivals keep the time they are read
+    fcntl = None
+
 SAMPLES = 30  # recent bounds kept at most
 SPAN_S = 0.1  # local s of arrivals whose bounds count (longer: a peer's stall runs ahead)
 RATE_AFTER_S = 0.5  # local seconds of stamps before the rate is measured
@@ -52,6 +57,7 @@ AGREE_S = 1.0  # a round trip's clock reading farther than this from the stamps'
 SIOCGSTAMP = 0x8906  # Linux ioctl: kernel receive time of the last datagram read on a socket
 _TIMEVAL = struct.Struct("@ll")  # struct timeval: seconds, microseconds (CLOCK_REALTIME)
 MAX_QUEUED_S = 5.0  # an older kernel stamp (or one ahead of the wall clock) is not believed
+_KERNEL_STAMPS = fcntl is not None and sys.platform == "linux"  # SIOCGSTAMP is Linux's
 
 
 def stamp_arrivals(sock: socket.socket) -> None:
@@ -68,10 +74,8 @@ def arrival_s(sock: socket.socket | None, now_s: float) -> float:
     datagram's arrival and now. ``now_s`` (monotonic, read as the datagram was taken) where the
     kernel gives none: another OS, a stream socket, stamping not yet on, or a stamp older than
     ``MAX_QUEUED_S`` or in the future (the wall clock stepped)."""
-    if sock is None or sys.platform != "linux":
+    if sock is None or not _KERNEL_STAMPS:
         return now_s
-    import fcntl
-
     try:
         sec, usec = _TIMEVAL.unpack(fcntl.ioctl(sock.fileno(), SIOCGSTAMP,
                                                 bytes(_TIMEVAL.size)))

@@ -229,16 +229,16 @@ class UdpLink(Link):
         if self.url.scheme == "udpin":
             self.transport, _ = await loop.create_datagram_endpoint(
                 lambda: _Datagrams(self), local_addr=where)
-            sock = self.transport.get_extra_info("socket")
+            self.sock = self.transport.get_extra_info("socket")
             try:  # a burst of small datagrams from hundreds of drones must not overflow it
-                sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF_BYTES)
+                self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF_BYTES)
             except OSError:
                 pass  # the system's cap (net.core.rmem_max) applies
         else:
             self.transport, _ = await loop.create_datagram_endpoint(
                 lambda: _Datagrams(self), remote_addr=where)
+            self.sock = self.transport.get_extra_info("socket")
             self.peer(REMOTE, where)
-        self.sock = self.transport.get_extra_info("socket")
         stamp_arrivals(self.sock)  # now_s is when a datagram arrived, not when it was read
         self.up = True
         self._start_tlog()

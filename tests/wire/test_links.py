@@ -7,6 +7,7 @@ import time
 
 import pytest
 
+from tests.gcs.test_station_cli import free_udp_port
 from wire import formation_dialect as mavlink
 from wire.codec import Codec
 from wire.links import REMOTE, StreamLink, UdpLink
@@ -98,7 +99,7 @@ def test_a_datagram_read_late_is_stamped_with_its_arrival_on_both_udp_kinds():
         far.bind(("127.0.0.1", bind))
         await link.open()
         to = link.bound if url.startswith("udpin") else None
-        if to is None:  # udpout: the far end answers the link's first frame
+        if to is None:  # udpout: the far end learns the link's address from its first frame
             link.send(heartbeat())
             far.settimeout(2.0)
             _, to = far.recvfrom(300)
@@ -117,12 +118,6 @@ def test_a_datagram_read_late_is_stamped_with_its_arrival_on_both_udp_kinds():
         before, after, read_from, stamp = asyncio.run(run(url, bind))
         assert before - 0.001 <= stamp <= after + 0.001, (url, before, stamp, after)
         assert read_from - stamp > 0.25, url
-
-
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def test_sequence_loss_skips_our_own_frames_but_not_our_autopilots():
