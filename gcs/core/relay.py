@@ -3,10 +3,11 @@
 Each FORMATION_NEIGHBOR carries j's last FORMATION_STATUS, how long the station held it
 (``held_ms``: its age now in j's clock, estimated from j's least delayed recent arrivals,
 so time a datagram waited in the station's socket counts) and the station's estimate
-of its time on the wire (``transit_ms``): j -> station plus station -> i, each half that
-drone's median TIMESYNC round trip. Half a round trip is exact for symmetric links; for
-asymmetric ones the *sum* is still exact when all links share the same split (the usual case:
-one radio type), and off by half the difference in asymmetry otherwise.
+of its time on the wire (``transit_ms``): j -> station plus station -> i, each half the least
+of that drone's last 8 TIMESYNC round trips (``Vehicle.one_way_s``). Half a round trip is exact
+for symmetric links; for asymmetric ones the *sum* is still exact when all links share the
+same split (the usual case: one radio type), and off by half the difference in asymmetry
+otherwise.
 
 It goes out on i's primary route, within that link's byte budget; edges are served least
 recently sent first (a queue in send order), so a budget-limited radio thins every edge alike

@@ -213,6 +213,16 @@ class Station(Handlers):
                         link.send(hb, key)
             else:
                 link.send(hb, REMOTE)
+
+    def _ask_timesync(self, now_s: float) -> None:
+        """A TIMESYNC request to every drone, each stamped as it leaves: the round trip is
+        half of each drone's one-way transit (``Vehicle.one_way_s``). Called last in a turn
+        of the station's loop, just before it waits: what the station still had to do after
+        sending (the second's bookkeeping, a relay round) used to count in every round trip,
+        because a drone whose agent shares this loop (a stock agent hosted here, the tests'
+        swarm) reads only once the station waits; that made 2.6-9 ms of round trip on
+        loopback under load, ~1-4 ms of made-up transit each way, and every relayed value
+        looked that much younger: 0.06-0.28 m of steady gap on arduplane_3 at 4x."""
         self._timesync = {k: s for k, s in self._timesync.items() if now_s - s[1] < 5.0}
         for v in self.fleet.vehicles.values():
             route = v.primary(now_s)
@@ -221,8 +231,8 @@ class Station(Handlers):
             ts1 = time.monotonic_ns()
             while ts1 in self._timesync:
                 ts1 += 1
-            self._timesync[ts1] = (v.sysid, now_s)
             route.link.send(mavlink.MAVLink_timesync_message(0, ts1), route.key)
+            self._timesync[ts1] = (v.sysid, time.monotonic())  # as it left
 
     def watch_alerts(self, now_s: float) -> None:
         """Update the alert board (each relay round, right after the lost check, at station
@@ -362,7 +372,8 @@ class Station(Handlers):
         due = time.monotonic()
         while not stop.is_set():
             now = time.monotonic()
-            if now >= next_s:
+            second = now >= next_s
+            if second:
                 self._each_second(now)
                 self.monitor.update(now, {i for i, v in self.vehicles.items() if not v.lost})
                 next_s = now + 1.0
@@ -372,6 +383,8 @@ class Station(Handlers):
                 due += period
                 if due <= now:  # more than a period late: no burst of the missed rounds
                     due = now + period
+            if second:
+                self._ask_timesync(time.monotonic())  # last: see _ask_timesync
             try:
                 await asyncio.wait_for(stop.wait(), max(due - time.monotonic(), 0.0))
             except TimeoutError:

@@ -17,9 +17,9 @@ from wire.faults import Faults
 
 CONFIGS = Path(__file__).resolve().parents[3] / "configs"
 # Drone time per wall second. Kept low for slack: a process that cannot keep up with its
-# speedup slows the flight down (``fly``), but the station's TIMESYNC round trips then include
-# its own queueing and overstate the relay's transit (the open latency item); at 4-5x this
-# flaked on a loaded machine.
+# speedup slows the flight down (``fly``), and its stalls and catch-ups move the drones' clocks
+# against the station's wall clock; at 4-5x this flaked on a loaded machine (before the
+# round trips left out the station's own work, ``test_round_trips``).
 SPEEDUP = 2.0
 
 
