@@ -48,7 +48,15 @@ T_i = rho_i v. Then::
 copies advance at their rate (``Gains.advance_floor`` is 0), and a drone faster than the
 reference it would replace (T_i > rate + ``SAME_SPEED_MPS``) takes the rear's place only once
 more than ``REAR_HYSTERESIS_M`` behind: the overshoot of a fast drone behind the slowest one
-used to make it the reference, relay its higher top speed, and the rear role hunted. In steady
+used to make it the reference, relay its higher top speed, and the rear role hunted. The same
+holds between neighbours' estimates: one whose rate is more than ``SAME_SPEED_MPS`` above the
+slowest on offer is taken only once more than ``REAR_HYSTERESIS_M`` below it. Three stock
+ArduPlanes abreast (airspeed offsets -0.4 / +0.4 / 0 m/s, ``tests/gcs/test_stock_e2e.py``):
+the middle one took whichever of its two neighbours' estimates was a few cm lower, so the
+reference it relayed flipped between the slowest drone and the next every ~0.3 s, 0.4 m/s
+apart; the end drone's claims of the rear followed, and 5 flights in 10 ended 0.5-1.5 m RMS
+apart (with the rule 1 in 8, and 1 in 4 with two CPU hogs, before ``wire.loop.settled_heap``;
+the batch figures of wind_mismatch_8 are unchanged, to the digit). In steady
 state every drone averages the slowest drone's real speed with g = 0, whatever its airspeed
 offset or the wind; without adaptation the gap is Delta v / slope (15-20 m on default_8 with a
 4 m/s crosswind and +-1 m/s offsets).
@@ -174,11 +182,21 @@ class RearmostConsensus:
         if nb.rear_echo is not None:
             ok &= ~nb.rear_echo  # split horizon
         cand = np.where(ok, cand, np.inf)
-        best = lay.neighbour_min(cand)
-        pick = np.zeros(lay.n, np.int64)  # entry holding each drone's minimum (ties: the last)
+        key = cand
+        if top is not None and lay.owner.size:
+            # between neighbours' estimates: one faster than the slowest on offer counts only
+            # once REAR_HYSTERESIS_M below it (module docstring)
+            slowest = lay.neighbour_min(np.where(ok, nb.rear_rate, np.inf))
+            key = cand + np.where(nb.rear_rate > slowest[lay.owner] + SAME_SPEED_MPS,
+                                  REAR_HYSTERESIS_M, 0.0)
+        pick = np.zeros(lay.n, np.int64)  # entry holding each drone's choice (ties: the last)
         if lay.owner.size:
-            hit = np.flatnonzero(cand == best[lay.owner])
+            best_key = lay.neighbour_min(key)
+            hit = np.flatnonzero(key == best_key[lay.owner])
             pick[lay.owner[hit]] = hit
+            best = np.where(np.isfinite(best_key), cand[pick], np.inf)
+        else:
+            best = np.full(lay.n, np.inf)  # no neighbours
         own = x_bar <= best
         if top is not None and lay.owner.size:
             # a drone faster than the reference it would replace catches up by itself: it

@@ -189,3 +189,44 @@ def test_rearmost_integral_is_signed_bounded_and_unwinds_at_the_rear():
     for _ in range(2000):
         law.desired(x_bar, rate, nb(), 0.01)
     assert law.integral[0] < before and law.integral[0] == 0.0
+
+
+def test_a_faster_neighbours_estimate_a_few_cm_lower_does_not_become_the_reference():
+    """Speed adaptation: among its neighbours' estimates a drone takes one faster than the
+    slowest on offer only once it is REAR_HYSTERESIS_M lower. Three stock ArduPlanes abreast
+    (-0.4 / +0.4 / 0 m/s): the middle one took whichever estimate was a few cm lower, and the
+    reference it relayed flipped 0.4 m/s between the slowest drone and the next."""
+    from guidance.consensus import REAR_HYSTERESIS_M, NeighbourValues, RearmostConsensus
+    from guidance.graph import EdgeLayout
+
+    v = 20.0
+    lay = EdgeLayout(3, [(0, 1), (1, 2)])  # entries (owner <- other): 0<-1, 1<-2, 1<-0, 2<-1
+    assert list(lay.owner) == [0, 1, 1, 2] and list(lay.other) == [1, 2, 0, 1]
+    top = np.array([19.4, 20.4, 19.8])  # drone 0 the slowest, drone 1 the fastest
+    x_bar = np.array([100.0, 101.0, 99.97])
+
+    def desired(x2_m):
+        law = RearmostConsensus(lay, v, floor=15.0, slope=0.06)
+        x_bar[2] = x2_m
+        nb = NeighbourValues(
+            x_bar[lay.other], None,
+            rear=np.array([100.0, x2_m, 100.0, 100.0]),  # 0 and 2 offer their own x_bar
+            rear_rate=np.array([19.4, 19.8, 19.4, 19.4]),  # 0 hears its own estimate back
+            rear_age=np.zeros(4), rear_echo=np.array([True, False, False, False]))
+        out = law.desired(x_bar, np.full(3, 19.6), nb, 0.02, rho=top / v)
+        return law, out
+
+    law, out = desired(99.97)  # drone 2 a few cm behind drone 0, 0.4 m/s faster
+    assert law.via[1] == 2 and law.rear[1] == 100.0 and law.rear_rate[1] == 19.4  # drone 0's
+    # drone 1 asks the slowest drone's speed less the P term on its 1 m lead
+    assert out[1] == pytest.approx((19.4 - 0.06 * 1.0) / (20.4 / v))
+    law, _ = desired(100.0 - REAR_HYSTERESIS_M - 0.01)  # now well behind: it is the rear
+    assert law.via[1] == 1 and law.rear_rate[1] == 19.8
+    # without speed adaptation the plain minimum stands
+    law = RearmostConsensus(lay, v, floor=15.0, slope=0.06)
+    nb = NeighbourValues(x_bar[lay.other], None, np.array([100.0, 99.97, 100.0, 100.0]),
+                         np.array([19.4, 19.8, 19.4, 19.4]), np.zeros(4),
+                         np.array([True, False, False, False]))
+    x_bar[2] = 99.97
+    law.desired(x_bar, np.full(3, 19.6), nb, 0.02)
+    assert law.via[1] == 1
