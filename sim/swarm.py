@@ -29,7 +29,7 @@ from sim.simulator import Simulation
 from sim.vehicle import AUTOPILOT_COMPID, SimulatedDrone
 from wire import formation_dialect as mavlink
 from wire.codec import Codec
-from wire.loop import stop_on_signals
+from wire.loop import settled_heap, stop_on_signals
 from wire.messages import AGENT_COMPID
 from wire.signing import SigningState
 
@@ -37,7 +37,7 @@ from wire.signing import SigningState
 def _fly_group(cfg: FormationConfig, seed, only, station, duration_s, speedup,
                key=None) -> None:
     async def main() -> None:
-        with stop_on_signals(asyncio.Event()) as stop:
+        with stop_on_signals(asyncio.Event()) as stop, settled_heap():
             swarm = Swarm(build_drones(cfg, seed, only), cfg.sim.dt_s, signing_key=key)
             await swarm.run(station, duration_s, speedup, stop)
     asyncio.run(main())

@@ -1,5 +1,6 @@
-"""The asyncio edges every process shares: stopping on SIGINT/SIGTERM, and a fixed-rate
-schedule (station core, its web views, the airborne agent and the simulated swarm use them).
+"""The asyncio edges every process shares: stopping on SIGINT/SIGTERM, a fixed-rate
+schedule, and a heap the garbage collector's full passes do not stall (station core, its web
+views, the airborne agent and the simulated swarm use them).
 
 Time here is the event loop's clock (``loop.time()``, monotonic wall seconds).
 """
@@ -8,10 +9,12 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import gc
 import signal
 from collections.abc import AsyncIterator, Iterator
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
+_settled = 0  # settled_heap() blocks open in this process
 
 
 @contextlib.contextmanager
@@ -41,3 +44,26 @@ async def ticks(hz: float, stop: asyncio.Event) -> AsyncIterator[int]:
             delay = start + k / hz - loop.time()
         with contextlib.suppress(TimeoutError):
             await asyncio.wait_for(stop.wait(), delay)
+
+
+@contextlib.contextmanager
+def settled_heap() -> Iterator[None]:
+    """Keep the cyclic garbage collector's full passes short while inside: collect once, then
+    freeze what exists (``gc.freeze``), so a later full pass walks only what was allocated
+    since, not the whole heap (numpy, scipy, pydantic, pymavlink, the web app; a test suite).
+
+    A full pass stops the loop: 64 ms in a stock flight's own process (three ArduPlanes, their
+    agents, a station), ~150 ms in the test suite's. At 4x that is 0.25-0.6 s of a swarm's
+    clock the station and the agents then saw jump, and the relayed rearmost estimates spiked
+    by 2-5 m. Nested blocks share one freeze; the last to leave unfreezes."""
+    global _settled
+    if _settled == 0:
+        gc.collect()
+        gc.freeze()
+    _settled += 1
+    try:
+        yield
+    finally:
+        _settled -= 1
+        if _settled == 0:
+            gc.unfreeze()

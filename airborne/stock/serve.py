@@ -9,7 +9,7 @@ import time
 
 from airborne.stock.agent import StockAgent
 from formation.config import FormationConfig
-from wire.loop import stop_on_signals
+from wire.loop import settled_heap, stop_on_signals
 
 
 def hosted(cfg: FormationConfig, station_addr: tuple[str, int]) -> list[StockAgent]:
@@ -27,7 +27,7 @@ async def serve_agent(cfg: FormationConfig, sysid: int, autopilot_url: str, stat
     """``fgcs agent``: one agent until SIGINT/SIGTERM (or ``duration_s``), a line a second."""
     agent = StockAgent(cfg, sysid, autopilot_url, station_url, mapping_name)
     stop = asyncio.Event()
-    with stop_on_signals(stop):
+    with stop_on_signals(stop), settled_heap():
         task = asyncio.create_task(agent.run(stop))
         out(f"agent for drone {sysid}: autopilot {agent.ap.describe()}, station "
             f"{agent.station.describe()}, {agent.mapping} mapping")

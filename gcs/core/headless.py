@@ -12,7 +12,7 @@ from pathlib import Path
 
 from formation.config import FormationConfig
 from gcs.core.station import Station
-from wire.loop import stop_on_signals
+from wire.loop import settled_heap, stop_on_signals
 
 
 async def serve(cfg: FormationConfig, links: list[str], relay_hz: float = 5.0,
@@ -39,7 +39,7 @@ async def serve(cfg: FormationConfig, links: list[str], relay_hz: float = 5.0,
         ended = f", ended {len(r.unclean)} unclean session(s) {r.unclean}" if r.unclean else ""
         out(f"session {r.session_id} in {r.path}{ended}")
     stop = asyncio.Event()
-    with stop_on_signals(stop):
+    with stop_on_signals(stop), settled_heap():
         task = asyncio.create_task(station.run(stop))
         agent_tasks = [asyncio.create_task(a.run(stop)) for a in agents]
         for a in agents:

@@ -53,6 +53,7 @@ from gcs.server.routes import (
 )
 from gcs.server.routes.swarm import stop_process
 from gcs.server.settings import Settings
+from wire.loop import settled_heap
 from wire.messages import Flags
 
 
@@ -156,7 +157,8 @@ async def lifespan(app: FastAPI):
             if scene is not None:
                 tg.create_task(run_scene(scene, s.scene_hz, stop))
             try:
-                yield
+                with settled_heap():
+                    yield
             finally:
                 stop.set()
                 await replay.stop_player(app.state)

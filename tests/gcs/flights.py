@@ -5,6 +5,7 @@ import time
 
 from gcs.core.station import Station
 from sim.swarm import Swarm, build_drones
+from wire.loop import settled_heap
 
 MAX_LAG_WALL_S = 0.25  # a flight that falls further behind the wall clock slows down
 
@@ -23,8 +24,11 @@ async def fly(cfg, duration_s, speedup, seed=0, link="udpin:127.0.0.1:0", **stat
     swarm.started_wall_s = time.monotonic()
     try:
         # one loop flies the drones and runs the station: on a loaded machine the flight
-        # slows down (as SITL does) rather than runs many ticks while the station cannot read
-        await swarm.run(addr, duration_s, speedup, max_lag_wall_s=MAX_LAG_WALL_S)
+        # slows down (as SITL does) rather than runs many ticks while the station cannot read;
+        # on a settled heap, as `fgcs station` and `fgcs sim swarm` run (a full collection
+        # of the test suite's heap stalls the loop ~150 ms)
+        with settled_heap():
+            await swarm.run(addr, duration_s, speedup, max_lag_wall_s=MAX_LAG_WALL_S)
     finally:
         station.ended_s = time.monotonic()
         stop.set()
@@ -87,14 +91,19 @@ class StockFlight:
         self.planes = {d.sysid: d for d in self.swarm.drones}
         self.fly = asyncio.create_task(self.swarm.run(addr, self.duration_s, self.speedup,
                                                       self.stop))
+        self.heap = settled_heap()  # as the processes it stands for run (wire.loop)
+        self.heap.__enter__()
         return self
 
     async def __aexit__(self, *exc) -> None:
         self.stop.set()
-        await self.fly
-        for task in self.tasks:
-            await task
-        self.station.close()
+        try:
+            await self.fly
+            for task in self.tasks:
+                await task
+            self.station.close()
+        finally:
+            self.heap.__exit__(None, None, None)
 
     @property
     def t_s(self) -> float:
