@@ -10,13 +10,14 @@ from wire.loop import settled_heap
 MAX_LAG_WALL_S = 0.25  # a flight that falls further behind the wall clock slows down
 
 
-async def fly(cfg, duration_s, speedup, seed=0, link="udpin:127.0.0.1:0", **station_kw):
-    """Fly ``cfg``'s drones for ``duration_s`` of drone time through a station listening on
-    ``link`` (a free loopback port by default); returns (station, swarm), the station closed
+async def fly(cfg, duration_s, speedup, seed=0, link="udpin:127.0.0.1:0", station_cls=Station,
+              **station_kw):
+    """Fly ``cfg``'s drones for ``duration_s`` of drone time through a station (``station_cls``)
+    listening on ``link`` (a free loopback port by default); returns (station, swarm), closed
     and stamped with ``ended_s``, the flight's end, for snapshots read later; the drones' clock
     ran at ``swarm.t_s / (station.ended_s - swarm.started_wall_s)`` (the speedup, or less on a
     machine that could not keep up)."""
-    station = Station(cfg, [link], **station_kw)
+    station = station_cls(cfg, [link], **station_kw)
     addr = await station.start()
     stop = asyncio.Event()
     task = asyncio.create_task(station.run(stop))

@@ -14,8 +14,7 @@ from pathlib import Path
 
 from formation.config import load_config
 from gcs.core.station import Station
-from sim.swarm import Swarm, build_drones
-from tests.gcs.flights import MAX_LAG_WALL_S
+from tests.gcs.flights import fly
 
 CFG = Path(__file__).resolve().parents[3] / "configs" / "default_8.yaml"
 BUSY_S = 0.03  # wall seconds each relay round also takes (a large fleet's round)
@@ -34,22 +33,7 @@ class BusyStation(Station):
 
 def test_round_trips_leave_out_what_the_station_does_after_sending():
     cfg = load_config(CFG)
-
-    async def main():
-        station = BusyStation(cfg, ["udpin:127.0.0.1:0"])
-        addr = await station.start()
-        stop = asyncio.Event()
-        task = asyncio.create_task(station.run(stop))
-        swarm = Swarm(build_drones(cfg, 0), cfg.sim.dt_s)
-        try:
-            await swarm.run(addr, 12.0, 2.0, max_lag_wall_s=MAX_LAG_WALL_S)
-        finally:
-            stop.set()
-            await task
-            station.close()
-        return station
-
-    station = asyncio.run(main())
+    station, _ = asyncio.run(fly(cfg, 12.0, 2.0, station_cls=BusyStation))
     trips = {i: sorted(v.rtt_s) for i, v in station.vehicles.items()}
     assert sorted(trips) == cfg.ids and all(len(t) >= 3 for t in trips.values()), trips
     # loopback and a drone that answers as it reads: well under a busy round (before: each
