@@ -12,7 +12,7 @@ import asyncio
 import time
 from pathlib import Path
 
-from formation.config import load_config
+from formation.config import load_config, parse_config
 from gcs.core.station import Station
 from tests.gcs.flights import fly
 
@@ -32,7 +32,9 @@ class BusyStation(Station):
 
 
 def test_round_trips_leave_out_what_the_station_does_after_sending():
-    cfg = load_config(CFG)
+    data = load_config(CFG).model_dump(mode="json")  # two of its drones: a light swarm, so
+    data["drones"], data["graph"]["edges"] = data["drones"][:2], [[1, 2]]  # each answers at once
+    cfg = parse_config(data)
     station, _ = asyncio.run(fly(cfg, 12.0, 2.0, station_cls=BusyStation))
     trips = {i: sorted(v.rtt_s) for i, v in station.vehicles.items()}
     assert sorted(trips) == cfg.ids and all(len(t) >= 3 for t in trips.values()), trips
