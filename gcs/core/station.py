@@ -215,8 +215,8 @@ class Station(Handlers):
                 link.send(hb, REMOTE)
 
     def _ask_timesync(self, now_s: float) -> None:
-        """A TIMESYNC request to every drone, each stamped as it leaves: the round trip is
-        half of each drone's one-way transit (``Vehicle.one_way_s``). Called last in a turn
+        """A TIMESYNC request to every drone, each stamped as it leaves: half the least
+        round trip is that drone's one-way transit (``Vehicle.one_way_s``). Called last in a turn
         of the station's loop, just before it waits: what the station still had to do after
         sending (the second's bookkeeping, a relay round) used to count in every round trip,
         because a drone whose agent shares this loop (a stock agent hosted here, the tests'
