@@ -182,21 +182,20 @@ class RearmostConsensus:
         if nb.rear_echo is not None:
             ok &= ~nb.rear_echo  # split horizon
         cand = np.where(ok, cand, np.inf)
-        key = cand
-        if top is not None and lay.owner.size:
-            # between neighbours' estimates: one faster than the slowest on offer counts only
-            # once REAR_HYSTERESIS_M below it (module docstring)
-            slowest = lay.neighbour_min(np.where(ok, nb.rear_rate, np.inf))
-            key = cand + np.where(nb.rear_rate > slowest[lay.owner] + SAME_SPEED_MPS,
-                                  REAR_HYSTERESIS_M, 0.0)
         pick = np.zeros(lay.n, np.int64)  # entry holding each drone's choice (ties: the last)
+        best = np.full(lay.n, np.inf)  # no neighbours: no estimate
         if lay.owner.size:
+            key = cand
+            if top is not None:
+                # between neighbours' estimates: one faster than the slowest on offer counts
+                # only once REAR_HYSTERESIS_M below it (module docstring)
+                slowest = lay.neighbour_min(np.where(ok, nb.rear_rate, np.inf))
+                key = cand + np.where(nb.rear_rate > slowest[lay.owner] + SAME_SPEED_MPS,
+                                      REAR_HYSTERESIS_M, 0.0)
             best_key = lay.neighbour_min(key)
             hit = np.flatnonzero(key == best_key[lay.owner])
             pick[lay.owner[hit]] = hit
             best = np.where(np.isfinite(best_key), cand[pick], np.inf)
-        else:
-            best = np.full(lay.n, np.inf)  # no neighbours
         own = x_bar <= best
         if top is not None and lay.owner.size:
             # a drone faster than the reference it would replace catches up by itself: it
