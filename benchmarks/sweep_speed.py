@@ -1,7 +1,8 @@
 """Sweep speed: 1 000 runs of default_8 x 400 s (dt 0.01) on this machine, local, and the same
 chunks on a 2-worker Dask LocalCluster (identical rows).
 
-Run: ``python benchmarks/sweep_speed.py [--runs N] [--workers W] [--no-dask]``. The sweep is
+Run: ``python benchmarks/sweep_speed.py [--runs N] [--workers W] [--chunk-runs K]
+[--no-dask]``. The sweep is
 the issue's: default_8 flown for seeds 0..N-1 (3.2e8 drone-steps at N = 1 000), through
 ``fgcs sweep``'s own runner (spec, chunks, process pool, Parquet). Prints the wall time, runs/s
 and drone-steps/s beside the issue's target (<= 30 s), then whether the Dask rows equal the
@@ -31,13 +32,17 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--runs", type=int, default=1000)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--chunk-runs", type=int, default=None,
+                    help="runs per chunk (default: the runner's own plan)")
     ap.add_argument("--no-dask", action="store_true")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         spec = Path(tmp) / "speed.yaml"
         spec.write_text(yaml.safe_dump({"name": "speed", "base": str(ROOT / "configs" /
                                                                      "default_8.yaml"),
-                                        "duration_s": 400, "seeds": args.runs}))
+                                        "duration_s": 400, "seeds": args.runs,
+                                        **({"chunk_runs": args.chunk_runs}
+                                           if args.chunk_runs else {})}))
         sweep = load_sweep(spec)
         steps = sum(len(r.cfg.drones) * round(r.cfg.sim.duration_s / r.cfg.sim.dt_s)
                     for r in sweep.runs)

@@ -27,7 +27,7 @@ from sim.batch import batch, structure_key
 from sim.simulator import CONVERGED_GAP_M, Result
 from sim.sweep.spec import Sweep
 
-MAX_AUTO_CHUNK = 500
+MAX_AUTO_DRONES = 4000  # drones of a chunk the runner plans itself
 NEVER_WINDOW_S = 60.0  # residual of a run that never converged: over its last 60 s
 METRICS = ("drones", "converged", "converged_s", "residual_rms_m", "residual_max_m",
            "final_max_gap_m", "cap_s_per_drone", "max_abs_omega_radps",
@@ -77,14 +77,24 @@ def fly_chunk(runs: list[tuple[int, int, dict]]) -> list[dict[str, Any]]:
 
 def plan_chunks(sweep: Sweep, workers: int) -> list[list[int]]:
     """Run indices per chunk: runs that share a batch structure, in run order, in chunks of
-    ``chunk_runs`` (default: about two chunks per worker, at most 500 runs: a batch of 4 000
-    drones steps 1.6 x as many drone-steps per second as one of 1 000)."""
+    ``chunk_runs``. By default each structure's runs are split into as few equal chunks as
+    keep every worker busy and no chunk above ``MAX_AUTO_DRONES`` drones: a batch steps
+    faster the larger it is, up to about that size (1 000 default_8 runs on two workers: two
+    chunks of 4 000 drones, 47 s, against 58 s as four of 2 000). The price is coarse
+    progress and resumption: a stopped sweep flies its unfinished chunks again whole."""
     groups: dict[tuple, list[int]] = defaultdict(list)
     for run in sweep.runs:
         groups[structure_key(run.cfg)].append(run.index)
-    size = sweep.spec.chunk_runs or max(1, min(MAX_AUTO_CHUNK, math.ceil(
-        len(sweep.runs) / (2 * max(workers, 1)))))
-    return [idx[k:k + size] for idx in groups.values() for k in range(0, len(idx), size)]
+    workers = max(workers, 1)
+    chunks = []
+    for idx in groups.values():
+        size = sweep.spec.chunk_runs
+        if size is None:
+            drones = sum(len(sweep.runs[i].cfg.drones) for i in idx)
+            rounds = math.ceil(drones / (workers * MAX_AUTO_DRONES))
+            size = math.ceil(len(idx) / (workers * rounds))
+        chunks += [idx[k:k + size] for k in range(0, len(idx), size)]
+    return chunks
 
 
 def _column_type(values: list[Any]) -> str:

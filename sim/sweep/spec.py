@@ -96,8 +96,8 @@ class SweepSpec(Strict):
     grid: dict[str, list[Any]] = Field(default_factory=dict)
     random: RandomAxes | None = None
     chunk_runs: Annotated[int, Field(ge=1, le=10_000)] | None = Field(
-        None, description="runs flown as one batch (default: the runs spread over 2 chunks "
-        "per worker, at most 500)")
+        None, description="runs flown as one batch (default: as few equal chunks as keep "
+        "every worker busy, each of at most 4 000 drones)")
 
     @model_validator(mode="after")
     def _axes(self) -> SweepSpec:

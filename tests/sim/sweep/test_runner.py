@@ -9,7 +9,7 @@ import pytest
 import yaml
 
 from gcs.cli import main
-from sim.sweep.runner import read_rows, run_sweep, same_rows
+from sim.sweep.runner import MAX_AUTO_DRONES, plan_chunks, read_rows, run_sweep, same_rows
 from sim.sweep.spec import load_sweep
 
 CONFIGS = Path(__file__).resolve().parents[3] / "configs"
@@ -68,3 +68,24 @@ def test_a_folder_of_another_sweep_is_refused(tmp_path):
     other = load_sweep(_spec(tmp_path, duration_s=6))
     with pytest.raises(SweepError, match="holds another sweep"):
         run_sweep(other, tmp_path / "out", **quiet)
+
+
+def test_the_runner_plans_few_large_equal_chunks_that_keep_every_worker_busy(tmp_path):
+    """A batch steps faster the larger it is (up to a few thousand drones), so the runner's
+    own plan is one chunk per worker per round, each within MAX_AUTO_DRONES."""
+    def sizes(seeds, workers, **body):
+        sw = load_sweep(_spec(tmp_path, seeds=seeds, **body))
+        chunks = plan_chunks(sw, workers)
+        assert sorted(i for c in chunks for i in c) == list(range(len(sw.runs)))
+        return [len(c) for c in chunks]
+
+    per_chunk = MAX_AUTO_DRONES // 8  # default_8's drones
+    assert sizes(2 * per_chunk, 2) == [per_chunk, per_chunk]
+    n = 2 * per_chunk + 2  # two rounds of two chunks, not a third chunk of two runs
+    q = math.ceil(n / 4)
+    assert sizes(n, 2) == [q, q, q, n - 3 * q]
+    assert sizes(10, 2) == [5, 5]
+    assert sizes(3, 8) == [1, 1, 1]
+    assert sizes(10, 2, chunk_runs=3) == [3, 3, 3, 1]
+    # structures that cannot share a batch are chunked apart, each for every worker
+    assert sizes(4, 2, grid={"gains.consensus.window_periods": [0.5, 1.0]}) == [2, 2, 2, 2]
