@@ -2,11 +2,11 @@
 chunks on a 2-worker Dask LocalCluster (identical rows).
 
 Run: ``python benchmarks/sweep_speed.py [--runs N] [--workers W] [--chunk-runs K]
-[--no-dask]``. The sweep is
-the issue's: default_8 flown for seeds 0..N-1 (3.2e8 drone-steps at N = 1 000), through
-``fgcs sweep``'s own runner (spec, chunks, process pool, Parquet). Prints the wall time, runs/s
-and drone-steps/s beside the issue's target (<= 30 s), then whether the Dask rows equal the
-local ones. Wall times on this 2-core VM vary by about +-15 % from run to run.
+[--no-dask]``. The sweep is the issue's: default_8 flown for seeds 0..N-1 (3.2e8 drone-steps at
+N = 1 000), through ``fgcs sweep``'s own runner (spec, chunk plan unless ``--chunk-runs``,
+process pool, Parquet). Prints the wall time, runs/s and drone-steps/s beside the issue's
+target (<= 30 s), then whether the Dask rows equal the local ones. Wall times on this 2-core
+VM vary by about +-15 % from run to run.
 """
 
 from __future__ import annotations
