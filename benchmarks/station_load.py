@@ -152,10 +152,12 @@ def run(n: int, seconds: float, warmup_s: float) -> dict:
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
             s.bind(("127.0.0.1", 0))
             port = s.getsockname()[1]
+        # its log to a file: alerts at 100 drones fill a pipe read only at the end, and a
+        # station blocked writing its log stops serving (its status lines are few: piped)
+        log = (Path(tmp) / "station.log").open("w+")
         station = subprocess.Popen([FGCS, "station", "--config", str(path), "--link",
                                     f"udpin:127.0.0.1:{port}", "--record-dir", "none"],
-                                   cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                   text=True)
+                                   cwd=ROOT, stdout=subprocess.PIPE, stderr=log, text=True)
         try:
             time.sleep(1.5)
             probes = set(range(1, n + 1, 25))
@@ -173,7 +175,10 @@ def run(n: int, seconds: float, warmup_s: float) -> dict:
                 out[key] += bulk[key]
         finally:
             station.terminate()
-            text, err = station.communicate(timeout=30)
+            text, _ = station.communicate(timeout=30)
+            log.seek(0)
+            err = log.read()
+            log.close()
         lines = [ln for ln in text.splitlines() if ln.startswith("t ")]
         loss = [float(m.group(1)) for ln in lines if (m := re.search(r"loss ([\d.]+)%", ln))]
         out["station_loss_pct"] = loss[-1] if loss else float("nan")

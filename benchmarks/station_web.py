@@ -108,11 +108,14 @@ def run(n: int, clients: int, seconds: float, warmup_s: float, browser: bool = F
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / f"web_{n}.yaml"
         path.write_text(yaml.safe_dump(cfg))
+        # its log to a file: 100 drones raise alerts enough to fill a pipe nobody reads, and a
+        # station blocked writing its log neither serves nor stops
+        log = (Path(tmp) / "serve.log").open("w+")
         server = subprocess.Popen([FGCS, "serve", "--config", str(path), "--port", str(http),
                                    "--token", TOKEN, "--record-dir", "none"], cwd=ROOT,
-                                  stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+                                  stdout=subprocess.DEVNULL, stderr=log, text=True)
         try:
-            wait_until_up(server, f"http://127.0.0.1:{http}")
+            wait_until_up(server, f"http://127.0.0.1:{http}", log=log)
             drones = mp.get_context("spawn").Process(
                 target=_drones, args=(cfg, udp, warmup_s + seconds + 10))
             drones.start()
@@ -129,7 +132,7 @@ def run(n: int, clients: int, seconds: float, warmup_s: float, browser: bool = F
             page, close = _browser(f"http://127.0.0.1:{http}") if browser else (None, None)
             time.sleep(warmup_s)
             if page is not None:
-                page.wait_for_function(f"document.querySelectorAll('.map-drone').length >= {n}",
+                page.wait_for_function(f"FormationMap.drawn().length >= {n}",
                                        timeout=30000)
                 long0 = page.evaluate("window.__longTaskMs")
             t0, c0, r0 = time.monotonic(), cpu_s(server.pid), renderer_cpu_s()
@@ -141,7 +144,7 @@ def run(n: int, clients: int, seconds: float, warmup_s: float, browser: bool = F
             busy = markers = None
             if page is not None:
                 busy = 100 * (page.evaluate("window.__longTaskMs") - long0) / ((t1 - t0) * 1000)
-                markers = page.evaluate("document.querySelectorAll('.map-drone').length")
+                markers = page.evaluate("FormationMap.drawn().length")
                 close()
             stop.set()
             for t in threads:
@@ -151,6 +154,7 @@ def run(n: int, clients: int, seconds: float, warmup_s: float, browser: bool = F
         finally:
             server.terminate()
             server.wait(timeout=30)
+            log.close()
     rates, p99s = [], []
     for arr in series:
         a = np.array([x for x in arr if t0 <= x <= t1])

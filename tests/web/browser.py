@@ -33,15 +33,19 @@ def free_tcp_port() -> int:
 
 
 def wait_until_up(proc: subprocess.Popen, base: str, what: str = "the server",
-                  timeout_s: float = 30.0) -> None:
-    """Poll ``base``/api/health until it answers; fail with the server's stderr if it died."""
+                  timeout_s: float = 30.0, log=None) -> None:
+    """Poll ``base``/api/health until it answers; fail with the server's stderr (its pipe, or
+    the ``log`` file it writes to) if it died."""
     end = time.monotonic() + timeout_s
     while True:
         try:
             urllib.request.urlopen(f"{base}/api/health", timeout=1)
             return
         except OSError:
-            assert proc.poll() is None, proc.stderr.read()
+            if proc.poll() is not None:
+                if log is not None:
+                    log.seek(0)
+                raise AssertionError((log or proc.stderr).read()) from None
             assert time.monotonic() < end, f"{what} did not start"
             time.sleep(0.2)
 
