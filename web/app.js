@@ -20,6 +20,35 @@ let proposed = null;       // edge edit being checked: {added, removed}, drawn o
 const fmt = (x, d = 1) => (x === null || x === undefined || Number.isNaN(x)) ? "-" : Number(x).toFixed(d);
 const esc = s => String(s).replace(/[&<>"]/g, c => ({ "&": "&amp;", "<": "&lt;", ">": "&gt;", '"': "&quot;" }[c]));
 
+// Views redrawn ten times a second touch the page only where something changed: rewriting a
+// card's HTML made the browser lay out and repaint it even when nothing in it moved.
+function setText(el, text) { if (el.textContent !== text) el.textContent = text; }
+function setHTML(el, html) { if (el._html !== html) { el._html = html; el.innerHTML = html; } }
+
+// A table whose rows ({key, cls, tds: [cell HTML]}) are patched cell by cell: a row or cell
+// that did not change is not rebuilt (so a checkbox being clicked is not replaced under the
+// pointer). Rows are rebuilt only when their keys or order change.
+const cellTemplate = document.createElement("template");
+function patchRows(body, rows) {
+  const keys = rows.map(r => r.key).join(",");
+  if (body._keys !== keys) {
+    body._keys = keys;
+    body.innerHTML = rows.map(r => `<tr data-sysid="${r.key}" class="${r.cls}">${r.tds.join("")}</tr>`).join("");
+    [...body.rows].forEach((tr, i) => { tr._tds = rows[i].tds; });
+    return;
+  }
+  rows.forEach((r, i) => {
+    const tr = body.rows[i];
+    if (tr.className !== r.cls) tr.className = r.cls;
+    r.tds.forEach((html, k) => {
+      if (tr._tds[k] === html) return;
+      cellTemplate.innerHTML = html;
+      tr.replaceChild(cellTemplate.content.firstChild, tr.cells[k]);
+    });
+    tr._tds = r.tds;
+  });
+}
+
 // ---- live state ----------------------------------------------------------------------
 let wsAttempts = 0;  // WebSocket connections tried (a refused token stops them)
 
@@ -66,11 +95,11 @@ function render(s) {
   shownEpoch = epoch;
   if (opening) historyLoading = loadHistory().finally(() => { historyLoading = null; });
   renderReplay(s.replay);
-  $("config-name").textContent = s.config_name;
-  $("revision").textContent = s.revision;
-  $("state").textContent = s.state;
-  $("state").dataset.state = s.state;
-  $("max-gap").textContent = s.max_gap_m === null ? "-" : `${fmt(s.max_gap_m, 2)} m`;
+  setText($("config-name"), s.config_name);
+  setText($("revision"), String(s.revision));
+  setText($("state"), s.state);
+  if ($("state").dataset.state !== s.state) $("state").dataset.state = s.state;
+  setText($("max-gap"), s.max_gap_m === null ? "-" : `${fmt(s.max_gap_m, 2)} m`);
   renderAlerts(s.alerts);
   renderLinks(s.links);
   plot(s);  // every sample is kept; the drawing is paced
@@ -81,7 +110,11 @@ function render(s) {
 // drawn from the newest state at most every 100 ms and, when drawing takes longer, so that
 // it uses at most a fifth of the page's main thread. The cost is measured up to the frame the
 // drawing causes (style, layout and paint included, which the script's own time is not): at
-// 100 drones a draw on every /ws message kept the page's renderer at ~70 % of a core.
+// 100 drones a draw on every /ws message kept the page's renderer at ~70 % of a core. Not
+// counted: the map's later frames (MapLibre renders one as each tile its worker re-tiled
+// arrives), which in software WebGL are most of the page's long tasks (README, "Station web
+// load"; pacing on the Long Tasks API's share instead held every view to one draw in 2 s
+// on this machine and still missed the target, so it was not kept).
 const DRAW_SHARE = 0.2, DRAW_MIN_GAP_MS = 100;
 let drawAt = 0, drawQueued = false;
 function drawViews() {
@@ -133,42 +166,42 @@ function renderFleet(s) {
     const worst = alertOf.get(v.sysid);  // the row takes its drone's worst shown alert
     const cls = v.lost || v.conflict || worst === "error" ? "bad"
       : worst === "warning" || (st.flags & FLAGS.STALE_NEIGHBOUR) ? "warn" : "ok";
-    return `<tr data-sysid="${v.sysid}" class="${cls}${selected.has(v.sysid) ? " sel" : ""}">
-      <td class="pin"><input type="checkbox" data-select="${v.sysid}" ${selected.has(v.sysid) ? "checked" : ""}></td>
-      <td class="pin pin2" data-col="sysid"><span class="swatch" style="background:${Plots.colour(v.sysid - 1)}"></span>${v.sysid}</td>
-      <td>${fmt(st.x_bar_m)}</td><td data-gap="${gapOf.get(v.sysid) ?? ""}">${fmt(gapOf.get(v.sysid), 2)}</td>
-      <td>${fmt(st.amplitude_m, 2)}</td><td>${fmt(st.phi_m, 2)}</td><td>${fmt(st.e_m, 2)}</td>
-      <td>${modeOf(v)}</td>
-      <td data-mode="${esc(hb.mode || "")}">${esc(hb.mode || "-")}${hb.armed === false ? " (disarmed)" : ""}</td>
-      <td data-control="${v.in_control === null ? "" : v.in_control}">${v.in_control === null ? "on board" : v.in_control ? "agent" : "autopilot"}</td>
-      <td>${fmt(tel.alt_m, 0)}</td><td>${fmt(tel.groundspeed_mps, 2)}</td>
-      <td data-battery="${tel.battery_pct ?? ""}" class="${tel.sensors_unhealthy ? "warn" : ""}"
-        title="${tel.sensors_unhealthy ? "sensors enabled but unhealthy: 0x" + tel.sensors_unhealthy.toString(16) : ""}">${batteryText(tel)}</td>
-      <td data-gps="${tel.gps_fix_type ?? ""}">${gpsText(tel)}</td>
-      <td class="link" title="${esc(v.link || "")}">${esc(v.link || "-")}</td><td>${fmt(v.heartbeat_age_s)}</td>
-      <td>${fmt(v.loss_pct)}%</td><td>${esc(hb.autopilot_name || "-")}</td>
-      <td data-rev="${st.revision ?? ""}">${st.revision ?? "-"}</td></tr>`;
+    return { key: v.sysid, cls: `${cls}${selected.has(v.sysid) ? " sel" : ""}`, tds: [
+      `<td class="pin"><input type="checkbox" data-select="${v.sysid}" ${selected.has(v.sysid) ? "checked" : ""}></td>`,
+      `<td class="pin pin2" data-col="sysid"><span class="swatch" style="background:${Plots.colour(v.sysid - 1)}"></span>${v.sysid}</td>`,
+      `<td>${fmt(st.x_bar_m)}</td>`, `<td data-gap="${gapOf.get(v.sysid) ?? ""}">${fmt(gapOf.get(v.sysid), 2)}</td>`,
+      `<td>${fmt(st.amplitude_m, 2)}</td>`, `<td>${fmt(st.phi_m, 2)}</td>`, `<td>${fmt(st.e_m, 2)}</td>`,
+      `<td>${modeOf(v)}</td>`,
+      `<td data-mode="${esc(hb.mode || "")}">${esc(hb.mode || "-")}${hb.armed === false ? " (disarmed)" : ""}</td>`,
+      `<td data-control="${v.in_control === null ? "" : v.in_control}">${v.in_control === null ? "on board" : v.in_control ? "agent" : "autopilot"}</td>`,
+      `<td>${fmt(tel.alt_m, 0)}</td>`, `<td>${fmt(tel.groundspeed_mps, 2)}</td>`,
+      `<td data-battery="${tel.battery_pct ?? ""}" class="${tel.sensors_unhealthy ? "warn" : ""}"
+        title="${tel.sensors_unhealthy ? "sensors enabled but unhealthy: 0x" + tel.sensors_unhealthy.toString(16) : ""}">${batteryText(tel)}</td>`,
+      `<td data-gps="${tel.gps_fix_type ?? ""}">${gpsText(tel)}</td>`,
+      `<td class="link" title="${esc(v.link || "")}">${esc(v.link || "-")}</td>`, `<td>${fmt(v.heartbeat_age_s)}</td>`,
+      `<td>${fmt(v.loss_pct)}%</td>`, `<td>${esc(hb.autopilot_name || "-")}</td>`,
+      `<td data-rev="${st.revision ?? ""}">${st.revision ?? "-"}</td>`] };
   });
-  body.innerHTML = rows.join("");
-  $("fleet-count").textContent = `${s.vehicles.filter(v => !v.lost).length} live / ${s.vehicles.length}`;
+  patchRows(body, rows);
+  setText($("fleet-count"), `${s.vehicles.filter(v => !v.lost).length} live / ${s.vehicles.length}`);
 }
 
 function renderAlerts(alerts) {
   // errors first, then warnings, then info; per drone within each (the station sorts them)
-  $("alerts").innerHTML = alerts.map(a =>
+  setHTML($("alerts"), alerts.map(a =>
     `<li class="${a.severity}" data-kind="${a.kind}" data-sysid="${a.sysid ?? ""}"
          title="raised ${a.times} time${a.times === 1 ? "" : "s"} this session">${esc(a.text)}${
       a.times > 1 ? ` <small>(×${a.times})</small>` : ""}</li>`).join("") ||
-    "<li class='none'>none</li>";
-  $("alert-count").textContent = alerts.length ? `(${alerts.length})` : "";
+    "<li class='none'>none</li>");
+  setText($("alert-count"), alerts.length ? `(${alerts.length})` : "");
 }
 
 function renderLinks(links) {
-  $("links").querySelector("tbody").innerHTML = links.map(l =>
+  setHTML($("links").querySelector("tbody"), links.map(l =>
     `<tr class="${l.up ? "ok" : "bad"}"><td title="${esc(l.error || "")}">${esc(l.name)}${l.forward ? " (forward)" : ""}</td>
      <td>${l.up ? "yes" : "no"}</td><td>${fmt(l.rate_in_hz, 0)}</td><td>${fmt(l.rate_out_hz, 0)}</td>
      <td>${fmt(l.loss_pct)}%</td><td>${l.bad_frames}</td><td>${l.signed ? "yes" : "no"}</td>
-     <td><button class="small write" data-remove="${esc(l.name)}">remove</button></td></tr>`).join("");
+     <td><button class="small write" data-remove="${esc(l.name)}">remove</button></td></tr>`).join(""));
 }
 
 function plot(s) {

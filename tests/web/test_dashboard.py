@@ -77,6 +77,13 @@ def test_the_dashboard_lists_8_vehicles_and_its_plots_move(page):
                            timeout=20_000)
     assert {m.get_attribute("data-mode") for m in page.locator("#fleet td[data-mode]").all()} \
         == {"GUIDED"}
+    # the table is patched where it changed, not rebuilt: a row's checkbox (that a click may be
+    # on) stays the same element while the numbers beside it move
+    box = page.locator("#fleet input[data-select='1']").element_handle()
+    first = page.locator("#fleet tbody tr:first-child td:nth-child(3)").inner_text()
+    page.wait_for_function(f"document.querySelector('#fleet tbody tr:first-child "
+                           f"td:nth-child(3)').textContent !== '{first}'", timeout=10_000)
+    assert box.evaluate("el => el.isConnected")
     points = page.locator("#plot-error").get_attribute("data-points")
     page.wait_for_timeout(1500)
     later = page.locator("#plot-error").get_attribute("data-points")
