@@ -97,8 +97,7 @@ def _demo(*extra):
 def _map_page(base: str):
     """The dashboard in chromium once its map draws the 8 drones; no page error on leaving."""
     with opened(f"{base}/?token={TOKEN}") as page:
-        page.wait_for_function("document.querySelectorAll('.map-drone').length === 8",
-                               timeout=30000)
+        page.wait_for_function("FormationMap.drawn().length === 8", timeout=30000)
         yield page
 
 
@@ -124,32 +123,53 @@ def test_the_map_draws_drones_over_an_offline_pmtiles_basemap_read_by_range(tmp_
             assert magenta > 0.3, magenta  # the tiles are drawn (under paths and drones)
             page.wait_for_function(
                 "document.getElementById('map-info').textContent === 'basemap: PMTiles'")
-            # every drone is inside the map (fit and follow by default), north up
+            # every drone is drawn inside the map (fit and follow by default), north up
             box = page.locator("#map").bounding_box()
-            for m in page.locator(".map-drone").all():
-                b = m.bounding_box()
-                assert box["x"] <= b["x"] + b["width"] / 2 <= box["x"] + box["width"]
-                assert box["y"] <= b["y"] + b["height"] / 2 <= box["y"] + box["height"]
+            drawn = page.evaluate("FormationMap.drawn()")
+            assert sorted(d["sysid"] for d in drawn) == list(range(1, 9))
+            for d in drawn:
+                assert 0 <= d["point"]["x"] <= box["width"], d
+                assert 0 <= d["point"]["y"] <= box["height"], d
             assert page.evaluate("formationMap.getBearing()") == 0
-            # a drone's alerts are its arrow's tooltip and its worst severity is marked (warnings
-            # and errors ring it, as they colour its fleet row): the demo's drones ahead sit at
-            # the amplitude cap at first, an info alert, which colours neither
-            page.wait_for_selector(".map-drone[data-alert='info']", timeout=15000)
+            # a drone's worst severity is marked (warnings and errors ring it, as they colour its
+            # fleet row): the demo's drones ahead sit at the amplitude cap at first, an info
+            # alert, which colours neither
+            page.wait_for_function("FormationMap.drawn().some(d => d.alert === 'info')",
+                                   timeout=15000)
             marked = page.evaluate("""() => {  // one read: both views drew the same state
-                const m = document.querySelector(".map-drone[data-alert='info']");
-                const row = m && document.querySelector(
-                    `#fleet tr[data-sysid='${m.dataset.sysid}']`);
-                return m && {sysid: m.dataset.sysid, title: m.title, row: row.className,
-                             ring: getComputedStyle(m.querySelector("svg")).filter};
+                const d = FormationMap.drawn().find(d => d.alert === "info");
+                const row = document.querySelector(`#fleet tr[data-sysid='${d.sysid}']`);
+                const ringed = formationMap.queryRenderedFeatures({ layers: ["drone-alerts"] })
+                    .map(f => f.properties.sysid);
+                return { sysid: d.sysid, alerts: d.alerts, row: row.className,
+                         ringed: ringed.includes(d.sysid) };
             }""")
-            assert marked is not None
-            assert f"drone {marked['sysid']}: amplitude at its cap" in marked["title"], marked
-            assert "ok" in marked["row"].split() and marked["ring"] == "none", marked
-            # a click on a drone selects it in the fleet table too
-            page.locator(".map-drone[data-sysid='3']").click()
-            page.wait_for_function(
-                "document.querySelector('#fleet input[data-select=\"3\"]').checked")
-            page.wait_for_selector(".map-drone.sel[data-sysid='3']", timeout=3000)
+            assert f"drone {marked['sysid']}: amplitude at its cap" in marked["alerts"], marked
+            assert "ok" in marked["row"].split() and not marked["ringed"], marked
+            # hovering an arrow shows its drone's alerts; a click selects it in the fleet table
+            assert _point_at(page, box, 3, page.mouse.move, "document.querySelector("
+                             "'.map-tip')?.innerText").startswith("drone 3")
+            _point_at(page, box, 3, page.mouse.click,
+                      "document.querySelector('#fleet input[data-select=\"3\"]').checked")
+            page.wait_for_function("FormationMap.drawn().find(d => d.sysid === 3)?.sel",
+                                   timeout=3000)
+
+
+def _point_at(page, box: dict, sysid: int, act, outcome: str):
+    """Move to or click on a drone's arrow where it is drawn now, until ``outcome`` (a JS
+    expression) is true: its value. The drones fly on (at the demo's 2x, ~30 px a second
+    here), so the point is read just before, and tried again if the arrow had moved away from
+    under the pointer (a tooltip goes when its drone leaves the pointer)."""
+    for _ in range(5):
+        d = page.evaluate(f"FormationMap.drawn().find(d => d.sysid === {sysid})")
+        act(box["x"] + d["point"]["x"], box["y"] + d["point"]["y"])
+        from playwright.sync_api import TimeoutError as PlaywrightTimeout
+
+        try:
+            return page.wait_for_function(outcome, timeout=1000).json_value()
+        except PlaywrightTimeout:
+            continue
+    raise AssertionError(f"pointing at drone {sysid} never gave {outcome}")
 
 
 @needs_chromium
