@@ -20,7 +20,7 @@ let loaded = false;  // the style's first load is done: sources exist
 let follow = true;
 let fitted = false;
 let lastBounds = null;
-const polled = {};  // source -> the GeoJSON text it was last given by poll()
+const polled = {};  // source -> the GeoJSON text applyGeometry() last gave it
 const trails = new Map();   // sysid -> [[lon, lat, t_page_s]]
 let shown = [];             // the drones drawn last: [{sysid, lngLat, alert, sel, lost}]
 const TRAIL_DRAW_S = 1;
@@ -30,13 +30,13 @@ let lastTrailDraw = 0;
 // drones and the edges between them) is one source, "live" (a feature's "kind" says which),
 // and sources that change often are tiled up to zoom 14 only (0.3 m quantisation, overzoomed
 // beyond: fewer tiles to re-tile).
-const liveSource = () => ({ type: "geojson", data: EMPTY, maxzoom: 14 });
+const changingSource = () => ({ type: "geojson", data: EMPTY, maxzoom: 14 });
 const isDrone = ["==", ["get", "kind"], "drone"];
 
 function style(hasBasemap) {
   const sources = {
     grid: { type: "geojson", data: EMPTY }, paths: { type: "geojson", data: EMPTY },
-    envelopes: liveSource(), trails: liveSource(), live: liveSource(),
+    envelopes: changingSource(), trails: changingSource(), live: changingSource(),
   };
   const layers = [{ id: "background", type: "background", paint: { "background-color": "#f4f5f2" } }];
   if (hasBasemap) {
@@ -115,8 +115,13 @@ function live(s) {
   const now = performance.now() / 1000;
   const at = new Map();  // sysid -> [lon, lat]
   const selected = window.Dashboard ? window.Dashboard.selected : new Set();
-  const alertOf = new Map();  // sysid -> worst severity (the station sends errors first)
-  for (const a of s.alerts || []) if (a.sysid !== null && !alertOf.has(a.sysid)) alertOf.set(a.sysid, a.severity);
+  // sysid -> {worst severity (the station sends errors first), texts}
+  const alertsOf = new Map();
+  for (const a of s.alerts || []) {
+    if (a.sysid === null) continue;
+    if (!alertsOf.has(a.sysid)) alertsOf.set(a.sysid, { worst: a.severity, texts: [] });
+    alertsOf.get(a.sysid).texts.push(a.text);
+  }
   const drones = [];
   for (const v of s.vehicles) {
     const tel = v.telemetry || {};
@@ -124,7 +129,7 @@ function live(s) {
     const id = v.sysid, p = [tel.lon_deg, tel.lat_deg];
     at.set(id, p);
     const sel = selected.has(id);
-    const alert = v.lost || v.conflict ? "error" : alertOf.get(id) || "";
+    const alert = v.lost || v.conflict ? "error" : alertsOf.get(id)?.worst || "";
     drones.push({ type: "Feature", geometry: { type: "Point", coordinates: p },
       properties: { kind: "drone", sysid: id, course: tel.course_deg ?? 0, lost: !!v.lost, sel, alert,
                     arrow: `arrow-${(id - 1) % DRONE_COLOURS.length}-${sel ? 1 : 0}`,
@@ -136,7 +141,7 @@ function live(s) {
   }
   for (const id of trails.keys()) if (!at.has(id)) trails.delete(id);
   shown = drones.map(f => ({ ...f.properties, lngLat: f.geometry.coordinates,
-    alerts: (s.alerts || []).filter(a => a.sysid === f.properties.sysid).map(a => a.text) }));
+    alerts: alertsOf.get(f.properties.sysid)?.texts || [] }));
   if (now - lastTrailDraw > TRAIL_DRAW_S) {  // trails grow slowly: redrawn once a second
     lastTrailDraw = now;
     map.getSource("trails").setData({ type: "FeatureCollection", features: [...trails].map(([id, t]) => ({

@@ -160,11 +160,11 @@ def _point_at(page, box: dict, sysid: int, act, outcome: str):
     expression) is true: its value. The drones fly on (at the demo's 2x, ~30 px a second
     here), so the point is read just before, and tried again if the arrow had moved away from
     under the pointer (a tooltip goes when its drone leaves the pointer)."""
+    from playwright.sync_api import TimeoutError as PlaywrightTimeout
+
     for _ in range(5):
         d = page.evaluate(f"FormationMap.drawn().find(d => d.sysid === {sysid})")
         act(box["x"] + d["point"]["x"], box["y"] + d["point"]["y"])
-        from playwright.sync_api import TimeoutError as PlaywrightTimeout
-
         try:
             return page.wait_for_function(outcome, timeout=1000).json_value()
         except PlaywrightTimeout:
