@@ -17,6 +17,9 @@ from __future__ import annotations
 
 import numpy as np
 
+SMALL_ANGLE_RAD = 0.05  # largest per-step turn angle done by series (small_rotation)
+RESYNC_STEPS = 1024  # steps between taking the carried heading afresh from theta
+
 
 class Wind:
     """Steady wind plus per-drone OU gusts [m/s], advanced by ``step(dt_s)``."""
@@ -61,19 +64,22 @@ class Unicycles:
         self.rk4 = integrator == "rk4"
         self.saturated = np.zeros(self.px.size, bool)
         self._cos = self._sin = self._theta_seen = None
+        self._since_sync = 0
 
     def velocity(self) -> tuple[np.ndarray, np.ndarray]:
         """Ground velocity p_dot [m/s] (air-relative velocity plus wind)."""
         v = self.airspeed
-        c, s = self._trig(self.theta)
-        self._theta_seen, self._cos, self._sin = self.theta, c, s
+        c, s = self._heading()
         return v * c + self.wind.wx, v * s + self.wind.wy
 
-    def _trig(self, th):
-        """cos, sin of theta, reusing those ``velocity`` computed for the same state."""
-        if self._cos is not None and self._theta_seen is th:
-            return self._cos, self._sin
-        return np.cos(th), np.sin(th)
+    def _heading(self) -> tuple[np.ndarray, np.ndarray]:
+        """(cos theta, sin theta): the unit heading the steps carry along with theta, taken
+        afresh from theta every ``RESYNC_STEPS`` steps and whenever theta was replaced."""
+        th = self.theta
+        if self._theta_seen is not th or self._since_sync >= RESYNC_STEPS:
+            self._cos, self._sin = np.cos(th), np.sin(th)
+            self._theta_seen, self._since_sync = th, 0
+        return self._cos, self._sin
 
     def step(self, omega: np.ndarray, dt_s: float) -> None:
         """Advance by ``dt_s`` with ``omega`` [rad/s] held (clipped to the plant limit)."""
@@ -83,20 +89,34 @@ class Unicycles:
             omega = np.minimum(np.maximum(omega, -lim), lim)
         v, th = self.airspeed, self.theta
         wx, wy = self.wind.wx, self.wind.wy
-        if self.rk4:
-            half = th + 0.5 * dt_s * omega
-            end = th + dt_s * omega
-            c0, s0 = self._trig(th)
-            c1, s1 = np.cos(end), np.sin(end)
-            c = (c0 + 4.0 * np.cos(half) + c1) / 6.0
-            s = (s0 + 4.0 * np.sin(half) + s1) / 6.0
-            self.px = self.px + dt_s * (v * c + wx)
-            self.py = self.py + dt_s * (v * s + wy)
-            self.theta = end
-            self._theta_seen, self._cos, self._sin = end, c1, s1  # the next velocity()'s
+        c0, s0 = self._heading()
+        if self.rk4:  # Simpson's rule over the step of cos, sin at theta, theta + a, theta + 2a
+            ca, sa = small_rotation(0.5 * dt_s * omega)
+            c_half, s_half = c0 * ca - s0 * sa, s0 * ca + c0 * sa
+            c1, s1 = c_half * ca - s_half * sa, s_half * ca + c_half * sa
+            c = (c0 + 4.0 * c_half + c1) * (1.0 / 6.0)
+            s = (s0 + 4.0 * s_half + s1) * (1.0 / 6.0)
         else:
-            c, s = self._trig(th)
-            self.px = self.px + dt_s * (v * c + wx)
-            self.py = self.py + dt_s * (v * s + wy)
-            self.theta = th + dt_s * omega
+            ca, sa = small_rotation(dt_s * omega)
+            c, s = c0, s0
+            c1, s1 = c0 * ca - s0 * sa, s0 * ca + c0 * sa
+        self.px = self.px + dt_s * (v * c + wx)
+        self.py = self.py + dt_s * (v * s + wy)
+        self.theta = th + dt_s * omega
+        self._theta_seen, self._cos, self._sin = self.theta, c1, s1
+        self._since_sync += 1
         self.wind.step(dt_s)
+
+
+def small_rotation(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(cos a, sin a) for a step's turn angle a [rad]: Taylor series in a^2 where
+    |a| <= SMALL_ANGLE_RAD (truncation below 1e-17, i.e. within an ulp of libm), np.cos and
+    np.sin elsewhere. Decided per drone, so a drone's numbers never depend on the others'."""
+    a = np.asarray(a, float)
+    a2 = a * a
+    c = 1.0 + a2 * (-1.0 / 2 + a2 * (1.0 / 24 + a2 * (-1.0 / 720 + a2 * (1.0 / 40320))))
+    s = a * (1.0 + a2 * (-1.0 / 6 + a2 * (1.0 / 120 + a2 * (-1.0 / 5040 + a2 * (1.0 / 362880)))))
+    big = np.flatnonzero(np.abs(a) > SMALL_ANGLE_RAD)
+    if big.size:
+        c[big], s[big] = np.cos(a[big]), np.sin(a[big])
+    return c, s
