@@ -158,6 +158,7 @@ class RearmostConsensus:
         self.damping_s = damping_s
         self.ff = np.full(layout.n, v)  # achieved speed asked of each drone at g = 0 [m/s]
         self.slope, self.k_i, self.max_age_s = slope, k_i, max_age_s
+        self._integrates = bool(np.any(k_i))  # (np.any on a scalar costs ~10 us a tick)
         n = layout.n
         self.rear = np.full(n, np.inf)
         self.rear_rate = np.zeros(n)
@@ -182,19 +183,18 @@ class RearmostConsensus:
         if nb.rear_echo is not None:
             ok &= ~nb.rear_echo  # split horizon
         cand = np.where(ok, cand, np.inf)
-        pick = np.zeros(lay.n, np.int64)  # entry holding each drone's choice (ties: the last)
-        best = np.full(lay.n, np.inf)  # no neighbours: no estimate
-        if lay.owner.size:
-            key = cand
-            if top is not None:
-                # between neighbours' estimates: one faster than the slowest on offer counts
-                # only once REAR_HYSTERESIS_M below it (module docstring)
-                slowest = lay.neighbour_min(np.where(ok, nb.rear_rate, np.inf))
-                key = cand + np.where(nb.rear_rate > slowest[lay.owner] + SAME_SPEED_MPS,
-                                      REAR_HYSTERESIS_M, 0.0)
-            best_key = lay.neighbour_min(key)
-            hit = np.flatnonzero(key == best_key[lay.owner])
-            pick[lay.owner[hit]] = hit
+        # best: each drone's chosen estimate (inf: none); pick: the entry holding it
+        if not lay.owner.size:
+            best, pick = np.full(lay.n, np.inf), np.zeros(lay.n, np.int64)
+        elif top is None:
+            best, pick = lay.neighbour_argmin(cand)
+        else:
+            # between neighbours' estimates: one faster than the slowest on offer counts
+            # only once REAR_HYSTERESIS_M below it (module docstring)
+            slowest = lay.neighbour_min(np.where(ok, nb.rear_rate, np.inf))
+            key = cand + np.where(nb.rear_rate > slowest[lay.owner] + SAME_SPEED_MPS,
+                                  REAR_HYSTERESIS_M, 0.0)
+            best_key, pick = lay.neighbour_argmin(key)
             best = np.where(np.isfinite(best_key), cand[pick], np.inf)
         own = x_bar <= best
         if top is not None and lay.owner.size:
@@ -219,7 +219,7 @@ class RearmostConsensus:
             lead = gap + self.damping_s * (x_bar_dot - self.ff)  # the gap, damped by its rate
             raw = np.where(own, np.inf, (self.ff - self.slope * lead) / rho) - self.integral
         out = np.minimum(np.maximum(raw, self.floor), self.v)
-        if np.any(self.k_i):
+        if self._integrates:
             self._integrate(x_bar, nb, best, raw, dt_s)
         return out
 

@@ -14,6 +14,9 @@ import numpy as np
 from scipy.sparse import coo_array
 from scipy.sparse.csgraph import connected_components
 
+COLUMNS_MIN_N = 64  # drones from which neighbour_argmin goes column by column
+COLUMNS_MAX_DEGREE = 8  # ... when no drone has more entries than this
+
 
 class EdgeLayout:
     """Directed neighbour entries of an undirected graph on ``n`` drones."""
@@ -56,6 +59,45 @@ class EdgeLayout:
             out[self.with_neighbours] = np.minimum.reduceat(values, self.starts)
         return out
 
+
+    def neighbour_argmin(self, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Per drone, the minimum of ``values`` over its entries (inf with none) and the entry
+        holding it (the last of equal ones; 0 with none). Large graphs of low degree (a
+        sweep's batch) go column by column (each drone's first entries, then its second...),
+        a few passes instead of a ``reduceat`` whose cost is per drone; both give the same
+        result (tests)."""
+        cols = self._columns()
+        if cols is None:
+            return self._argmin_reduceat(values)
+        best, pick = np.full(self.n, np.inf), np.zeros(self.n, np.int64)
+        rows, ent = cols[0]
+        best[rows], pick[rows] = values[ent], ent
+        for rows, ent in cols[1:]:
+            v = values[ent]
+            take = np.flatnonzero(v <= best[rows])
+            r = rows[take]
+            best[r], pick[r] = v[take], ent[take]
+        return best, pick
+
+    def _argmin_reduceat(self, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        best, pick = np.full(self.n, np.inf), np.zeros(self.n, np.int64)
+        if self.owner.size:
+            best = self.neighbour_min(values)
+            hit = np.flatnonzero(values == best[self.owner])
+            pick[self.owner[hit]] = hit  # the last hit of a drone is written last
+        return best, pick
+
+    def _columns(self) -> list[tuple[np.ndarray, np.ndarray]] | None:
+        """(drones, their j-th entry) for j = 0, 1, ... up to the largest degree, or None
+        where the per-drone ``reduceat`` is cheaper (small N, or a hub of high degree)."""
+        if "_cols" not in self.__dict__:
+            cols = None
+            if self.n >= COLUMNS_MIN_N and 0 < self.degree.max() <= COLUMNS_MAX_DEGREE:
+                first = np.concatenate([[0], np.cumsum(self.degree)[:-1]])
+                cols = [(rows, first[rows] + j) for j in range(int(self.degree.max()))
+                        for rows in [np.flatnonzero(self.degree > j)]]
+            self._cols = cols
+        return self._cols
 
 def components(n: int, edges: Iterable[tuple[int, int]]) -> np.ndarray:
     """Connected-component label of each drone (0..N-1)."""

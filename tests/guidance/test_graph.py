@@ -54,3 +54,34 @@ def test_an_agents_single_layout_is_one_drone_with_k_entries():
     assert lay.n == 1 and lay.degree.tolist() == [3]
     assert lay.neighbour_sum(np.array([1.0, 2.0, 4.0])).tolist() == [7.0]
     assert lay.neighbour_min(np.array([1.0, 2.0, 4.0])).tolist() == [1.0]
+
+
+def _dense_argmin(n, lay, values):
+    """Per drone: the least value over its entries (inf with none) and the LAST entry
+    holding it (0 with none), by brute force."""
+    best, pick = np.full(n, np.inf), np.zeros(n, np.int64)
+    for k, (i, v) in enumerate(zip(lay.owner, values, strict=True)):
+        if v <= best[i]:
+            best[i], pick[i] = v, k
+    return best, pick
+
+
+def test_neighbour_argmin_by_columns_and_by_reduceat_match_brute_force():
+    rng = np.random.default_rng(4)
+    for trial in range(40):
+        n = int(rng.integers(64, 300))  # at or above COLUMNS_MIN_N: the column path
+        m = int(rng.integers(0, 2 * n))
+        edges = {tuple(sorted(e)) for e in rng.integers(0, n, (m, 2)) if e[0] != e[1]}
+        lay = EdgeLayout(n, sorted(edges))
+        if lay.degree.max(initial=0) == 0:
+            continue
+        # few distinct values (ties) and some infinities (stale or echoed entries)
+        values = rng.integers(0, 4, lay.owner.size).astype(float)
+        values[rng.random(lay.owner.size) < 0.2] = np.inf
+        want = _dense_argmin(n, lay, values)
+        for best, pick in (lay.neighbour_argmin(values), lay._argmin_reduceat(values)):
+            assert np.array_equal(best, want[0]) and np.array_equal(pick, want[1]), trial
+    # which path ran: low degree and many drones by columns, a hub by reduceat
+    assert EdgeLayout(100, [(i, i + 1) for i in range(99)])._columns() is not None
+    assert EdgeLayout(100, [(0, i) for i in range(1, 100)])._columns() is None
+    assert EdgeLayout(8, [(i, i + 1) for i in range(7)])._columns() is None
