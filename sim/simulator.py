@@ -228,7 +228,7 @@ class Simulation:
             plant.step(omega, dt)  # after the last tick too: the state is ready for the next
             np.maximum(max_omega, np.abs(omega), out=max_omega)
             cap_steps += g.capped
-            if plant.omega_limit is not None:
+            if plant.omega_limit is not None and plant.saturated.any():
                 sat_steps += plant.saturated
                 any_sat += np.logical_or.reduceat(plant.saturated, starts)
         self._k = k0 + steps
