@@ -63,21 +63,22 @@ class EdgeLayout:
     def neighbour_argmin(self, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Per drone, the minimum of ``values`` over its entries (inf with none) and the entry
         holding it (the last of equal ones; 0 with none). Large graphs of low degree (a
-        sweep's batch) go column by column (each drone's first entries, then its second...),
-        a few passes instead of a ``reduceat`` whose cost is per drone; both give the same
-        result (tests)."""
+        sweep's batch) go column by column: with the drones ordered by degree, every drone's
+        first entries, then the second entries of the prefix that has two..., a few slices
+        instead of a ``reduceat`` whose cost is per drone. Both give the same result (tests)."""
         cols = self._columns()
         if cols is None:
             return self._argmin_reduceat(values)
+        inv, prefixes = cols
         best, pick = np.full(self.n, np.inf), np.zeros(self.n, np.int64)
-        rows, ent = cols[0]
-        best[rows], pick[rows] = values[ent], ent
-        for rows, ent in cols[1:]:
-            v = values[ent]
-            take = np.flatnonzero(v <= best[rows])
-            r = rows[take]
-            best[r], pick[r] = v[take], ent[take]
-        return best, pick
+        n0, e0 = prefixes[0]
+        best[:n0], pick[:n0] = values[e0], e0
+        for nj, ej in prefixes[1:]:
+            v = values[ej]
+            take = v <= best[:nj]  # <=: the later entry wins a tie
+            np.copyto(best[:nj], v, where=take)
+            np.copyto(pick[:nj], ej, where=take)
+        return best[inv], pick[inv]
 
     def _argmin_reduceat(self, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         best, pick = np.full(self.n, np.inf), np.zeros(self.n, np.int64)
@@ -87,17 +88,30 @@ class EdgeLayout:
             pick[self.owner[hit]] = hit  # the last hit of a drone is written last
         return best, pick
 
-    def _columns(self) -> list[tuple[np.ndarray, np.ndarray]] | None:
-        """(drones, their j-th entry) for j = 0, 1, ... up to the largest degree, or None
-        where the per-drone ``reduceat`` is cheaper (small N, or a hub of high degree)."""
+    def _columns(self):
+        """For ``neighbour_argmin``: where each drone sits in degree order, and per column j
+        the length of the prefix of drones with more than j entries and their j-th entries;
+        None where the per-drone ``reduceat`` is cheaper (small N, or a hub of high degree)."""
         if "_cols" not in self.__dict__:
-            cols = None
-            if self.n >= COLUMNS_MIN_N and 0 < self.degree.max() <= COLUMNS_MAX_DEGREE:
-                first = np.concatenate([[0], np.cumsum(self.degree)[:-1]])
-                cols = [(rows, first[rows] + j) for j in range(int(self.degree.max()))
-                        for rows in [np.flatnonzero(self.degree > j)]]
+            cols, deg = None, self.degree
+            if self.n >= COLUMNS_MIN_N and 0 < deg.max() <= COLUMNS_MAX_DEGREE:
+                order = np.argsort(-deg, kind="stable")
+                inv = np.empty_like(order)
+                inv[order] = np.arange(order.size)
+                first = np.concatenate([[0], np.cumsum(deg)[:-1]])
+                prefixes = []
+                for j in range(int(deg.max())):
+                    nj = int(np.count_nonzero(deg > j))
+                    prefixes.append((nj, first[order[:nj]] + j))
+                cols = (inv, prefixes)
             self._cols = cols
         return self._cols
+
+    def entry_other(self, entries: np.ndarray) -> np.ndarray:
+        """The neighbour ``other`` of each entry index, -1 for index -1 (a drone's own)."""
+        if "_other_ext" not in self.__dict__:
+            self._other_ext = np.append(self.other, -1)
+        return self._other_ext[entries]
 
 def components(n: int, edges: Iterable[tuple[int, int]]) -> np.ndarray:
     """Connected-component label of each drone (0..N-1)."""

@@ -162,7 +162,7 @@ class Simulation:
         rear, age = advance_estimate(law.rear[other], rate, law.rear_age[other], self.dt,
                                      self.gains.advance_floor)
         via = law.via[other]  # entry the neighbour took its estimate from
-        echo = (via >= 0) & (lay.other[np.maximum(via, 0)] == lay.owner)
+        echo = lay.entry_other(via) == lay.owner  # via -1 (its own x_bar) never
         return NeighbourValues(g.x_bar[other], None, rear, rate, age, echo)
 
     @property

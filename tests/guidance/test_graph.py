@@ -85,3 +85,9 @@ def test_neighbour_argmin_by_columns_and_by_reduceat_match_brute_force():
     assert EdgeLayout(100, [(i, i + 1) for i in range(99)])._columns() is not None
     assert EdgeLayout(100, [(0, i) for i in range(1, 100)])._columns() is None
     assert EdgeLayout(8, [(i, i + 1) for i in range(7)])._columns() is None
+
+
+def test_entry_other_maps_an_entry_to_its_neighbour_and_minus_one_to_none():
+    lay = EdgeLayout(5, TREE)
+    entries = np.array([-1, 0, lay.owner.size - 1, -1])
+    assert lay.entry_other(entries).tolist() == [-1, lay.other[0], lay.other[-1], -1]
