@@ -11,6 +11,11 @@ same air), or one per drone with ``per_drone``. ``omega`` is held over each step
 hold, as an autopilot does) and clipped to
 ``omega_limit`` [rad/s] when set (the authors' plant used pi/4). Integrators: forward Euler (the
 authors') or RK4; with omega held, theta is exact and RK4 integrates position to O(dt^5).
+
+The unit heading (cos theta, sin theta) is carried along with theta and turned each step by the
+step's angle (``small_rotation``: a series within an ulp of libm's cos and sin), so a step costs
+no trig call; it is taken afresh from theta every ``RESYNC_STEPS`` steps, so rounding cannot
+accumulate, and whenever theta is replaced from outside.
 """
 
 from __future__ import annotations

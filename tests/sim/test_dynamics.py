@@ -57,3 +57,26 @@ def test_gusts_are_deterministic_from_seed_and_have_set_spread():
 def test_unknown_integrator_is_refused():
     with pytest.raises(ValueError, match="unknown integrator 'midpoint'"):
         Unicycles([0.0], [0.0], [0.0], 8.0, _still(1), integrator="midpoint")
+
+
+def test_the_step_rotation_is_cos_and_sin_within_an_ulp_and_per_drone():
+    from sim.dynamics import SMALL_ANGLE_RAD, small_rotation
+
+    a = np.concatenate([np.linspace(-SMALL_ANGLE_RAD, SMALL_ANGLE_RAD, 100001), [0.0, -0.0],
+                        np.random.default_rng(2).uniform(-3.0, 3.0, 1000)])  # series and libm
+    c, s = small_rotation(a)
+    assert np.max(np.abs(c - np.cos(a))) <= 2.3e-16 and np.max(np.abs(s - np.sin(a))) <= 2.3e-16
+    # a drone's rotation does not depend on which others share the array
+    alone = small_rotation(a[:1])
+    assert alone[0][0] == c[0] and alone[1][0] == s[0]
+
+
+def test_a_long_flight_keeps_the_carried_heading_on_theta():
+    u = Unicycles(np.zeros(2), np.zeros(2), [0.3, -2.0], 8.0, _still(2), integrator="rk4")
+    omega = np.array([0.37, -0.61])
+    for _ in range(5000):  # across several re-syncs from theta
+        u.step(omega, 0.01)
+        c, s = u._heading()
+    assert np.allclose(c, np.cos(u.theta), atol=1e-12) and np.allclose(s, np.sin(u.theta),
+                                                                       atol=1e-12)
+    assert np.allclose(u.velocity(), (8.0 * np.cos(u.theta), 8.0 * np.sin(u.theta)), atol=1e-11)
