@@ -22,7 +22,8 @@ from __future__ import annotations
 
 import numpy as np
 
-SMALL_ANGLE_RAD = 0.05  # largest per-step turn angle done by series (small_rotation)
+SMALL_ANGLE_RAD = 0.02  # largest step angle done by series (small_rotation): 2 rad/s
+# held over a half RK4 step of 0.02 s
 RESYNC_STEPS = 1024  # steps between taking the carried heading afresh from theta
 
 
@@ -95,12 +96,14 @@ class Unicycles:
         v, th = self.airspeed, self.theta
         wx, wy = self.wind.wx, self.wind.wy
         c0, s0 = self._heading()
-        if self.rk4:  # Simpson's rule over the step of cos, sin at theta, theta + a, theta + 2a
+        if self.rk4:
+            # RK4 with omega held is Simpson's rule for cos, sin over theta .. theta + 2a:
+            # (h0 + 4 h0 r + h0 r^2) / 6 = h_half (2 + cos a) / 3 for the heading h and r = e^ia
             ca, sa = small_rotation(0.5 * dt_s * omega)
             c_half, s_half = c0 * ca - s0 * sa, s0 * ca + c0 * sa
             c1, s1 = c_half * ca - s_half * sa, s_half * ca + c_half * sa
-            c = (c0 + 4.0 * c_half + c1) * (1.0 / 6.0)
-            s = (s0 + 4.0 * s_half + s1) * (1.0 / 6.0)
+            k = (2.0 + ca) * (1.0 / 3.0)
+            c, s = c_half * k, s_half * k
         else:
             ca, sa = small_rotation(dt_s * omega)
             c, s = c0, s0
@@ -115,12 +118,12 @@ class Unicycles:
 
 def small_rotation(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(cos a, sin a) for a step's turn angle a [rad]: Taylor series in a^2 where
-    |a| <= SMALL_ANGLE_RAD (truncation below 1e-17, i.e. within an ulp of libm), np.cos and
-    np.sin elsewhere. Decided per drone, so a drone's numbers never depend on the others'."""
+    |a| <= SMALL_ANGLE_RAD (the first term left out is below 1e-18), np.cos and np.sin
+    elsewhere. Decided per drone, so a drone's numbers never depend on the others'."""
     a = np.asarray(a, float)
     a2 = a * a
-    c = 1.0 + a2 * (-1.0 / 2 + a2 * (1.0 / 24 + a2 * (-1.0 / 720 + a2 * (1.0 / 40320))))
-    s = a * (1.0 + a2 * (-1.0 / 6 + a2 * (1.0 / 120 + a2 * (-1.0 / 5040 + a2 * (1.0 / 362880)))))
+    c = 1.0 + a2 * (-1.0 / 2 + a2 * (1.0 / 24 - a2 * (1.0 / 720)))
+    s = a * (1.0 + a2 * (-1.0 / 6 + a2 * (1.0 / 120 - a2 * (1.0 / 5040))))
     big = np.flatnonzero(np.abs(a) > SMALL_ANGLE_RAD)
     if big.size:
         c[big], s[big] = np.cos(a[big]), np.sin(a[big])
