@@ -13,17 +13,18 @@ hold, as an autopilot does) and clipped to
 authors') or RK4; with omega held, theta is exact and RK4 integrates position to O(dt^5).
 
 The unit heading (cos theta, sin theta) is carried along with theta and turned each step by the
-step's angle (``small_rotation``: a series within an ulp of libm's cos and sin), so a step costs
-no trig call; it is taken afresh from theta every ``RESYNC_STEPS`` steps, so rounding cannot
-accumulate, and whenever theta is replaced from outside.
+step's angle a (RK4: twice by the half step's), so a step costs the cos and sin of a, not of
+theta at three points: at 4 000 drones trig was a third of a sweep's step. The heading is taken
+afresh from theta every ``RESYNC_STEPS`` steps, so rounding cannot accumulate, and whenever
+theta is replaced from outside. (A series for cos a and sin a was faster still at 4 000 drones
+and slower at 8, where a numpy call costs its dispatch whatever it computes; libm's are kept, so
+every size runs the same arithmetic and a batch stays bit-equal to its runs flown alone.)
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-SMALL_ANGLE_RAD = 0.02  # largest step angle done by series (small_rotation): 2 rad/s
-# held over a half RK4 step of 0.02 s
 RESYNC_STEPS = 1024  # steps between taking the carried heading afresh from theta
 
 
@@ -99,13 +100,15 @@ class Unicycles:
         if self.rk4:
             # RK4 with omega held is Simpson's rule for cos, sin over theta .. theta + 2a:
             # (h0 + 4 h0 r + h0 r^2) / 6 = h_half (2 + cos a) / 3 for the heading h and r = e^ia
-            ca, sa = small_rotation(0.5 * dt_s * omega)
+            a = (0.5 * dt_s) * omega
+            ca, sa = np.cos(a), np.sin(a)
             c_half, s_half = c0 * ca - s0 * sa, s0 * ca + c0 * sa
             c1, s1 = c_half * ca - s_half * sa, s_half * ca + c_half * sa
             k = (2.0 + ca) * (1.0 / 3.0)
             c, s = c_half * k, s_half * k
         else:
-            ca, sa = small_rotation(dt_s * omega)
+            a = dt_s * omega
+            ca, sa = np.cos(a), np.sin(a)
             c, s = c0, s0
             c1, s1 = c0 * ca - s0 * sa, s0 * ca + c0 * sa
         self.px = self.px + dt_s * (v * c + wx)
@@ -114,17 +117,3 @@ class Unicycles:
         self._theta_seen, self._cos, self._sin = self.theta, c1, s1
         self._since_sync += 1
         self.wind.step(dt_s)
-
-
-def small_rotation(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(cos a, sin a) for a step's turn angle a [rad]: Taylor series in a^2 where
-    |a| <= SMALL_ANGLE_RAD (the first term left out is below 1e-18), np.cos and np.sin
-    elsewhere. Decided per drone, so a drone's numbers never depend on the others'."""
-    a = np.asarray(a, float)
-    a2 = a * a
-    c = 1.0 + a2 * (-1.0 / 2 + a2 * (1.0 / 24 - a2 * (1.0 / 720)))
-    s = a * (1.0 + a2 * (-1.0 / 6 + a2 * (1.0 / 120 - a2 * (1.0 / 5040))))
-    big = np.flatnonzero(np.abs(a) > SMALL_ANGLE_RAD)
-    if big.size:
-        c[big], s[big] = np.cos(a[big]), np.sin(a[big])
-    return c, s

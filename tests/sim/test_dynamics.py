@@ -59,16 +59,16 @@ def test_unknown_integrator_is_refused():
         Unicycles([0.0], [0.0], [0.0], 8.0, _still(1), integrator="midpoint")
 
 
-def test_the_step_rotation_is_cos_and_sin_within_an_ulp_and_per_drone():
-    from sim.dynamics import SMALL_ANGLE_RAD, small_rotation
-
-    a = np.concatenate([np.linspace(-SMALL_ANGLE_RAD, SMALL_ANGLE_RAD, 100001), [0.0, -0.0],
-                        np.random.default_rng(2).uniform(-3.0, 3.0, 1000)])  # series and libm
-    c, s = small_rotation(a)
-    assert np.max(np.abs(c - np.cos(a))) <= 2.3e-16 and np.max(np.abs(s - np.sin(a))) <= 2.3e-16
-    # a drone's rotation does not depend on which others share the array
-    alone = small_rotation(a[:1])
-    assert alone[0][0] == c[0] and alone[1][0] == s[0]
+def test_a_drones_step_does_not_depend_on_the_others_flown_beside_it():
+    """A batch is bit-equal to its runs flown alone: the same arithmetic at every size."""
+    rng = np.random.default_rng(2)
+    th, om = rng.uniform(-3, 3, 50), rng.uniform(-2, 2, 50)
+    many = Unicycles(np.zeros(50), np.zeros(50), th, 8.0, _still(50), integrator="rk4")
+    one = Unicycles([0.0], [0.0], th[:1], 8.0, _still(1), integrator="rk4")
+    for _ in range(2000):
+        many.step(om, 0.01)
+        one.step(om[:1], 0.01)
+    assert (one.px[0], one.py[0], one.theta[0]) == (many.px[0], many.py[0], many.theta[0])
 
 
 def test_a_long_flight_keeps_the_carried_heading_on_theta():
