@@ -59,6 +59,16 @@ def test_unknown_integrator_is_refused():
         Unicycles([0.0], [0.0], [0.0], 8.0, _still(1), integrator="midpoint")
 
 
+def test_the_step_angles_cos_is_libms_within_an_ulp_where_the_turn_limit_bounds_it():
+    from sim.dynamics import turn_trig
+
+    a = np.linspace(-0.02, 0.02, 200001)  # 2 rad/s over a half step of 0.02 s
+    c, s = turn_trig(a, 0.02)
+    assert np.max(np.abs(c - np.cos(a))) <= 2.3e-16 and np.array_equal(s, np.sin(a))
+    wide = np.array([3.0, -2.5, 0.1])  # no bound: cos may be negative, libm's throughout
+    assert np.array_equal(turn_trig(wide, None)[0], np.cos(wide))
+
+
 def test_a_drones_step_does_not_depend_on_the_others_flown_beside_it():
     """A batch is bit-equal to its runs flown alone: the same arithmetic at every size."""
     rng = np.random.default_rng(2)
