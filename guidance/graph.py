@@ -14,8 +14,7 @@ import numpy as np
 from scipy.sparse import coo_array
 from scipy.sparse.csgraph import connected_components
 
-COLUMNS_MIN_N = 64  # drones from which neighbour_argmin goes column by column
-COLUMNS_MAX_DEGREE = 8  # ... when no drone has more entries than this
+COLUMN_COST_DRONES = 300  # neighbour_argmin goes by columns when degree x this <= N
 
 
 class EdgeLayout:
@@ -66,10 +65,19 @@ class EdgeLayout:
         sweep's batch) go column by column: with the drones ordered by degree, every drone's
         first entries, then the second entries of the prefix that has two..., a few slices
         instead of a ``reduceat`` whose cost is per drone. Both give the same result (tests)."""
-        cols = self._columns()
-        if cols is None:
-            return self._argmin_reduceat(values)
-        inv, prefixes = cols
+        if self._columns_pay():
+            return self._argmin_columns(values)
+        return self._argmin_reduceat(values)
+
+    def _columns_pay(self) -> bool:
+        """A column costs about what reduceat spends on COLUMN_COST_DRONES drones (measured:
+        at 4 000 drones of degree <= 3, 48 us against 123 us; at 1 000 of degree 10, 121 us
+        against 55 us)."""
+        deg = int(self.degree.max(initial=0))
+        return 0 < deg and deg * COLUMN_COST_DRONES <= self.n
+
+    def _argmin_columns(self, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        inv, prefixes = self._columns()
         best, pick = np.full(self.n, np.inf), np.zeros(self.n, np.int64)
         n0, e0 = prefixes[0]
         best[:n0], pick[:n0] = values[e0], e0
@@ -89,22 +97,19 @@ class EdgeLayout:
         return best, pick
 
     def _columns(self):
-        """For ``neighbour_argmin``: where each drone sits in degree order, and per column j
-        the length of the prefix of drones with more than j entries and their j-th entries;
-        None where the per-drone ``reduceat`` is cheaper (small N, or a hub of high degree)."""
+        """For ``_argmin_columns``: where each drone sits in degree order, and per column j
+        the length of the prefix of drones with more than j entries and their j-th entries."""
         if "_cols" not in self.__dict__:
-            cols, deg = None, self.degree
-            if self.n >= COLUMNS_MIN_N and 0 < deg.max() <= COLUMNS_MAX_DEGREE:
-                order = np.argsort(-deg, kind="stable")
-                inv = np.empty_like(order)
-                inv[order] = np.arange(order.size)
-                first = np.concatenate([[0], np.cumsum(deg)[:-1]])
-                prefixes = []
-                for j in range(int(deg.max())):
-                    nj = int(np.count_nonzero(deg > j))
-                    prefixes.append((nj, first[order[:nj]] + j))
-                cols = (inv, prefixes)
-            self._cols = cols
+            deg = self.degree
+            order = np.argsort(-deg, kind="stable")
+            inv = np.empty_like(order)
+            inv[order] = np.arange(order.size)
+            first = np.concatenate([[0], np.cumsum(deg)[:-1]])
+            prefixes = []
+            for j in range(int(deg.max(initial=0))):
+                nj = int(np.count_nonzero(deg > j))
+                prefixes.append((nj, first[order[:nj]] + j))
+            self._cols = (inv, prefixes)
         return self._cols
 
     def entry_other(self, entries: np.ndarray) -> np.ndarray:

@@ -69,7 +69,7 @@ def _dense_argmin(n, lay, values):
 def test_neighbour_argmin_by_columns_and_by_reduceat_match_brute_force():
     rng = np.random.default_rng(4)
     for trial in range(40):
-        n = int(rng.integers(64, 300))  # at or above COLUMNS_MIN_N: the column path
+        n = int(rng.integers(2, 300))
         m = int(rng.integers(0, 2 * n))
         edges = {tuple(sorted(e)) for e in rng.integers(0, n, (m, 2)) if e[0] != e[1]}
         lay = EdgeLayout(n, sorted(edges))
@@ -79,12 +79,13 @@ def test_neighbour_argmin_by_columns_and_by_reduceat_match_brute_force():
         values = rng.integers(0, 4, lay.owner.size).astype(float)
         values[rng.random(lay.owner.size) < 0.2] = np.inf
         want = _dense_argmin(n, lay, values)
-        for best, pick in (lay.neighbour_argmin(values), lay._argmin_reduceat(values)):
+        for best, pick in (lay._argmin_columns(values), lay._argmin_reduceat(values),
+                           lay.neighbour_argmin(values)):
             assert np.array_equal(best, want[0]) and np.array_equal(pick, want[1]), trial
-    # which path ran: low degree and many drones by columns, a hub by reduceat
-    assert EdgeLayout(100, [(i, i + 1) for i in range(99)])._columns() is not None
-    assert EdgeLayout(100, [(0, i) for i in range(1, 100)])._columns() is None
-    assert EdgeLayout(8, [(i, i + 1) for i in range(7)])._columns() is None
+    # which path runs: low degree and many drones by columns, a hub or few drones by reduceat
+    assert EdgeLayout(1000, [(i, i + 1) for i in range(999)])._columns_pay()
+    assert not EdgeLayout(1000, [(0, i) for i in range(1, 1000)])._columns_pay()
+    assert not EdgeLayout(8, [(i, i + 1) for i in range(7)])._columns_pay()
 
 
 def test_entry_other_maps_an_entry_to_its_neighbour_and_minus_one_to_none():
