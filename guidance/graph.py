@@ -58,7 +58,6 @@ class EdgeLayout:
             out[self.with_neighbours] = np.minimum.reduceat(values, self.starts)
         return out
 
-
     def neighbour_argmin(self, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Per drone, the minimum of ``values`` over its entries (inf with none) and the entry
         holding it (the last of equal ones; 0 with none). Large graphs of low degree (a
@@ -72,9 +71,11 @@ class EdgeLayout:
     def _columns_pay(self) -> bool:
         """A column costs about what reduceat spends on COLUMN_COST_DRONES drones (measured:
         at 4 000 drones of degree <= 3, 48 us against 123 us; at 1 000 of degree 10, 121 us
-        against 55 us)."""
-        deg = int(self.degree.max(initial=0))
-        return 0 < deg and deg * COLUMN_COST_DRONES <= self.n
+        against 55 us). Decided once per layout: it is asked every tick."""
+        if "_pay" not in self.__dict__:
+            deg = int(self.degree.max(initial=0))
+            self._pay = 0 < deg and deg * COLUMN_COST_DRONES <= self.n
+        return self._pay
 
     def _argmin_columns(self, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         inv, prefixes = self._columns()
@@ -117,6 +118,7 @@ class EdgeLayout:
         if "_other_ext" not in self.__dict__:
             self._other_ext = np.append(self.other, -1)
         return self._other_ext[entries]
+
 
 def components(n: int, edges: Iterable[tuple[int, int]]) -> np.ndarray:
     """Connected-component label of each drone (0..N-1)."""

@@ -13,12 +13,13 @@ hold, as an autopilot does) and clipped to
 authors') or RK4; with omega held, theta is exact and RK4 integrates position to O(dt^5).
 
 The unit heading (cos theta, sin theta) is carried along with theta and turned each step by the
-step's angle a (RK4: twice by the half step's), so a step costs the cos and sin of a, not of
-theta at three points: at 4 000 drones trig was a third of a sweep's step. The heading is taken
-afresh from theta every ``RESYNC_STEPS`` steps, so rounding cannot accumulate, and whenever
-theta is replaced from outside. (A series for cos a and sin a was faster still at 4 000 drones
-and slower at 8, where a numpy call costs its dispatch whatever it computes; libm's are kept, so
-every size runs the same arithmetic and a batch stays bit-equal to its runs flown alone.)
+step's angle a (RK4: twice by the half step's), so a step costs one sin of a (``turn_trig``: its
+cos is sqrt(1 - sin^2) where the turn-rate limit bounds a), not cos and sin of theta at three
+points: at 4 000 drones trig was a third of a sweep's step. The heading is taken afresh from
+theta every ``RESYNC_STEPS`` steps, so rounding cannot accumulate, and whenever theta is
+replaced from outside. (A series for cos a and sin a was faster still at 4 000 drones and
+slower at 8, where a numpy call costs its dispatch whatever it computes; choosing by size would
+break a batch's bit-equality with its runs flown alone.)
 """
 
 from __future__ import annotations
