@@ -122,11 +122,16 @@ def test_a_killed_drone_is_lost_then_rejoins_and_the_formation_reconverges():
                                               pace=world))
         first = Swarm(build_drones(cfg, 0, {3}), cfg.sim.dt_s)
         await first.run(addr, 30.0, speedup, max_lag_wall_s=LAG, pace=world)  # dies at 30 s
-        killed = asyncio.get_running_loop().time()
+        # waited for in the drones' clock: a loaded machine slows the flight below the
+        # speedup (max_lag_wall_s), and 2 s of wall / speedup was then short of the
+        # neighbours' 1.5 s stale limit (CI-like run: drone 2 had not flagged drone 3 yet)
+        killed_s = others.t_s
         while not station.vehicles[3].lost:
             await asyncio.sleep(0.02)
-        lost_after_s = (asyncio.get_running_loop().time() - killed) * speedup
-        await asyncio.sleep(2.0 / speedup)  # past its neighbours' 1.5 s stale limit
+        lost_after_s = others.t_s - killed_s
+        lost_at_s = others.t_s
+        while others.t_s < lost_at_s + 2.0:  # past its neighbours' 1.5 s stale limit
+            await asyncio.sleep(0.02)
         stale = {d.sysid: d.agent.stale for d in others.drones}
         # restart: same airframe state, fresh agent (its clock starts again at 0), new socket
         old_addr = station.vehicles[3].addr
