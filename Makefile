@@ -42,6 +42,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/station_web.py
 	$(BIN)/python benchmarks/replay_speed.py
 	$(BIN)/python benchmarks/stock_tracking.py
+	$(BIN)/python benchmarks/stock_stalls.py
 	$(BIN)/python benchmarks/formation_holding.py
 	$(BIN)/python benchmarks/sweep_speed.py
 
