@@ -32,7 +32,7 @@ def test_a_settled_heap_keeps_what_existed_out_of_full_collections_until_the_las
         del old
         gc.collect()
         assert old_ref() is not None  # frozen: full collections skip it
-        with settled_heap():  # nested: no second collection, no second freeze
+        with settled_heap():  # nested: no second freeze
             del new
             gc.collect()
             assert new_ref() is None  # not frozen by the inner block

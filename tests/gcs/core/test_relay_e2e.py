@@ -124,7 +124,7 @@ def test_a_killed_drone_is_lost_then_rejoins_and_the_formation_reconverges():
         await first.run(addr, 30.0, speedup, max_lag_wall_s=LAG, pace=world)  # dies at 30 s
         # waited for in the drones' clock: a loaded machine slows the flight below the
         # speedup (max_lag_wall_s), and 2 s of wall / speedup was then short of the
-        # neighbours' 1.5 s stale limit (CI-like run: drone 2 had not flagged drone 3 yet)
+        # neighbours' 1.5 s stale limit (a clean clone's run: drone 2 had not flagged 3)
         killed_s = others.t_s
         while not station.vehicles[3].lost:
             await asyncio.sleep(0.02)

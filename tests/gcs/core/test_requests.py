@@ -37,8 +37,10 @@ def test_requests_get_their_own_answers():
         out["unknown"] = await r.set_param(9, "FORM_SLOPE", 0.1)
         out["disengage"] = await r.command(3, mavlink.MAV_CMD_FORMATION_ENGAGE, (0,),
                                            compid=AGENT_COMPID)
-        off_s = swarm.t_s  # 3 s of drone time, in its clock (a late ticker is behind the
-        while swarm.t_s < off_s + 3.0:  # wall): A decays (filter at 2 rad/s)
+        # 3 s of drone time, in the drones' clock (a late ticker is behind the wall's):
+        # A decays (filter at 2 rad/s)
+        off_s = swarm.t_s
+        while swarm.t_s < off_s + 3.0:
             await asyncio.sleep(0.02)
         out["a_off"] = swarm.drones[2].agent.guidance.amplitude[0]
         out["engaged_flag"] = station.vehicles[3].status.flags & Flags.ENGAGED
