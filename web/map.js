@@ -98,9 +98,10 @@ function labelImage(text) {
   return g.getImageData(0, 0, w, h);
 }
 
-// images are made when a feature first asks for them
-function missingImage(ev) {
-  const id = ev.id;
+// images are made when a feature first asks for them: MapLibre 6 awaits this resolver before
+// it renders the feature (its older "styleimagemissing" event comes after the image was found
+// missing, and it logs a warning for each: 110 on a 100-drone page)
+function missingImage(id) {
   let image = null;
   const arrow = /^arrow-(\d+)-([01])$/.exec(id), label = /^label-(\d+)$/.exec(id);
   if (arrow) image = arrowImage(DRONE_COLOURS[Number(arrow[1])], arrow[2] === "1");
@@ -202,7 +203,7 @@ async function start() {
   map.addControl(new maplibregl.NavigationControl({ showCompass: false }), "top-right");
   map.addControl(new maplibregl.ScaleControl({ unit: "metric", maxWidth: 120 }), "bottom-left");
   map.on("dragstart", () => { setFollow(false); });
-  map.on("styleimagemissing", missingImage);
+  map.setMissingStyleImageResolver(async id => missingImage(id));
   // a click on a drone selects it (as in the fleet table); hovering shows its alerts
   const tip = new maplibregl.Popup({ closeButton: false, closeOnClick: false, className: "map-tip" });
   for (const layer of ["drone-arrows", "drone-labels"]) {

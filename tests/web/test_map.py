@@ -95,10 +95,17 @@ def _demo(*extra):
 
 @contextlib.contextmanager
 def _map_page(base: str):
-    """The dashboard in chromium once its map draws the 8 drones; no page error on leaving."""
+    """The dashboard in chromium once its map draws the 8 drones; no page error, and no
+    warning from the page's scripts (MapLibre's included), on leaving."""
     with opened(f"{base}/?token={TOKEN}") as page:
+        warnings: list[str] = []
+        page.on("console", lambda m: m.type == "warning" and warnings.append(m.text))
         page.wait_for_function("FormationMap.drawn().length === 8", timeout=30000)
         yield page
+        # chromium's own GL driver notes (software WebGL: "GPU stall due to ReadPixels") are
+        # not the page's
+        ours = [w for w in warnings if "GL Driver Message" not in w]
+        assert ours == [], ours[:5]
 
 
 @needs_chromium
