@@ -1,15 +1,27 @@
 """Station with its web app under load: N drones, K dashboard clients and one viser client.
 
 Run: ``python benchmarks/station_web.py [--drones 100] [--clients 5] [--seconds 20]
-[--no-browser]``. Starts ``fgcs serve`` (viser on) as a subprocess, N simulated drones in a
-second process (as in ``station_load.py``: 10 Hz telemetry), K WebSocket clients on ``/ws`` and
-one viser client through the ``/viser/ws`` proxy in this process, each on its own thread, and
-measures over the window after a warm-up: station CPU % of one core, each client's update rate
-and the p99 of the gaps between its updates. Then the same again with Debian's chromium showing
-the dashboard (its map card drawing every drone at the /ws rate) as one more client: the
-browser's main thread busy (the Performance API's long-task time over the window, the share
-of it spent in tasks of 50 ms and more) and the station's CPU beside the first run's. Prints a
-Markdown table for the README.
+[--browser both|gpu|software|none]``. Starts ``fgcs serve`` (viser on) as a subprocess, N
+simulated drones in a second process (as in ``station_load.py``: 10 Hz telemetry), K WebSocket
+clients on ``/ws`` and one viser client through the ``/viser/ws`` proxy in this process, each on
+its own thread, and measures over the window after a warm-up: station CPU % of one core, each
+client's update rate and the p99 of the gaps between its updates. Then the same again with
+Debian's chromium showing the dashboard (its map card drawing every drone at the /ws rate) as
+one more client, once per compositing mode:
+
+- ``gpu``: GPU compositing, as chromium runs on a machine with a GPU. This machine has none, so
+  SwiftShader stands in for it (``--ignore-gpu-blocklist --use-angle=swiftshader``): the GPU
+  process's work runs on the same two cores, which makes it the pessimistic case of a GPU.
+- ``software``: software compositing (the browser tests' ``--disable-gpu``, and chromium's own
+  choice on a machine without a GPU): every WebGL frame the map renders is read back to the
+  renderer's main thread (``GLES2::ReadPixels`` in the frame's commit), which waits for the GPU
+  process to finish drawing it.
+
+For each it prints the compositing chromium reports (CDP ``SystemInfo``), the browser's main
+thread busy (the Performance API's long-task time over the window: the share of it spent in
+tasks of 50 ms and more), the renderer's and all of chromium's CPU, the seconds from opening
+the page to every drone drawn, and the station's CPU beside the first run's. Prints a Markdown
+table for the README.
 """
 
 from __future__ import annotations
@@ -34,6 +46,7 @@ from tests.web.browser import wait_until_up
 
 FGCS = str(Path(sys.executable).with_name("fgcs"))
 TOKEN = "bench-token"
+FIRST_DRAW_S = 60  # the longest the page may take to draw every drone
 
 
 def free_port(kind=socket.SOCK_STREAM) -> int:
@@ -70,35 +83,50 @@ new PerformanceObserver(list => {
 """
 
 
-def renderer_cpu_s() -> float:
-    """CPU seconds of every chromium renderer process (the page's main thread and its
-    workers: MapLibre's tiling and the compositor run there)."""
+def chromium_cpu_s(only: bytes | None = None) -> float:
+    """CPU seconds of chromium's processes, or of those whose command line has ``only``
+    (``--type=renderer``: the page's main thread and its workers, MapLibre's tiling and the
+    compositor)."""
     total = 0.0
     for proc in Path("/proc").iterdir():
         try:
             cmd = (proc / "cmdline").read_bytes()
-            if b"chromium" in cmd and b"--type=renderer" in cmd:
+            if b"chromium" in cmd and (only is None or only in cmd):
                 total += cpu_s(int(proc.name))
         except (OSError, ValueError):
             continue
     return total
 
 
-def _browser(base: str):
-    """Chromium on the dashboard, its map drawing: (page, close)."""
+# chromium's switches per compositing mode (see the module docstring)
+SWIFTSHADER_GPU = ["--ignore-gpu-blocklist", "--use-angle=swiftshader"]
+
+
+def browser_args(mode: str) -> list[str]:
+    from tests.web.browser import CHROMIUM_ARGS
+
+    if mode == "software":
+        return CHROMIUM_ARGS
+    return [a for a in CHROMIUM_ARGS if a != "--disable-gpu"] + SWIFTSHADER_GPU
+
+
+def _browser(base: str, mode: str):
+    """Chromium on the dashboard, its map drawing: (page, its compositing, close)."""
     from playwright.sync_api import sync_playwright
 
-    from tests.web.browser import launch
+    from tests.web.browser import CHROMIUM
 
     pw = sync_playwright().start()
-    browser = launch(pw)
+    browser = pw.chromium.launch(executable_path=CHROMIUM, args=browser_args(mode))
+    status = browser.new_browser_cdp_session().send("SystemInfo.getInfo")["gpu"]["featureStatus"]
     page = browser.new_context(viewport={"width": 1500, "height": 1000}).new_page()
     page.add_init_script(LONG_TASKS_JS)
     page.goto(f"{base}/?token={TOKEN}")
-    return page, lambda: (browser.close(), pw.stop())
+    return page, status["gpu_compositing"], lambda: (browser.close(), pw.stop())
 
 
-def run(n: int, clients: int, seconds: float, warmup_s: float, browser: bool = False) -> dict:
+def run(n: int, clients: int, seconds: float, warmup_s: float, browser: str | None = None
+        ) -> dict:
     import viser
 
     cfg = config(n)
@@ -116,8 +144,8 @@ def run(n: int, clients: int, seconds: float, warmup_s: float, browser: bool = F
                                   stdout=subprocess.DEVNULL, stderr=log, text=True)
         try:
             wait_until_up(server, f"http://127.0.0.1:{http}", log=log)
-            drones = mp.get_context("spawn").Process(
-                target=_drones, args=(cfg, udp, warmup_s + seconds + 10))
+            drones = mp.get_context("spawn").Process(  # long enough for a slow first draw
+                target=_drones, args=(cfg, udp, warmup_s + seconds + FIRST_DRAW_S + 10))
             drones.start()
             stop = threading.Event()
             series = [[] for _ in range(clients + 1)]
@@ -129,18 +157,24 @@ def run(n: int, clients: int, seconds: float, warmup_s: float, browser: bool = F
                 [f"viser-v{viser.__version__}"])))
             for t in threads:
                 t.start()
-            page, close = _browser(f"http://127.0.0.1:{http}") if browser else (None, None)
+            page = compositing = first_draw_s = None
+            if browser is not None:
+                opened = time.monotonic()
+                page, compositing, close = _browser(f"http://127.0.0.1:{http}", browser)
+                page.wait_for_function(f"FormationMap.drawn().length >= {n}",
+                                       timeout=FIRST_DRAW_S * 1000, polling=100)
+                first_draw_s = time.monotonic() - opened
             time.sleep(warmup_s)
             if page is not None:
-                page.wait_for_function(f"FormationMap.drawn().length >= {n}",
-                                       timeout=30000)
                 long0 = page.evaluate("window.__longTaskMs")
-            t0, c0, r0 = time.monotonic(), cpu_s(server.pid), renderer_cpu_s()
+            t0, c0 = time.monotonic(), cpu_s(server.pid)
+            r0, b0 = chromium_cpu_s(b"--type=renderer"), chromium_cpu_s()
             if page is not None:
                 page.wait_for_timeout(seconds * 1000)  # the page's own loop runs meanwhile
             else:
                 time.sleep(seconds)
-            t1, c1, r1 = time.monotonic(), cpu_s(server.pid), renderer_cpu_s()
+            t1, c1 = time.monotonic(), cpu_s(server.pid)
+            r1, b1 = chromium_cpu_s(b"--type=renderer"), chromium_cpu_s()
             busy = markers = None
             if page is not None:
                 busy = 100 * (page.evaluate("window.__longTaskMs") - long0) / ((t1 - t0) * 1000)
@@ -161,8 +195,9 @@ def run(n: int, clients: int, seconds: float, warmup_s: float, browser: bool = F
         rates.append(a.size / (t1 - t0))
         p99s.append(float(np.percentile(np.diff(a), 99)) * 1000 if a.size > 2 else float("nan"))
     return {"cpu_pct": 100 * (c1 - c0) / (t1 - t0), "rates": rates, "p99_ms": p99s,
-            "browser_busy_pct": busy, "markers": markers,
-            "renderer_cpu_pct": 100 * (r1 - r0) / (t1 - t0)}
+            "browser_busy_pct": busy, "markers": markers, "compositing": compositing,
+            "first_draw_s": first_draw_s, "renderer_cpu_pct": 100 * (r1 - r0) / (t1 - t0),
+            "chromium_cpu_pct": 100 * (b1 - b0) / (t1 - t0)}
 
 
 def main() -> None:
@@ -171,19 +206,24 @@ def main() -> None:
     ap.add_argument("--clients", type=int, default=5)
     ap.add_argument("--seconds", type=float, default=20.0)
     ap.add_argument("--warmup", type=float, default=8.0)
-    ap.add_argument("--no-browser", action="store_true", help="skip the run with chromium")
+    ap.add_argument("--browser", choices=("both", "gpu", "software", "none"), default="both",
+                    help="chromium's compositing modes to measure besides the run without it")
     args = ap.parse_args()
+    modes = {"both": ["gpu", "software"], "none": []}.get(args.browser, [args.browser])
     print("| drones | dashboard clients | browser (map card) | station CPU (% of a core) | "
           "/ws rate per client (min-max) | /ws p99 gap (worst) | viser frames/s | "
           "viser p99 gap | browser main thread in long tasks | page CPU (renderer, % of a "
-          "core) |")
-    print("|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|")
-    for browser in (False,) if args.no_browser else (False, True):
+          "core) | chromium CPU (all processes) | page open to every drone drawn |")
+    print("|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for browser in [None, *modes]:
         r = run(args.drones, args.clients, args.seconds, args.warmup, browser)
         ws_rates, ws_p99 = r["rates"][:-1], r["p99_ms"][:-1]
+        who = "none" if browser is None else f"chromium, {browser} (gpu_compositing: " \
+            f"{r['compositing']})"
         shown = (f"{r['browser_busy_pct']:.1f} % ({r['markers']} drones drawn) | "
-                 f"{r['renderer_cpu_pct']:.0f} %" if browser else "- | -")
-        print(f"| {args.drones} | {args.clients} | {'chromium' if browser else 'none'} | "
+                 f"{r['renderer_cpu_pct']:.0f} % | {r['chromium_cpu_pct']:.0f} % | "
+                 f"{r['first_draw_s']:.1f} s" if browser else "- | - | - | -")
+        print(f"| {args.drones} | {args.clients} | {who} | "
               f"{r['cpu_pct']:.0f} % | {min(ws_rates):.1f}-{max(ws_rates):.1f} Hz | "
               f"{max(ws_p99):.0f} ms | {r['rates'][-1]:.1f} | {r['p99_ms'][-1]:.0f} ms | "
               f"{shown} |", flush=True)
