@@ -20,8 +20,9 @@ one more client, once per compositing mode:
 For each it prints the compositing chromium reports (CDP ``SystemInfo``), the browser's main
 thread busy (the Performance API's long-task time over the window: the share of it spent in
 tasks of 50 ms and more), the renderer's and all of chromium's CPU, the seconds from opening
-the page to every drone drawn, and the station's CPU beside the first run's. Prints a Markdown
-table for the README.
+the page to every drone drawn, how often the page drew its views (table, graph, plots, map,
+paced to a fifth of its main thread), and the station's CPU beside the first run's. Prints a
+Markdown table for the README.
 """
 
 from __future__ import annotations
@@ -166,7 +167,7 @@ def run(n: int, clients: int, seconds: float, warmup_s: float, browser: str | No
                 first_draw_s = time.monotonic() - opened
             time.sleep(warmup_s)
             if page is not None:
-                long0 = page.evaluate("window.__longTaskMs")
+                long0, draws0 = page.evaluate("[window.__longTaskMs, Dashboard.draws]")
             t0, c0 = time.monotonic(), cpu_s(server.pid)
             r0, b0 = chromium_cpu_s(b"--type=renderer"), chromium_cpu_s()
             if page is not None:
@@ -175,9 +176,11 @@ def run(n: int, clients: int, seconds: float, warmup_s: float, browser: str | No
                 time.sleep(seconds)
             t1, c1 = time.monotonic(), cpu_s(server.pid)
             r1, b1 = chromium_cpu_s(b"--type=renderer"), chromium_cpu_s()
-            busy = markers = None
+            busy = markers = draws_hz = None
             if page is not None:
-                busy = 100 * (page.evaluate("window.__longTaskMs") - long0) / ((t1 - t0) * 1000)
+                long1, draws1 = page.evaluate("[window.__longTaskMs, Dashboard.draws]")
+                busy = 100 * (long1 - long0) / ((t1 - t0) * 1000)
+                draws_hz = (draws1 - draws0) / (t1 - t0)
                 markers = page.evaluate("FormationMap.drawn().length")
                 close()
             stop.set()
@@ -196,6 +199,7 @@ def run(n: int, clients: int, seconds: float, warmup_s: float, browser: str | No
         p99s.append(float(np.percentile(np.diff(a), 99)) * 1000 if a.size > 2 else float("nan"))
     return {"cpu_pct": 100 * (c1 - c0) / (t1 - t0), "rates": rates, "p99_ms": p99s,
             "browser_busy_pct": busy, "markers": markers, "compositing": compositing,
+            "draws_hz": draws_hz,
             "first_draw_s": first_draw_s, "renderer_cpu_pct": 100 * (r1 - r0) / (t1 - t0),
             "chromium_cpu_pct": 100 * (b1 - b0) / (t1 - t0)}
 
@@ -213,8 +217,9 @@ def main() -> None:
     print("| drones | dashboard clients | browser (map card) | station CPU (% of a core) | "
           "/ws rate per client (min-max) | /ws p99 gap (worst) | viser frames/s | "
           "viser p99 gap | browser main thread in long tasks | page CPU (renderer, % of a "
-          "core) | chromium CPU (all processes) | page open to every drone drawn |")
-    print("|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+          "core) | chromium CPU (all processes) | page open to every drone drawn | views drawn per "
+          "second |")
+    print("|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for browser in [None, *modes]:
         r = run(args.drones, args.clients, args.seconds, args.warmup, browser)
         ws_rates, ws_p99 = r["rates"][:-1], r["p99_ms"][:-1]
@@ -222,7 +227,8 @@ def main() -> None:
             f"{r['compositing']})"
         shown = (f"{r['browser_busy_pct']:.1f} % ({r['markers']} drones drawn) | "
                  f"{r['renderer_cpu_pct']:.0f} % | {r['chromium_cpu_pct']:.0f} % | "
-                 f"{r['first_draw_s']:.1f} s" if browser else "- | - | - | -")
+                 f"{r['first_draw_s']:.1f} s | {r['draws_hz']:.1f}" if browser
+                 else "- | - | - | - | -")
         print(f"| {args.drones} | {args.clients} | {who} | "
               f"{r['cpu_pct']:.0f} % | {min(ws_rates):.1f}-{max(ws_rates):.1f} Hz | "
               f"{max(ws_p99):.0f} ms | {r['rates'][-1]:.1f} | {r['p99_ms'][-1]:.0f} ms | "

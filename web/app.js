@@ -6,6 +6,7 @@ const selected = new Set();
 // the map card (map.js, a module) shares the fleet table's selection
 window.Dashboard = {
   selected,
+  draws: 0,  // paced draws of the views so far (benchmarks/station_web.py reads their rate)
   toggle(id) {
     if (selected.has(id)) selected.delete(id); else selected.add(id);
     if (last) renderFleet(last);
@@ -29,6 +30,21 @@ function setHTML(el, html) { if (el._html !== html) { el._html = html; el.innerH
 // that did not change is not rebuilt (so a checkbox being clicked is not replaced under the
 // pointer). Rows are rebuilt only when their keys or order change.
 const cellTemplate = document.createElement("template");
+const TEXT_CELL = /^<td>([^<&]*)<\/td>$/;  // a bare cell of plain text (most numbers)
+function patchCell(tr, k, html) {
+  const td = tr.cells[k], text = TEXT_CELL.exec(html);
+  const only = td.childNodes.length === 1 && td.firstChild.nodeType === Node.TEXT_NODE
+    ? td.firstChild : null;
+  if (text && !td.attributes.length && only) { only.nodeValue = text[1]; return; }
+  // else the cell is kept and made like the new one (attributes, then its content): a new
+  // element for each of the ~800 cells a 100-drone draw changes cost ~30 ms of script
+  cellTemplate.innerHTML = html;
+  const fresh = cellTemplate.content.firstChild;
+  for (const a of [...td.attributes]) if (!fresh.hasAttribute(a.name)) td.removeAttribute(a.name);
+  for (const a of fresh.attributes) if (td.getAttribute(a.name) !== a.value) td.setAttribute(a.name, a.value);
+  if (td.innerHTML !== fresh.innerHTML) td.replaceChildren(...fresh.childNodes);
+}
+
 function patchRows(body, rows) {
   const keys = rows.map(r => r.key).join(",");
   if (body._keys !== keys) {
@@ -41,9 +57,7 @@ function patchRows(body, rows) {
     const tr = body.rows[i];
     if (tr.className !== r.cls) tr.className = r.cls;
     r.tds.forEach((html, k) => {
-      if (tr._tds[k] === html) return;
-      cellTemplate.innerHTML = html;
-      tr.replaceChild(cellTemplate.content.firstChild, tr.cells[k]);
+      if (tr._tds[k] !== html) patchCell(tr, k, html);
     });
     tr._tds = r.tds;
   });
@@ -107,15 +121,15 @@ function render(s) {
 }
 
 // The views that cost with many drones (the fleet table, the graph, the plots, the map) are
-// drawn from the newest state at most every 100 ms and, when drawing takes longer, so that
-// it uses at most a fifth of the page's main thread. The cost is measured up to the frame the
-// drawing causes (style, layout and paint included, which the script's own time is not): at
-// 100 drones a draw on every /ws message kept the page's renderer at ~70 % of a core. Not
-// counted: the map's later frames (MapLibre renders one as each tile its worker re-tiled
-// arrives), which in software WebGL are most of the page's long tasks (README, "Station web
-// load"; pacing on the Long Tasks API's share instead held every view to one draw in 2 s
-// on this machine and still missed the target, so it was not kept).
-const DRAW_SHARE = 0.2, DRAW_MIN_GAP_MS = 100;
+// drawn from the newest state at most every 100 ms, never before the previous draw has been
+// shown, and so that their script, style and layout (forced inside the draw, so that they
+// are measured) take at most a tenth of the page's main thread: at 100 drones a draw on every
+// /ws message kept the page's renderer at ~70 % of a core. Not counted: paint and the map's
+// frames (MapLibre renders one as each tile its worker re-tiled arrives). The cost used to be
+// the wall time to the next frame, at a fifth: with a busy GPU process (or, in software
+// compositing, the map's frame read back) that is mostly waiting, and it held the views to
+// 0.4-0.7 draws a second at 100 drones on the two-core machine (README, "Station web load").
+const DRAW_SHARE = 0.1, DRAW_MIN_GAP_MS = 100;
 let drawAt = 0, drawQueued = false;
 function drawViews() {
   if (drawQueued) return;
@@ -128,9 +142,12 @@ function drawViews() {
                s.edges, s.vehicles, selected, proposed);
     Plots.draw();
     window.FormationMap?.live(s);  // the map card (map.js)
-    requestAnimationFrame(() => setTimeout(() => {  // after the frame that shows it
-      const cost = performance.now() - t0;
-      drawAt = performance.now() + Math.max(DRAW_MIN_GAP_MS, cost / DRAW_SHARE - cost);
+    window.Dashboard.draws += 1;
+    void $("fleet").offsetHeight;  // style and layout now, in the cost, not in the next frame
+    const cost = performance.now() - t0;
+    const earliest = t0 + Math.max(DRAW_MIN_GAP_MS, cost / DRAW_SHARE);
+    requestAnimationFrame(() => setTimeout(() => {  // not before the frame that shows it
+      drawAt = earliest;
       drawQueued = false;
     }));
   }, Math.max(0, drawAt - performance.now()));
