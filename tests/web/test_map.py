@@ -146,13 +146,10 @@ def test_the_map_draws_drones_over_an_offline_pmtiles_basemap_read_by_range(tmp_
             marked = page.evaluate("""() => {  // one read: both views drew the same state
                 const d = FormationMap.drawn().find(d => d.alert === "info");
                 const row = document.querySelector(`#fleet tr[data-sysid='${d.sysid}']`);
-                const ringed = formationMap.queryRenderedFeatures({ layers: ["drone-alerts"] })
-                    .map(f => f.properties.sysid);
-                return { sysid: d.sysid, alerts: d.alerts, row: row.className,
-                         ringed: ringed.includes(d.sysid) };
+                return { sysid: d.sysid, alerts: d.alerts, row: row.className, ring: d.ring };
             }""")
             assert f"drone {marked['sysid']}: amplitude at its cap" in marked["alerts"], marked
-            assert "ok" in marked["row"].split() and not marked["ringed"], marked
+            assert "ok" in marked["row"].split() and marked["ring"] is None, marked
             # hovering an arrow shows its drone's alerts; a click selects it in the fleet table
             assert _point_at(page, box, 3, page.mouse.move, "document.querySelector("
                              "'.map-tip')?.innerText").startswith("drone 3")
