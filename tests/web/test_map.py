@@ -199,6 +199,29 @@ def test_without_a_basemap_the_map_is_a_metric_grid_and_its_geometry_is_the_enu_
             # drawn: in the source's tiles (between a setData and its re-tiling there are none)
             page.wait_for_function("formationMap.querySourceFeatures('grid').length > 4")
             page.locator("#map").screenshot(path=str(ARTIFACTS / "map-grid.png"))
+            # a warning or an error rings its drone on the live layer, in its colour; an info
+            # does not (one state painted and read back in one go: the next draw repaints)
+            rings = page.evaluate("""() => {
+                const c = formationMap.getCenter(), at = dx => ({ lat_deg: c.lat,
+                    lon_deg: c.lng + dx, course_deg: 90 });
+                FormationMap.live({ edges: [], vehicles: [
+                    { sysid: 1, lost: true, telemetry: at(-0.001) },
+                    { sysid: 2, telemetry: at(0) }, { sysid: 3, telemetry: at(0.001) }],
+                  alerts: [{ sysid: 2, severity: "warning", text: "w" },
+                           { sysid: 3, severity: "info", text: "i" }] });
+                const canvas = document.querySelector("#map canvas.map-live");
+                const k = canvas.width / canvas.clientWidth, img = canvas.getContext("2d")
+                    .getImageData(0, 0, canvas.width, canvas.height).data;  // one read-back
+                const at4 = (x, y) => Array.from(img.slice(4 * (Math.round(y * k) * canvas.width
+                    + Math.round(x * k)), 4 * (Math.round(y * k) * canvas.width + Math.round(x * k)) + 4));
+                return FormationMap.drawn().map(d => ({ sysid: d.sysid, ring: d.ring,
+                                                        px: at4(d.point.x + 15, d.point.y) }));
+            }""")
+            assert [(r["sysid"], r["ring"]) for r in rings] == [
+                (1, "error"), (2, "warning"), (3, None)], rings
+            assert rings[0]["px"][:3] == [0xd6, 0x27, 0x28], rings  # the error's red
+            assert rings[1]["px"][:3] == [0xe6, 0xa1, 0x00], rings  # the warning's amber
+            assert rings[2]["px"][3] == 0, rings  # nothing painted where a ring would be
 
 
 @pytest.mark.parametrize("content, says", [
