@@ -22,14 +22,9 @@ let lastBounds = null;
 const polled = {};  // source -> the GeoJSON text applyGeometry() last gave it
 let live = null;    // the live layer (map_live.js)
 
-// the envelopes change with the amplitudes (once a second at most): tiled up to zoom 14 only
-// (fewer tiles to re-tile; overzoomed beyond)
-const changingSource = () => ({ type: "geojson", data: EMPTY, maxzoom: 14 });
-
 function style(hasBasemap) {
   const sources = {
     grid: { type: "geojson", data: EMPTY }, paths: { type: "geojson", data: EMPTY },
-    envelopes: changingSource(),
   };
   const layers = [{ id: "background", type: "background", paint: { "background-color": "#f4f5f2" } }];
   if (hasBasemap) {
@@ -38,8 +33,6 @@ function style(hasBasemap) {
   }
   layers.push(
     { id: "grid", type: "line", source: "grid", paint: { "line-color": "#c9ccc4", "line-width": 1 } },
-    { id: "envelopes", type: "line", source: "envelopes",
-      paint: { "line-color": "#78aaff", "line-width": 1, "line-dasharray": [3, 2] } },
     { id: "paths", type: "line", source: "paths", paint: { "line-color": "#555", "line-width": 1.5 } },
   );
   return { version: 8, sources, layers };
@@ -69,10 +62,11 @@ function applyGeometry() {
   geometry = null;
   if (!d) return;
   // handed to the map only when changed: each setData re-tiles its source and renders a frame
-  for (const [k, data] of [["paths", d.paths], ["envelopes", d.envelopes], ["grid", d.grid || EMPTY]]) {
+  for (const [k, data] of [["paths", d.paths], ["grid", d.grid || EMPTY]]) {
     const text = JSON.stringify(data);
     if (polled[k] !== text) { polled[k] = text; map.getSource(k).setData(data); }
   }
+  live.setEnvelopes(d.envelopes);  // they move with the amplitudes: the live layer's
   const moved = JSON.stringify(d.bounds) !== JSON.stringify(lastBounds);
   lastBounds = d.bounds;
   document.getElementById("map-info").textContent = d.basemap ? "basemap: PMTiles"
@@ -130,6 +124,7 @@ function setFollow(on) {
 window.FormationMap = {
   live: drawLive,
   drawn: () => loaded ? live.drawn() : [],
+  envelopes: () => loaded ? live.envelopes() : 0,  // the ±A lines the live layer paints
 };
 document.getElementById("map-fit")?.addEventListener("click", () => fit(lastBounds));
 document.getElementById("map-follow")?.addEventListener("change", ev => {

@@ -1,7 +1,7 @@
 // The map's live layer: what moves with every /ws state (the drones' arrows and labels, their
-// alert rings, the graph's edges, the trails), painted on a 2D canvas over MapLibre's WebGL
-// canvas. MapLibre renders a frame only when its camera or its slow geometry (grid, paths,
-// envelopes) changes.
+// alert rings, the graph's edges, the trails) and the ±A envelopes (which move with the
+// amplitudes, polled once a second), painted on a 2D canvas over MapLibre's WebGL canvas.
+// MapLibre renders a frame only when its camera or its fixed geometry (grid, paths) changes.
 //
 // Why not MapLibre's own layers: a GeoJSON setData is re-tiled in MapLibre's worker and a frame
 // is rendered as each tile arrives (3-4 per draw at 100 drones), and where the browser
@@ -35,6 +35,7 @@ export function createLive(map) {
   let edges = [];    // [{a, b, colour}]
   const trails = new Map();  // sysid -> [[mx, my, t_page_s]]
   let drawn = [];    // what the last paint drew, each with its point on the canvas
+  let envelopes = [];  // [[[mx, my], ...]]: each path offset by +-A, in Mercator
 
   // Mercator -> canvas pixels for the camera now: x = ox + k mx, y = oy + k my
   function view() {
@@ -75,6 +76,13 @@ export function createLive(map) {
     const { k, ox, oy } = view();
     const px = m => [ox + k * m[0], oy + k * m[1]];
     g.lineJoin = "round"; g.lineCap = "round";
+    g.strokeStyle = "#78aaff"; g.lineWidth = 1; g.setLineDash([3, 2]);
+    for (const line of envelopes) {
+      g.beginPath();
+      line.forEach((q, i) => { const [x, y] = px(q); if (i) g.lineTo(x, y); else g.moveTo(x, y); });
+      g.stroke();
+    }
+    g.setLineDash([]);
     g.globalAlpha = 0.7; g.lineWidth = 2;
     for (const [id, t] of trails) {
       if (t.length < 2) continue;
@@ -145,6 +153,11 @@ export function createLive(map) {
     paint();
   }
 
+  // the envelopes of GET /api/map (GeoJSON LineStrings in WGS84), painted from the next paint
+  function setEnvelopes(collection) {
+    envelopes = collection.features.map(f => f.geometry.coordinates.map(mercator));
+  }
+
   // the drone drawn topmost under a canvas point, or null
   function hit(point) {
     for (let i = drawn.length - 1; i >= 0; i--) {
@@ -156,5 +169,6 @@ export function createLive(map) {
 
   map.on("move", paint);
   map.on("resize", paint);
-  return { update, paint, hit, drawn: () => drawn };
+  return { update, paint, hit, setEnvelopes, drawn: () => drawn,
+           envelopes: () => envelopes.length };
 }

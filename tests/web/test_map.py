@@ -198,6 +198,8 @@ def test_without_a_basemap_the_map_is_a_metric_grid_and_its_geometry_is_the_enu_
                 "document.getElementById('map-info').textContent === 'grid 100 m'")
             # drawn: in the source's tiles (between a setData and its re-tiling there are none)
             page.wait_for_function("formationMap.querySourceFeatures('grid').length > 4")
+            # the drones ahead start at the amplitude cap: their ±A envelopes are painted
+            page.wait_for_function("FormationMap.envelopes() >= 2", timeout=15000)
             page.locator("#map").screenshot(path=str(ARTIFACTS / "map-grid.png"))
             # a warning or an error rings its drone on the live layer, in its colour; an info
             # does not (one state painted and read back in one go: the next draw repaints)
