@@ -214,8 +214,10 @@ def test_without_a_basemap_the_map_is_a_metric_grid_and_its_geometry_is_the_enu_
                 const canvas = document.querySelector("#map canvas.map-live");
                 const k = canvas.width / canvas.clientWidth, img = canvas.getContext("2d")
                     .getImageData(0, 0, canvas.width, canvas.height).data;  // one read-back
-                const at4 = (x, y) => Array.from(img.slice(4 * (Math.round(y * k) * canvas.width
-                    + Math.round(x * k)), 4 * (Math.round(y * k) * canvas.width + Math.round(x * k)) + 4));
+                const at4 = (x, y) => {
+                    const i = 4 * (Math.round(y * k) * canvas.width + Math.round(x * k));
+                    return Array.from(img.slice(i, i + 4));
+                };
                 return FormationMap.drawn().map(d => ({ sysid: d.sysid, ring: d.ring,
                                                         px: at4(d.point.x + 15, d.point.y) }));
             }""")
