@@ -18,6 +18,21 @@ const TRAIL_S = 120;         // of each drone's track, in the page's own seconds
 const TRAIL_STEP_S = 1;      // a trail keeps a point a second (and the drone's newest)
 const ARROW_PX = 26, RING_PX = 15, HIT_PX = 13;
 const RING = { warning: "#e6a100", error: "#d62728" };
+const DASH = [3, 2], DASH_PERIOD_PX = 5, DASH_MARGIN_PX = 10;  // the envelopes' dashes
+
+// The part [t0, t1] of the segment (x0, y0)-(x1, y1) inside box [xmin, ymin, xmax, ymax]
+// (Liang-Barsky), or null
+function clip(x0, y0, x1, y1, [xmin, ymin, xmax, ymax]) {
+  let t0 = 0, t1 = 1;
+  const dx = x1 - x0, dy = y1 - y0;
+  for (const [p, q] of [[-dx, x0 - xmin], [dx, xmax - x0], [-dy, y0 - ymin], [dy, ymax - y0]]) {
+    if (p === 0) { if (q < 0) return null; continue; }
+    const r = q / p;
+    if (p < 0) { if (r > t1) return null; if (r > t0) t0 = r; }
+    else { if (r < t0) return null; if (r < t1) t1 = r; }
+  }
+  return [t0, t1];
+}
 
 const mercator = lngLat => {
   const m = maplibregl.MercatorCoordinate.fromLngLat(lngLat);
@@ -30,7 +45,10 @@ export function createLive(map) {
   Object.assign(canvas.style, { position: "absolute", left: "0", top: "0",
                                 pointerEvents: "none" });
   map.getCanvasContainer().appendChild(canvas);
-  const g = canvas.getContext("2d");
+  // a canvas in memory, drawn by the CPU (chromium keeps a canvas that is read back there):
+  // with GPU compositing an accelerated canvas raster went through the GPU process, which
+  // on a machine without a GPU is the slowest part of every frame
+  const g = canvas.getContext("2d", { willReadFrequently: true });
   let drones = [];   // [{sysid, lngLat, m: [x, y] Mercator, course, sel, lost, alert, alerts}]
   let edges = [];    // [{a, b, colour}]
   const trails = new Map();  // sysid -> [[mx, my, t_page_s]]
@@ -64,6 +82,30 @@ export function createLive(map) {
     g.fillStyle = "#222"; g.fillText(text, x, top + h / 2 + 1);
   }
 
+  // A dashed polyline clipped to the canvas (a margin beyond it): the paths run kilometres
+  // past the view, and a dash pattern is laid along all of a line, drawn or not (a path's
+  // 5 km at 1 m a pixel is ~1 000 dashes). The pattern keeps its phase along the line.
+  function dashed(points, w, h) {
+    const box = [-DASH_MARGIN_PX, -DASH_MARGIN_PX, w + DASH_MARGIN_PX, h + DASH_MARGIN_PX];
+    let along = 0, open = false, phase = null;
+    g.beginPath();
+    for (let i = 1; i < points.length; i++) {
+      const [x0, y0] = points[i - 1], [x1, y1] = points[i];
+      const len = Math.hypot(x1 - x0, y1 - y0), cut = clip(x0, y0, x1, y1, box);
+      if (cut) {
+        const [t0, t1] = cut;
+        if (phase === null) phase = along + t0 * len;
+        if (!open || t0 > 0) g.moveTo(x0 + t0 * (x1 - x0), y0 + t0 * (y1 - y0));
+        g.lineTo(x0 + t1 * (x1 - x0), y0 + t1 * (y1 - y0));
+        open = t1 === 1;
+      } else open = false;
+      along += len;
+    }
+    if (phase === null) return;
+    g.lineDashOffset = phase % DASH_PERIOD_PX;
+    g.stroke();
+  }
+
   function paint() {
     const el = map.getContainer(), w = el.clientWidth, h = el.clientHeight;
     const dpr = window.devicePixelRatio || 1;
@@ -76,12 +118,8 @@ export function createLive(map) {
     const { k, ox, oy } = view();
     const px = m => [ox + k * m[0], oy + k * m[1]];
     g.lineJoin = "round"; g.lineCap = "round";
-    g.strokeStyle = "#78aaff"; g.lineWidth = 1; g.setLineDash([3, 2]);
-    for (const line of envelopes) {
-      g.beginPath();
-      line.forEach((q, i) => { const [x, y] = px(q); if (i) g.lineTo(x, y); else g.moveTo(x, y); });
-      g.stroke();
-    }
+    g.strokeStyle = "#78aaff"; g.lineWidth = 1; g.setLineDash(DASH);
+    for (const line of envelopes) dashed(line.map(px), w, h);
     g.setLineDash([]);
     g.globalAlpha = 0.7; g.lineWidth = 2;
     for (const [id, t] of trails) {
