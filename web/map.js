@@ -13,6 +13,10 @@ import { createLive } from "/static/map_live.js";
 const POLL_MS = 1000;
 const EMPTY = { type: "FeatureCollection", features: [] };
 const FitMap = { padding: 60, maxZoom: 18, duration: 0 };
+// follow re-fits when a drone comes this close to the map's edge, or when the formation has
+// shrunk below this share of the view (each re-fit is a WebGL frame: with software compositing
+// one costs the page's main thread ~100 ms)
+const FOLLOW_MARGIN_PX = 20, FOLLOW_MIN_SHARE = 0.3;
 
 let map = null;
 let loaded = false;  // the style's first load is done: sources exist
@@ -43,6 +47,24 @@ function drawLive(s) {
   if (!loaded) return;
   applyGeometry();
   live.update(s, window.Dashboard ? window.Dashboard.selected : new Set(), Graph.colourOf);
+  if (follow) keepInView();
+}
+
+// follow: the drones' bounds, [[west, south], [east, north]], fitted again only when a drone
+// nears the edge or the formation has shrunk in the view (the live positions, every draw)
+function keepInView() {
+  const at = live.where();
+  if (!at.length) return;
+  const el = map.getContainer(), w = el.clientWidth, h = el.clientHeight;
+  const p = at.map(q => map.project(q)), xs = p.map(q => q.x), ys = p.map(q => q.y);
+  const [x0, x1, y0, y1] = [Math.min(...xs), Math.max(...xs), Math.min(...ys), Math.max(...ys)];
+  const near = x0 < FOLLOW_MARGIN_PX || y0 < FOLLOW_MARGIN_PX || x1 > w - FOLLOW_MARGIN_PX
+    || y1 > h - FOLLOW_MARGIN_PX;
+  const small = x1 - x0 < FOLLOW_MIN_SHARE * w && y1 - y0 < FOLLOW_MIN_SHARE * h
+    && map.getZoom() < FitMap.maxZoom - 0.01;
+  if (!near && !small) return;
+  const lon = at.map(q => q[0]), lat = at.map(q => q[1]);
+  fit([[Math.min(...lon), Math.min(...lat)], [Math.max(...lon), Math.max(...lat)]]);
 }
 
 function fit(bounds) {
@@ -67,11 +89,10 @@ function applyGeometry() {
     if (polled[k] !== text) { polled[k] = text; map.getSource(k).setData(data); }
   }
   live.setEnvelopes(d.envelopes);  // they move with the amplitudes: the live layer's
-  const moved = JSON.stringify(d.bounds) !== JSON.stringify(lastBounds);
   lastBounds = d.bounds;
   document.getElementById("map-info").textContent = d.basemap ? "basemap: PMTiles"
     : `grid ${d.grid_m >= 1000 ? `${d.grid_m / 1000} km` : `${d.grid_m} m`}`;
-  if (!fitted || (follow && moved)) fit(d.bounds);
+  if (!fitted) fit(d.bounds);  // then follow keeps the drones in view (keepInView)
   fitted = true;
 }
 

@@ -208,5 +208,6 @@ export function createLive(map) {
   map.on("move", paint);
   map.on("resize", paint);
   return { update, paint, hit, setEnvelopes, drawn: () => drawn,
+           where: () => drones.map(d => d.lngLat),  // every drone with a position
            envelopes: () => envelopes.length };
 }
