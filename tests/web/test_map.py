@@ -224,7 +224,8 @@ def test_without_a_basemap_the_map_is_a_metric_grid_and_its_geometry_is_the_enu_
             assert [(r["sysid"], r["ring"]) for r in rings] == [
                 (1, "error"), (2, "warning"), (3, None)], rings
             def painted(px, rgb):  # that colour, give or take the ring's anti-aliasing
-                return px[3] > 200 and all(abs(a - b) <= 8 for a, b in zip(px, rgb))
+                close = all(abs(a - b) <= 8 for a, b in zip(px[:3], rgb, strict=True))
+                return px[3] > 200 and close
             assert painted(rings[0]["px"], (0xd6, 0x27, 0x28)), rings  # the error's red
             assert painted(rings[1]["px"], (0xe6, 0xa1, 0x00)), rings  # the warning's amber
             assert rings[2]["px"][3] == 0, rings  # nothing painted where a ring would be
