@@ -1,12 +1,12 @@
 // The map card: drones as heading arrows with their sysid, trails, paths with their ±A
 // envelopes, graph edges coloured by gap, north up, a scale bar, fit and follow. MapLibre GL JS
-// (vendored ES module). Drones, edges and trails move with the live state (app.js hands each
-// /ws message to FormationMap.live, 10 Hz); the geometry that changes slowly (paths, envelopes,
-// grid, the formation's bounds) comes from GET /api/map once a second, in WGS84. With
-// --basemap the station serves a raster PMTiles file by byte range (GET /api/basemap);
-// otherwise a metric grid on the local ENU plane. Selection is the fleet table's.
-// What moves with the live state (drones, alert rings, edges, trails) is painted by
-// map_live.js on a 2D canvas over the map; MapLibre draws the slow geometry only.
+// (vendored ES module). Drones, edges and trails move with the live state (app.js hands its
+// paced draw of the newest /ws message to FormationMap.live); the geometry that changes slowly
+// (paths, envelopes, grid, the formation's first bounds) comes from GET /api/map once a second,
+// in WGS84. With --basemap the station serves a raster PMTiles file by byte range (GET
+// /api/basemap); otherwise a metric grid on the local ENU plane. Selection is the fleet table's.
+// What moves (drones, alert rings, edges, trails, envelopes) is painted by map_live.js on a 2D
+// canvas over the map; MapLibre draws the basemap, grid and paths only.
 import * as maplibregl from "/static/vendor/maplibre/maplibre-gl.mjs";
 import { createLive } from "/static/map_live.js";
 
