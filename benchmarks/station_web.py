@@ -21,7 +21,7 @@ For each it prints the compositing chromium reports (CDP ``SystemInfo``), the br
 thread busy (the Performance API's long-task time over the window: the share of it spent in
 tasks of 50 ms and more), the renderer's and all of chromium's CPU, the seconds from opening
 the page to every drone drawn, how often the page drew its views (table, graph, plots, map,
-paced to a fifth of its main thread), and the station's CPU beside the first run's. Prints a
+paced to a tenth of its main thread), and the station's CPU beside the first run's. Prints a
 Markdown table for the README.
 """
 

@@ -124,8 +124,9 @@ function render(s) {
 // drawn from the newest state at most every 100 ms, never before the previous draw has been
 // shown, and so that their script, style and layout (forced inside the draw, so that they
 // are measured) take at most a tenth of the page's main thread: at 100 drones a draw on every
-// /ws message kept the page's renderer at ~70 % of a core. Not counted: paint and the map's
-// frames (MapLibre renders one as each tile its worker re-tiled arrives). The cost used to be
+// /ws message kept the page's renderer at ~70 % of a core (the map's live canvas is painted in
+// the draw, so it is counted). Not counted: the page's paint and MapLibre's frames (on camera
+// moves and changed paths or grid). The cost used to be
 // the wall time to the next frame, at a fifth: with a busy GPU process (or, in software
 // compositing, the map's frame read back) that is mostly waiting, and it held the views to
 // 0.4-0.7 draws a second at 100 drones on the two-core machine (README, "Station web load").

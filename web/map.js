@@ -50,21 +50,28 @@ function drawLive(s) {
   if (follow) keepInView();
 }
 
-// follow: the drones' bounds, [[west, south], [east, north]], fitted again only when a drone
-// nears the edge or the formation has shrunk in the view (the live positions, every draw)
+// follow: fitted again only when a drone nears the edge or the formation has shrunk in the
+// view (where the live layer has just painted them)
 function keepInView() {
-  const at = live.where();
-  if (!at.length) return;
+  const p = live.placed().map(d => d.point);
+  if (!p.length) return;
   const el = map.getContainer(), w = el.clientWidth, h = el.clientHeight;
-  const p = at.map(q => map.project(q)), xs = p.map(q => q.x), ys = p.map(q => q.y);
+  const xs = p.map(q => q.x), ys = p.map(q => q.y);
   const [x0, x1, y0, y1] = [Math.min(...xs), Math.max(...xs), Math.min(...ys), Math.max(...ys)];
   const near = x0 < FOLLOW_MARGIN_PX || y0 < FOLLOW_MARGIN_PX || x1 > w - FOLLOW_MARGIN_PX
     || y1 > h - FOLLOW_MARGIN_PX;
   const small = x1 - x0 < FOLLOW_MIN_SHARE * w && y1 - y0 < FOLLOW_MIN_SHARE * h
     && map.getZoom() < FitMap.maxZoom - 0.01;
-  if (!near && !small) return;
+  if (near || small) fit(droneBounds());
+}
+
+// [[west, south], [east, north]] of the drones as last painted, else the polled bounds (the
+// paths' before any fix)
+function droneBounds() {
+  const at = live ? live.placed().map(d => d.lngLat) : [];
+  if (!at.length) return lastBounds;
   const lon = at.map(q => q[0]), lat = at.map(q => q[1]);
-  fit([[Math.min(...lon), Math.min(...lat)], [Math.max(...lon), Math.max(...lat)]]);
+  return [[Math.min(...lon), Math.min(...lat)], [Math.max(...lon), Math.max(...lat)]];
 }
 
 function fit(bounds) {
@@ -147,9 +154,9 @@ window.FormationMap = {
   drawn: () => loaded ? live.drawn() : [],
   envelopes: () => loaded ? live.envelopes() : 0,  // the ±A lines the live layer paints
 };
-document.getElementById("map-fit")?.addEventListener("click", () => fit(lastBounds));
+document.getElementById("map-fit")?.addEventListener("click", () => fit(droneBounds()));
 document.getElementById("map-follow")?.addEventListener("change", ev => {
   setFollow(ev.target.checked);
-  if (follow) fit(lastBounds);
+  if (follow) fit(droneBounds());
 });
 start();

@@ -53,6 +53,7 @@ export function createLive(map) {
   let edges = [];    // [{a, b, colour}]
   const trails = new Map();  // sysid -> [[mx, my, t_page_s]]
   let drawn = [];    // what the last paint drew, each with its point on the canvas
+  let placed = [];   // every drone of the last paint, in view or not: [{lngLat, point}]
   let envelopes = [];  // [[[mx, my], ...]]: each path offset by +-A, in Mercator
 
   // Mercator -> canvas pixels for the camera now: x = ox + k mx, y = oy + k my
@@ -130,6 +131,10 @@ export function createLive(map) {
       g.stroke();
     }
     const at = new Map(drones.map(d => [d.sysid, px(d.m)]));
+    placed = drones.map(d => {
+      const [x, y] = at.get(d.sysid);
+      return { lngLat: d.lngLat, point: { x, y } };
+    });
     g.globalAlpha = 0.85; g.lineWidth = 3;
     for (const e of edges) {
       const a = at.get(e.a), b = at.get(e.b);
@@ -183,9 +188,9 @@ export function createLive(map) {
       trails.set(v.sysid, t);
     }
     next.sort((a, b) => a.sysid - b.sysid);
-    for (const id of trails.keys()) if (!next.some(d => d.sysid === id)) trails.delete(id);
-    drones = next;
     const ids = new Set(next.map(d => d.sysid));
+    for (const id of trails.keys()) if (!ids.has(id)) trails.delete(id);
+    drones = next;
     edges = s.edges.filter(e => ids.has(e.a) && ids.has(e.b))
       .map(e => ({ a: e.a, b: e.b, colour: edgeColour(e.error_m) }));
     paint();
@@ -208,6 +213,6 @@ export function createLive(map) {
   map.on("move", paint);
   map.on("resize", paint);
   return { update, paint, hit, setEnvelopes, drawn: () => drawn,
-           where: () => drones.map(d => d.lngLat),  // every drone with a position
+           placed: () => placed,
            envelopes: () => envelopes.length };
 }
