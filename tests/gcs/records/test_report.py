@@ -65,12 +65,18 @@ def test_reports_of_a_recorded_session_and_of_its_tlog(tmp_path):
 
 
 def doctored_tlog(src: Path, out: Path, drop_every: int, drop_sysid: int, silent_sysid: int,
-                  silent_s: tuple[float, float]) -> None:
+                  silent_s: tuple[float, float]) -> float:
     """A copy of ``src`` with every ``drop_every``-th frame of one drone removed (sequence
-    gaps: link loss) and another drone silent for a while (lost, then back)."""
+    gaps: link loss) and another drone silent for a while (lost, then back). Returns the
+    silence in that drone's own clock [s] (its last time_boot_ms before the cut to its first
+    after): a loaded machine flies slower than the speedup, so the tlog's wall seconds do
+    not say how much flight they held."""
     from gcs.records.replay import read_tlog
+    from wire.formation_dialect import MAVLink
 
+    mav = MAVLink(None)
     t0, n, kept = None, 0, bytearray()
+    before_ms = after_ms = None
     for us, frame in read_tlog(src):
         t0 = us if t0 is None else t0
         sysid = frame[5] if frame[0] == 0xFD else frame[3]
@@ -78,10 +84,18 @@ def doctored_tlog(src: Path, out: Path, drop_every: int, drop_sysid: int, silent
             n += 1
             if n % drop_every == 0:
                 continue
-        if sysid == silent_sysid and silent_s[0] <= (us - t0) / 1e6 < silent_s[1]:
-            continue
+        wall_s = (us - t0) / 1e6
+        if sysid == silent_sysid:
+            if silent_s[0] <= wall_s < silent_s[1]:
+                continue
+            boot_ms = getattr(mav.parse_char(frame), "time_boot_ms", None)
+            if boot_ms is not None and wall_s < silent_s[0]:
+                before_ms = boot_ms
+            elif boot_ms is not None and after_ms is None:
+                after_ms = boot_ms
         kept += us.to_bytes(8, "big") + frame
     out.write_bytes(bytes(kept))
+    return (after_ms - before_ms) / 1e3
 
 
 def test_the_report_gives_link_loss_per_drone_and_alerts_with_their_times(tmp_path):
@@ -100,7 +114,9 @@ def test_the_report_gives_link_loss_per_drone_and_alerts_with_their_times(tmp_pa
     assert set(m["loss_pct"]) == {"1", "2", "3"} and all(v < 1.0 for v in m["loss_pct"].values())
 
     bad = tmp_path / "doctored.tlog"
-    doctored_tlog(station.links[0].tlog.path, bad, 5, 2, 3, (3.0, 5.0))  # 10 s of drone time
+    # 2 s of the tlog's wall clock: 10 s of flight at 5x, less on a loaded machine
+    silent_s = doctored_tlog(station.links[0].tlog.path, bad, 5, 2, 3, (3.0, 5.0))
+    assert 2.0 * 5.0 * 0.5 < silent_s < 2.0 * 5.0 + 0.5
     rows, events = report.rows_from_tlog(bad, cfg)
     m = report.metrics(report.from_rows(rows), [tuple(e) for e in cfg.graph.edges], 10.0)
     assert m["loss_pct"]["2"] == pytest.approx(20.0, abs=1.0)
@@ -108,11 +124,12 @@ def test_the_report_gives_link_loss_per_drone_and_alerts_with_their_times(tmp_pa
     spans = report.alert_spans(events)
     lost = [a for a in spans if a["text"].startswith("drone 3 lost")]
     assert len(lost) == 1 and lost[0]["sysid"] == 3
-    # in flight seconds (the report's clock is the drones'): silent for 2 s of the tlog's wall
-    # clock = 10 s of flight at 5x, lost 3 s of flight after its last frame, back at the end
-    # (on the wall clock this read 1.4 s); the 2 Hz sampling of the tlog adds up to 2.5 s
+    # in flight seconds (the report's clock is the drones'): silent for ``silent_s`` of its
+    # flight, lost 3 s of flight after its last frame, back at the end (on the wall clock this
+    # read 1.4 s); the 2 Hz sampling of the tlog adds up to 2.5 s. Taken as 10 s, this failed
+    # with a second test process on the cores: 3.2 s held, the flight slower than 5x
     held = lost[0]["cleared_s"] - lost[0]["raised_s"]
-    assert 10.0 - 3.0 - 2.5 < held < 10.0 - 3.0 + 2.5, lost[0]
+    assert silent_s - 3.0 - 2.5 < held < silent_s - 3.0 + 2.5, (lost[0], silent_s)
     assert 0.0 < lost[0]["raised_s"] < m["duration_s"]
     out = tmp_path / "r.html"
     report.write_report(rows, events, cfg, "doctored", out)
