@@ -1,6 +1,5 @@
 """End to end: the paper's scenario behaves as the authors', the defaults converge faster."""
 
-from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
@@ -8,26 +7,30 @@ import pytest
 
 from formation.config import load_config
 from guidance import amplitude as amp
+from sim.batch import batch
 from sim.simulator import Simulation
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 SEEDS = range(10)
 
 
-def _converge(args):
-    name, seed, duration = args
-    res = Simulation(load_config(CONFIGS / name), seed).run(duration, log_every=100)
-    x_bar0 = res.logs["x_bar"][0]
-    return res.converged_at(), res.summary, float(np.ptp(x_bar0))
+def _converge(name: str, duration_s: float):
+    """Seeds 0-9 of one config flown as one batch (``sim.batch``; each run's figures are its
+    single run's, tests/sim/test_batch.py): ~10 s here, where ten flights on a pool of two
+    took 90 s. Per seed: the convergence time, the summary and the initial x_bar spread."""
+    sim = batch([(load_config(CONFIGS / name), s) for s in SEEDS])
+    x_bar0 = sim.paths.parameter(sim.plant.px, sim.plant.py, None)  # x_bar at t = 0 is x
+    ends = np.append(sim.run_starts[1:], sim.paths.n)
+    spreads = [float(np.ptp(x_bar0[a:b])) for a, b in zip(sim.run_starts, ends, strict=True)]
+    results = sim.run_batch(duration_s, log_every=100)
+    return [(r.converged_at(), r.summary, spread)
+            for r, spread in zip(results, spreads, strict=True)]
 
 
 @pytest.fixture(scope="module")
 def runs():
-    jobs = [("paper_sim_8.yaml", s, 400.0) for s in SEEDS]
-    jobs += [("default_8.yaml", s, 120.0) for s in SEEDS]
-    with get_context("spawn").Pool(2) as pool:
-        out = pool.map(_converge, jobs)
-    return {"paper": out[:10], "default": out[10:]}
+    return {"paper": _converge("paper_sim_8.yaml", 400.0),
+            "default": _converge("default_8.yaml", 120.0)}
 
 
 def test_paper_law_takes_minutes_as_the_authors_saw(runs):
