@@ -63,12 +63,10 @@ def test_defaults_are_near_the_physical_bound(runs):
 
 def test_delta_and_ellipse_formations_converge():
     for name in ("delta_3.yaml", "ellipses_3.yaml"):
-        res = Simulation(load_config(CONFIGS / name), 0).run(log_every=100)
+        sim = Simulation(load_config(CONFIGS / name), 0)
+        res = sim.run(log_every=100)
         assert res.converged_at() is not None, name
     # on the ellipses x keeps growing lap after lap (unwrapped arc length)
-    cfg = load_config(CONFIGS / "ellipses_3.yaml")
-    sim = Simulation(cfg, 0)
-    res = sim.run(log_every=100)
     assert res.logs["x"][-1].min() > sim.paths.period_m.max()
 
 
