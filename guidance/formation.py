@@ -105,7 +105,8 @@ class FormationGuidance:
                                   gains.floor, gains.slope, gains.k_i, gains.max_age_s,
                                   gains.damping_s)
         self.filter = AmplitudeFilter(n, gains.w_f)
-        self.speed = (SpeedFactor(n, gains.v, gains.w, gains.speed_adapt_s, dt_hint_s)
+        self.speed = (SpeedFactor(n, gains.v, gains.w, gains.speed_adapt_s, dt_hint_s,
+                                  gains.amplitude_law, gains.k_a)
                       if gains.adaptive else None)
         self.x: np.ndarray | None = None
         self.x_bar = np.zeros(n)
@@ -135,6 +136,8 @@ class FormationGuidance:
                 and new.speed.v == self.speed.v):
             new.speed = copy.deepcopy(self.speed)
             new.speed.tau_s = gains.speed_adapt_s
+            # measured against the new amplitude law from now on (rho is carried, not reset)
+            new.speed.law, new.speed.k_a = gains.amplitude_law, gains.k_a
         if new.law.name == self.law.name:
             for name, value in vars(self.law).items():
                 if isinstance(value, np.ndarray) and name != "layout":

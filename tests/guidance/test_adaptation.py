@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from guidance.adaptation import SpeedFactor
-from guidance.amplitude import average_velocity
+from guidance.amplitude import average_velocity, velocity_at_amplitude
 
 
 def test_the_factor_converges_to_the_achieved_over_the_model_speed():
@@ -32,3 +32,21 @@ def test_the_factor_is_one_until_a_period_is_seen_and_stays_in_range():
     assert f.rho[0] == pytest.approx(1.5)  # clipped, never more
     with pytest.raises(ValueError, match="time constant"):
         SpeedFactor(1, v, w, tau_s=0.0)
+
+
+@pytest.mark.parametrize("law", ["exact", "k_a"])
+def test_a_drone_flying_the_model_of_its_amplitude_law_reads_one(law):
+    # rho is measured against the law that turns u / rho into an amplitude: a drone that
+    # averages what its law says of each amplitude reads rho = 1, so u / rho asks u of it.
+    # Against the exact average, the k_a law's drones read 0.991-0.999 here and kept a gap
+    v, w, dt, k_a = 16.0, 0.6, 0.05, 1.35
+    a = np.array([0.0, 6.0, 12.0, 20.0])
+    said = velocity_at_amplitude(a, v, w, law, k_a)
+    f = SpeedFactor(a.size, v, w, tau_s=10.0, dt_hint_s=dt, law=law, k_a=k_a)
+    x = np.zeros(a.size)
+    for k in range(int(150 / dt)):
+        x = x + said * dt
+        rho = f.update((k + 1) * dt, x, a)
+    assert rho == pytest.approx(np.ones(a.size), abs=1e-9)
+    if law == "k_a":  # the exact average says otherwise: the bias this removed
+        assert np.all(said[1:] / average_velocity(a[1:], v, w) < 0.999)
