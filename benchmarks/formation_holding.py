@@ -31,26 +31,34 @@ from sim.simulator import Simulation  # noqa: E402
 CONFIGS = ROOT / "configs"
 
 
-def scenario(name: str, base: str, wind_mps: float = 0.0, offsets: bool | None = None):
+def scenario(name: str, base: str, wind_mps: float = 0.0, offsets: bool | None = None,
+             product: str | None = None):
+    """``product``: a config of the same flight whose gains the product's row flies (else the
+    scenario's own adaptive settings, else wind_mismatch_8's)."""
     data = load_config(CONFIGS / base).model_dump(mode="json")
     if wind_mps:
         data["sim"]["wind"] = {"east_mps": 0.0, "north_mps": wind_mps}
     if offsets is False:
         for d in data["drones"]:
             d["airspeed_offset_mps"] = 0.0
-    return name, data
+    own = load_config(CONFIGS / product).model_dump(mode="json") if product else None
+    return name, data, own
 
 
 SCENARIOS = [
     scenario("default_8", "default_8.yaml"),
     scenario("4 m/s crosswind, equal airspeeds", "wind_mismatch_8.yaml", offsets=False),
     scenario("wind_mismatch_8 (4 m/s crosswind, ±1 m/s)", "wind_mismatch_8.yaml"),
-    scenario("paper_flight_2 (3.5 m/s crosswind, gusts, ±0.1 m/s)", "paper_flight_2.yaml"),
+    scenario("paper_flight_2 (3.5 m/s crosswind, gusts, ±0.1 m/s)", "paper_flight_2.yaml",
+             product="paper_flight_2_holding.yaml"),
 ]
 
 
-def law(data: dict, which: str, adapted_from: dict) -> dict:
-    """The scenario flown by ``which``: its own gains with the law switched."""
+def law(data: dict, which: str, adapted_from: dict, own: dict | None = None) -> dict:
+    """The scenario flown by ``which``: its own gains with the law switched (the product's
+    row: the scenario's ``own`` product config where it has one)."""
+    if own is not None and which not in ("paper", "rearmost"):
+        return own
     d = {**data, "gains": {**data["gains"], "consensus": dict(data["gains"]["consensus"])}}
     c = d["gains"]["consensus"]
     product = adapted_from["gains"]["consensus"]
@@ -89,12 +97,12 @@ def main() -> None:
     print("| law | scenario | bound [s] | converged (< 1 m for good) [s] | / bound (worst) | "
           "residual RMS after [m] (worst) | mean gap, last 100 s [m] (worst) |")
     print("|---|---|---:|---:|---:|---:|---:|")
-    for name, data in SCENARIOS:
+    for name, data, own in SCENARIOS:
         if args.scenario not in name:
             continue
         duration = max(400.0, float(data["sim"]["duration_s"]))
         for which in ("paper", "rearmost", "rearmost + speed adaptation"):
-            runs = [fly(law(data, which, product), s, duration) for s in seeds]
+            runs = [fly(law(data, which, product, own), s, duration) for s in seeds]
             bounds = [b for _, _, b, _ in runs]
             conv = [c for c, _, _, _ in runs]
             ratio = max((c if c is not None else math.inf) / b for c, _, b, _ in runs)

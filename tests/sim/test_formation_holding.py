@@ -57,10 +57,19 @@ def test_without_speed_adaptation_the_same_flight_keeps_the_mismatch_gap():
 
 
 def test_the_paper_flight_scenario_holds_abreast_with_the_product_law():
-    # the published law keeps Delta v / slope = 4 m here (tests/sim/test_scenarios.py)
+    # the published law keeps Delta v / slope = 4 m here (tests/sim/test_scenarios.py); the
+    # issue's line is a steady gap < 0.5 m. Seeds 0-9 flown as one batch (~10 s)
+    cfg = load_config(CONFIGS / "paper_flight_2_holding.yaml")
+    for seed, res in enumerate(batch([(cfg, s) for s in range(10)]).run_batch()):
+        steady = res.max_gap_m[res.gap_t_s > 200.0]  # shared gusts of 0.8 m/s keep it moving
+        assert steady.mean() < 0.5, (seed, steady.mean())
+
+
+def test_speed_adaptation_under_the_k_a_law_leaves_no_steady_gap():
+    # the k_a law asks k_a^2 / 2 = 0.91 of the slow-down it gets: measured against the exact
+    # average, the speed factor left 0.37 m between the paper flight's drones in still air
     data = load_config(CONFIGS / "paper_flight_2.yaml").model_dump(mode="json")
-    data["gains"]["consensus"].update(law="rearmost", speed_adapt_s=10.0, damping_s=5.0)
-    data["sim"]["duration_s"] = 300.0
-    _, _, res = _fly(parse_config(data), 0)
-    steady = res.max_gap_m[res.gap_t_s > 200.0]  # shared gusts of 0.8 m/s keep it moving
-    assert steady.mean() < 0.5, steady.mean()
+    data["gains"]["consensus"].update(law="rearmost", speed_adapt_s=10.0)
+    data["sim"].update(duration_s=200.0, wind={"east_mps": 0.0, "north_mps": 0.0})
+    res = Simulation(parse_config(data), 0).run(log_every=10)
+    assert res.max_gap_m[res.gap_t_s > 150.0].max() < 0.05
