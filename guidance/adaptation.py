@@ -25,8 +25,8 @@ average velocity u is asked of the amplitude law as u / rho (``guidance.consensu
 s(A) is what the amplitude law *in use* says A gives (``velocity_at_amplitude``): the exact
 average (2v/pi) E((A w / v)^2) for the ``exact`` law, the paper's fitted ``A_i`` inverted for
 ``k_a``. Asking u / rho of a law only gives u if rho was measured against that same law. With
-the exact average as the model under the ``k_a`` law, the fit's error (at small A it asks
-k_a^2 / 2 = 0.91 of the slow-down it gets) stayed as a steady gap: 0.37 m in paper_flight_2
+the exact average as the model under the ``k_a`` law, the fit's error (at small A it gets
+k_a^2 / 2 = 0.91 of the slow-down it asks) stayed as a steady gap: 0.37 m in paper_flight_2
 without wind (its +-0.1 m/s need a 0.2 m/s slow-down), 0.00 m measured against the law.
 """
 

@@ -66,7 +66,7 @@ def test_the_paper_flight_scenario_holds_abreast_with_the_product_law():
 
 
 def test_speed_adaptation_under_the_k_a_law_leaves_no_steady_gap():
-    # the k_a law asks k_a^2 / 2 = 0.91 of the slow-down it gets: measured against the exact
+    # the k_a law gets k_a^2 / 2 = 0.91 of the slow-down it asks: measured against the exact
     # average, the speed factor left 0.37 m between the paper flight's drones in still air
     data = load_config(CONFIGS / "paper_flight_2.yaml").model_dump(mode="json")
     data["gains"]["consensus"].update(law="rearmost", speed_adapt_s=10.0)
