@@ -30,20 +30,38 @@ def stop_on_signals(stop: asyncio.Event) -> Iterator[asyncio.Event]:
             loop.remove_signal_handler(sig)
 
 
+def next_tick(k: int, elapsed_s: float, hz: float, work_s: float = 0.0) -> tuple[int, float]:
+    """After tick ``k``, at ``elapsed_s`` [s] since tick 0 (tick k is due at k / hz) and
+    ``work_s`` [s] after tick k began: the next tick's number and how long to wait for it [s].
+
+    A tick held up runs late rather than not at all: when the next one is already due, the
+    newest due tick runs at once and the older ones are skipped, never a burst. So a loop held
+    up by less than two periods loses no tick (it had lost one for any hold-up over one
+    period). A tick whose own work outlasted the period is not followed at once: the next
+    runs when due, so ticks too slow for their rate never hold the loop back to back."""
+    due = int(elapsed_s * hz)  # the newest tick due by now
+    if due <= k:
+        return k + 1, max((k + 1) / hz - elapsed_s, 0.0)
+    if work_s * hz < 1.0:
+        return due, 0.0
+    return due + 1, max((due + 1) / hz - elapsed_s, 0.0)
+
+
 async def ticks(hz: float, stop: asyncio.Event) -> AsyncIterator[int]:
-    """Tick k at ``start + k / hz`` until ``stop``: work done in a tick does not stretch the
-    period, and a tick that falls behind skips to the next one due, never bursts."""
+    """Tick k at ``start + k / hz`` until ``stop`` (scheduled by ``next_tick``): work done in
+    a tick does not stretch the period, and a tick held up runs late, never in a burst."""
     loop = asyncio.get_running_loop()
     start, k = loop.time(), 0
     while not stop.is_set():
+        began = loop.time()
         yield k
-        k += 1
-        delay = start + k / hz - loop.time()
-        if delay < 0:
-            k = int((loop.time() - start) * hz) + 1
-            delay = start + k / hz - loop.time()
-        with contextlib.suppress(TimeoutError):
-            await asyncio.wait_for(stop.wait(), delay)
+        now = loop.time()
+        k, delay = next_tick(k, now - start, hz, now - began)
+        if delay > 0:
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(stop.wait(), delay)
+        else:
+            await asyncio.sleep(0)  # a late tick still lets the loop's other tasks run first
 
 
 @contextlib.contextmanager
