@@ -10,11 +10,12 @@ import pytest
 from fastapi.testclient import TestClient
 
 from formation.config import load_config
-from gcs.records.replay import frame_length
+from gcs.records.replay import frame_length, read_tlog
 from gcs.records.store import session_sources
 from gcs.server.app import create_app
 from gcs.server.settings import Settings
 from tests.gcs.flights import fly
+from wire.formation_dialect import MAVLink
 
 DELTA = Path(__file__).resolve().parents[3] / "configs" / "delta_3.yaml"
 TOKEN, READ = "write-token-for-tests", "read-token-for-tests"
@@ -33,6 +34,21 @@ def recorded(tmp_path_factory):
     return d, station, station.ended_s - swarm.started_wall_s
 
 
+def boot_ms_at(tlogs, t_s: float) -> dict[int, int]:
+    """Each drone's last FORMATION_STATUS time_boot_ms recorded by replay time ``t_s`` [s]
+    (from the first frame of all), read from the tlogs themselves: a loaded machine flies
+    unevenly, so the flight's mean pace does not say where a seek should land."""
+    frames = sorted((us, frame) for path in tlogs for us, frame in read_tlog(path))
+    mav, t0, got = MAVLink(None), frames[0][0], {}
+    for us, frame in frames:
+        if (us - t0) / 1e6 > t_s:
+            break
+        m = mav.parse_char(frame)
+        if m is not None and m.get_type() == "FORMATION_STATUS":
+            got[m.get_srcSystem()] = m.time_boot_ms
+    return got
+
+
 def app_on(record_dir):
     return create_app(Settings(config_path=DELTA, links=["udpin:127.0.0.1:0"], token=TOKEN,
                                read_token=READ, record_dir=record_dir, viser=False))
@@ -47,7 +63,6 @@ def wait_for(cond, timeout_s=10.0):
 
 def test_a_session_replays_in_every_view_with_pause_seek_and_speed(recorded):
     d, live, wall_s = recorded
-    rate = 30.0 / wall_s  # drone seconds per tlog second: 5, or less on a busy machine
     with TestClient(app_on(d)) as c:
         assert c.get("/api/replay", headers=R).json() == {"active": False}
         # this app's own session (2) is being recorded: once its links are filed (the store's
@@ -81,7 +96,8 @@ def test_a_session_replays_in_every_view_with_pause_seek_and_speed(recorded):
         assert state["t_unix_s"] == pytest.approx(player.replay.t0_unix_s + player.now_s)
 
         # seek back (rebuilt from the start) and forward; each seek is a new epoch
-        r = c.put("/api/replay", json={"seek_s": 1.0, "paused": True}, headers=W).json()
+        r = r_first = c.put("/api/replay", json={"seek_s": 1.0, "paused": True},
+                            headers=W).json()
         assert 0.9 <= r["t_s"] <= 1.0 and r["epoch"] == 1 and r["paused"]
         boot = {v["sysid"]: v["status"]["time_boot_ms"] for v in
                 c.get("/api/vehicles", headers=R).json()}
@@ -89,7 +105,9 @@ def test_a_session_replays_in_every_view_with_pause_seek_and_speed(recorded):
         assert 3.9 <= r["t_s"] <= 4.0 and r["epoch"] == 2
         later = {v["sysid"]: v["status"]["time_boot_ms"] for v in
                  c.get("/api/vehicles", headers=R).json()}
-        assert all(abs(later[i] - boot[i] - 3_000 * rate) < 2_000 for i in boot)  # 3 s of tlog
+        tlogs = player.replay.paths  # each view shows the statuses recorded by then
+        assert boot == boot_ms_at(tlogs, r_first["t_s"]) and later == boot_ms_at(tlogs, r["t_s"])
+        assert all(later[i] > boot[i] for i in boot)
         time.sleep(0.3)  # paused: time stands still
         assert c.get("/api/replay", headers=R).json()["t_s"] == r["t_s"]
         c.put("/api/replay", json={"seek_s": 1.0}, headers=W)
