@@ -56,33 +56,33 @@ _E_REV = np.ascontiguousarray(ellipe(_M_GRID)[::-1])  # increasing 1 .. pi/2; co
 _M_REV = np.ascontiguousarray(_M_GRID[::-1])
 _SLOPE = np.append(np.diff(_M_REV) / np.diff(_E_REV), 0.0)  # np.interp's, segment by segment
 
-# Where to look: np.interp's binary search over 65 537 entries was a quarter of a sweep's
-# step. sqrt(E - 1) is nearly uniform along the table (its spacing varies 4.7x), so 16 384
-# equal cells of it hold at most 6 entries each: a query's cell gives the entries that can
-# bracket it, and three bisection steps find its segment. Every operation keeps the order, so
-# the bracket is exact, and the result is np.interp's to the bit (tests/guidance).
-_CELLS = 16384
+# Where to look: np.interp's binary search over 65 537 entries was up to a quarter of a
+# sweep's step (its guess, the previous query's segment, misses while thousands of drones
+# ask scattered amplitudes). sqrt(E - 1) is nearly uniform along the table (its spacing
+# varies 4.7x), so 131 072 equal cells of it hold at most one entry's boundary each: a
+# query's cell gives its segment's lowest candidate (``_LO``) and the one boundary inside
+# the cell (``_THRESHOLD``, inf when none). Every operation keeps the order, so the segment
+# is exact and the result is np.interp's to the bit (tests/guidance). Small N keeps
+# np.interp, whose call costs less than the lookup's dozen (1.5 against 14 us at N = 8).
+_CELLS = 131072
 _PER_CELL = _CELLS / np.sqrt(_E_REV[-1] - 1.0)  # cells per unit of sqrt(E - 1)
 _CELL_OF = np.minimum((np.sqrt(_E_REV - 1.0) * _PER_CELL).astype(np.intp), _CELLS)
 _LO = np.maximum(np.searchsorted(_CELL_OF, np.arange(_CELLS + 1), "left") - 1, 0)  # E <= q
 _HI = np.searchsorted(_CELL_OF, np.arange(_CELLS + 1), "right")  # E > q, or the end
-_STEPS = int(np.ceil(np.log2((_HI - _LO).max())))
+assert (_HI - _LO).max() <= 2, "a cell holds more than one segment boundary"
+_THRESHOLD = np.where(_HI - _LO == 2, np.append(_E_REV, np.inf)[_LO + 1], np.inf)
+LOOKUP_FROM = 1024  # queries per call from which the cell lookup pays
 
 
 def _m_of_ratio(q: np.ndarray) -> np.ndarray:
     """Solve E(m) = q for m in [0, 1], q clipped to [1, pi/2]: np.interp over the table,
-    bit for bit, with the segment found from its cell (``_LO``, ``_HI``) by bisection."""
+    bit for bit, with the segment found from its cell (``_LO``, ``_THRESHOLD``)."""
     q = np.clip(np.asarray(q, float), 1.0, _E_REV[-1])
-    if np.isnan(q).any():
+    if q.size < LOOKUP_FROM or np.isnan(q).any():
         return np.interp(q, _E_REV, _M_REV)
     cell = (np.sqrt(q - 1.0) * _PER_CELL).astype(np.intp)
-    lo, hi = _LO[cell], _HI[cell]
-    for _ in range(_STEPS):
-        mid = (lo + hi) >> 1
-        below = _E_REV[mid] <= q
-        lo = np.where(below, mid, lo)
-        hi = np.where(below, hi, mid)
-    return (_SLOPE[lo] * (q - _E_REV[lo]) + _M_REV[lo])[()]  # a scalar for a scalar
+    j = _LO[cell] + (q >= _THRESHOLD[cell])
+    return _SLOPE[j] * (q - _E_REV[j]) + _M_REV[j]
 
 
 def amplitude_exact(x_bar_dot_d, v: float, w: float) -> np.ndarray:

@@ -83,8 +83,9 @@ def test_per_drone_gains_broadcast_through_the_floor():
 
 
 def test_the_tables_lookup_is_np_interp_to_the_bit():
-    """The cell-and-bisection search (``_m_of_ratio``) against the table's np.interp, the
-    reference: random ratios, every entry, every midpoint, the steep end, and out of range."""
+    """The cell lookup (``_m_of_ratio`` from ``LOOKUP_FROM`` queries) against the table's
+    np.interp, the reference: random ratios, every entry, every midpoint, each entry's
+    neighbouring floats, the steep end, and out of range."""
     e, m = amp._E_REV, amp._M_REV
     rng = np.random.default_rng(1)
     q = np.concatenate([rng.uniform(0.9, 1.7, 500_000), e, (e[1:] + e[:-1]) / 2,
@@ -92,5 +93,8 @@ def test_the_tables_lookup_is_np_interp_to_the_bit():
                         1.0 + rng.uniform(0.0, 1e-6, 50_000), [-np.inf, 0.0, np.pi, np.inf]])
     got, want = amp._m_of_ratio(q), np.interp(np.clip(q, 1.0, e[-1]), e, m)
     assert np.array_equal(got.view(np.int64), want.view(np.int64))
+    assert q.size >= amp.LOOKUP_FROM
     assert amp._m_of_ratio(1.3) == np.interp(1.3, e, m) and np.ndim(amp._m_of_ratio(1.3)) == 0
-    assert np.isnan(amp._m_of_ratio(np.array([1.2, np.nan]))).tolist() == [False, True]
+    nan = np.full(amp.LOOKUP_FROM, 1.2)
+    nan[1] = np.nan
+    assert np.isnan(amp._m_of_ratio(nan)).tolist()[:3] == [False, True, False]
