@@ -54,35 +54,11 @@ _M_GRID = 1.0 - np.linspace(1.0, 0.0, 65537) ** 2
 _E_REV = np.ascontiguousarray(ellipe(_M_GRID)[::-1])  # increasing 1 .. pi/2; contiguous, or
 # np.interp copies the whole table on every call
 _M_REV = np.ascontiguousarray(_M_GRID[::-1])
-_SLOPE = np.append(np.diff(_M_REV) / np.diff(_E_REV), 0.0)  # np.interp's, segment by segment
-
-# Where to look: np.interp's binary search over 65 537 entries was up to a quarter of a
-# sweep's step (its guess, the previous query's segment, misses while thousands of drones
-# ask scattered amplitudes). sqrt(E - 1) is nearly uniform along the table (its spacing
-# varies 4.7x), so 131 072 equal cells of it hold at most one entry's boundary each: a
-# query's cell gives its segment's lowest candidate (``_LO``) and the one boundary inside
-# the cell (``_THRESHOLD``, inf when none). Every operation keeps the order, so the segment
-# is exact and the result is np.interp's to the bit (tests/guidance). Small N keeps
-# np.interp, whose call costs less than the lookup's dozen (1.5 against 14 us at N = 8).
-_CELLS = 131072
-_PER_CELL = _CELLS / np.sqrt(_E_REV[-1] - 1.0)  # cells per unit of sqrt(E - 1)
-_CELL_OF = np.minimum((np.sqrt(_E_REV - 1.0) * _PER_CELL).astype(np.intp), _CELLS)
-_LO = np.maximum(np.searchsorted(_CELL_OF, np.arange(_CELLS + 1), "left") - 1, 0)  # E <= q
-_HI = np.searchsorted(_CELL_OF, np.arange(_CELLS + 1), "right")  # E > q, or the end
-assert (_HI - _LO).max() <= 2, "a cell holds more than one segment boundary"
-_THRESHOLD = np.where(_HI - _LO == 2, np.append(_E_REV, np.inf)[_LO + 1], np.inf)
-LOOKUP_FROM = 1024  # queries per call from which the cell lookup pays
 
 
 def _m_of_ratio(q: np.ndarray) -> np.ndarray:
-    """Solve E(m) = q for m in [0, 1], q clipped to [1, pi/2]: np.interp over the table,
-    bit for bit, with the segment found from its cell (``_LO``, ``_THRESHOLD``)."""
-    q = np.clip(np.asarray(q, float), 1.0, _E_REV[-1])
-    if q.size < LOOKUP_FROM or np.isnan(q).any():
-        return np.interp(q, _E_REV, _M_REV)
-    cell = (np.sqrt(q - 1.0) * _PER_CELL).astype(np.intp)
-    j = _LO[cell] + (q >= _THRESHOLD[cell])
-    return _SLOPE[j] * (q - _E_REV[j]) + _M_REV[j]
+    """Solve E(m) = q for m in [0, 1], q clipped to [1, pi/2]."""
+    return np.interp(q, _E_REV, _M_REV)
 
 
 def amplitude_exact(x_bar_dot_d, v: float, w: float) -> np.ndarray:

@@ -80,21 +80,3 @@ def test_per_drone_gains_broadcast_through_the_floor():
     f = amp.velocity_at_amplitude(cap, v, 0.6, "exact", 1.35)
     assert f.shape == (2,)
     assert f[1] == amp.velocity_at_amplitude(12.0, 9.0, 0.6, "exact", 1.35)
-
-
-def test_the_tables_lookup_is_np_interp_to_the_bit():
-    """The cell lookup (``_m_of_ratio`` from ``LOOKUP_FROM`` queries) against the table's
-    np.interp, the reference: random ratios, every entry, every midpoint, each entry's
-    neighbouring floats, the steep end, and out of range."""
-    e, m = amp._E_REV, amp._M_REV
-    rng = np.random.default_rng(1)
-    q = np.concatenate([rng.uniform(0.9, 1.7, 500_000), e, (e[1:] + e[:-1]) / 2,
-                        np.nextafter(e, 0), np.nextafter(e, 2),
-                        1.0 + rng.uniform(0.0, 1e-6, 50_000), [-np.inf, 0.0, np.pi, np.inf]])
-    got, want = amp._m_of_ratio(q), np.interp(np.clip(q, 1.0, e[-1]), e, m)
-    assert np.array_equal(got.view(np.int64), want.view(np.int64))
-    assert q.size >= amp.LOOKUP_FROM
-    assert amp._m_of_ratio(1.3) == np.interp(1.3, e, m) and np.ndim(amp._m_of_ratio(1.3)) == 0
-    nan = np.full(amp.LOOKUP_FROM, 1.2)
-    nan[1] = np.nan
-    assert np.isnan(amp._m_of_ratio(nan)).tolist()[:3] == [False, True, False]
