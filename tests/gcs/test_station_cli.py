@@ -40,7 +40,7 @@ def test_station_and_swarm_processes_converge_and_stop_cleanly(tmp_path):
         assert lines and lines[0].startswith(
             f"station listening on udpin:127.0.0.1:{port} for default_8"), lines
         swarm = subprocess.run([FGCS, "sim", "swarm", "configs/default_8.yaml", "--gcs",
-                                f"udp:127.0.0.1:{port}", "--speedup", "3", "--duration", "70",
+                                f"udp:127.0.0.1:{port}", "--speedup", "2", "--duration", "70",
                                 "--processes", "2"], cwd=ROOT, capture_output=True, text=True,
                                timeout=120)
         assert swarm.returncode == 0, swarm.stderr
@@ -57,8 +57,10 @@ def test_station_and_swarm_processes_converge_and_stop_cleanly(tmp_path):
     assert lines[1] == f"recording {tlog}" and tlog.stat().st_size > 100_000  # flushed on stop
     assert lines[-1] == "station stopped"
     assert any("drones 8/8" in ln and "converged" in ln for ln in lines), out
-    assert any("clock x3.0" in ln for ln in lines)  # follows the drones' clocks (at 6x the
-    # two swarm processes fell behind on this 2-core machine, the landed code too: drones lost)
+    assert any("clock x2.0" in ln for ln in lines)  # follows the drones' clocks. At 2x: the
+    # swarm's two processes and the station need ~1.45 cores at 3x (unloaded, 2026-12-23), more
+    # than they get beside `stress-ng --cpu 2` (~1.2), and fell behind there (clock x2.86):
+    # the drones' clocks then slow unevenly and the formation hunts (gaps of 5-15 m)
 
 
 @pytest.mark.parametrize(("args", "words"), [
