@@ -18,7 +18,10 @@ from sim.bounds import convergence_bound
 from tests.gcs.flights import StockFlight, converged_at
 
 CFG = Path(__file__).resolve().parents[2] / "configs" / "arduplane_3.yaml"
-SPEEDUP = 4.0
+SPEEDUP = 2.0  # at 4x, beside stress-ng --cpu 2, two flights in three failed (RMS 0.66 and
+# 0.73 m, or never within 2 m for good; the landed code too): each wait for a core is four
+# times as long in the drones' clock. At 2x under that load: 0.19-0.21 m, 97-99 s, as at 4x
+# unloaded (2026-12-23)
 FLIGHT_S = 200.0  # after engaging: ~100-115 s to converge, the rest to judge the residual
 STEADY_S = 80.0
 
