@@ -35,15 +35,17 @@ def next_tick(k: int, elapsed_s: float, hz: float, work_s: float = 0.0) -> tuple
     ``work_s`` [s] after tick k began: the next tick's number and how long to wait for it [s].
 
     A tick held up runs late rather than not at all: when the next one is already due, the
-    newest due tick runs at once and the older ones are skipped, never a burst. So a loop held
-    up by less than two periods loses no tick (it had lost one for any hold-up over one
-    period). A tick whose own work outlasted the period is not followed at once: the next
-    runs when due, so ticks too slow for their rate never hold the loop back to back."""
+    newest due tick runs half a period after the one before began (the older ones are
+    skipped, never a burst), so what tick k handed on (a state in a client's newest-only slot)
+    is taken before tick k + 1 replaces it. So a loop held up by less than two periods loses
+    no tick (it had lost one for any hold-up over one period). A tick whose own work outlasted
+    the period is not followed early: the next runs when due, so ticks too slow for their
+    rate never hold the loop back to back."""
     due = int(elapsed_s * hz)  # the newest tick due by now
     if due <= k:
         return k + 1, max((k + 1) / hz - elapsed_s, 0.0)
     if work_s * hz < 1.0:
-        return due, 0.0
+        return due, max(0.5 / hz - work_s, 0.0)
     return due + 1, max((due + 1) / hz - elapsed_s, 0.0)
 
 
@@ -61,7 +63,7 @@ async def ticks(hz: float, stop: asyncio.Event) -> AsyncIterator[int]:
             with contextlib.suppress(TimeoutError):
                 await asyncio.wait_for(stop.wait(), delay)
         else:
-            await asyncio.sleep(0)  # a late tick still lets the loop's other tasks run first
+            await asyncio.sleep(0)
 
 
 @contextlib.contextmanager

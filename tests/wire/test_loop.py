@@ -83,8 +83,10 @@ def test_a_tick_held_up_less_than_two_periods_runs_late_and_none_is_lost():
     ran = _run({5: 0.080}, 0.002, 1.0)  # tick 5 starts 80 ms late: past tick 6's due time
     assert [k for k, _ in ran] == list(range(20))
     late = dict(ran)
-    assert late[6] == pytest.approx(5 / HZ + 0.082)  # at once after tick 5, not skipped
-    assert late[7] == pytest.approx(7 / HZ)  # then back on the schedule
+    # each late one half a period after the one before (its state taken before it is
+    # replaced), then back on the schedule
+    assert late[6] == pytest.approx(late[5] + 0.025) and late[7] == pytest.approx(late[6] + 0.025)
+    assert late[8] == pytest.approx(8 / HZ)
 
 
 def test_a_longer_hold_up_runs_only_the_newest_tick_due_never_a_burst():
@@ -92,8 +94,8 @@ def test_a_longer_hold_up_runs_only_the_newest_tick_due_never_a_burst():
     ks = [k for k, _ in ran]
     assert ks[:7] == [0, 1, 2, 3, 4, 5, 8] and ks[7:] == list(range(9, 20))
     starts = dict(ran)
-    assert starts[8] == pytest.approx(0.432)  # one late tick at once, then the schedule
-    assert starts[9] == pytest.approx(9 / HZ)
+    assert starts[8] == pytest.approx(starts[5] + 0.025)  # one late tick, then the schedule
+    assert starts[9] == pytest.approx(starts[8] + 0.025) and starts[10] == pytest.approx(0.5)
 
 
 def test_ticks_that_outlast_the_period_never_run_back_to_back():
