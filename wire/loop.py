@@ -59,11 +59,8 @@ async def ticks(hz: float, stop: asyncio.Event) -> AsyncIterator[int]:
         yield k
         now = loop.time()
         k, delay = next_tick(k, now - start, hz, now - began)
-        if delay > 0:
-            with contextlib.suppress(TimeoutError):
-                await asyncio.wait_for(stop.wait(), delay)
-        else:
-            await asyncio.sleep(0)
+        with contextlib.suppress(TimeoutError):  # a zero delay still yields to the loop
+            await asyncio.wait_for(stop.wait(), delay)
 
 
 @contextlib.contextmanager

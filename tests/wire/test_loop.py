@@ -4,10 +4,10 @@ heap whose full collections skip what existed at start-up.
 The schedule is judged on its pure rule (``next_tick``), driven with made-up hold-ups, so it
 does not depend on how loaded the machine is.
 
-Judged by what a collection does to cycles made at each point (a weak reference says whether
-one was collected), not by ``gc.get_freeze_count()``: that count also falls whenever any
-frozen object is freed by reference counting, which the interpreter and the test runner do
-between any two lines."""
+The heap is judged by what a collection does to cycles made at each point (a weak reference
+says whether one was collected), not by ``gc.get_freeze_count()``: that count also falls
+whenever any frozen object is freed by reference counting, which the interpreter and the test
+runner do between any two lines."""
 
 import gc
 import weakref
