@@ -14,7 +14,7 @@ import pytest
 from formation.config import load_config
 from gcs.records import report
 from sim.output import read_csv
-from tests.gcs.flights import fly
+from tests.gcs.flights import MAX_LAG_WALL_S, fly
 
 ROOT = Path(__file__).resolve().parents[3]
 DELTA = ROOT / "configs" / "delta_3.yaml"
@@ -114,9 +114,11 @@ def test_the_report_gives_link_loss_per_drone_and_alerts_with_their_times(tmp_pa
     assert set(m["loss_pct"]) == {"1", "2", "3"} and all(v < 1.0 for v in m["loss_pct"].values())
 
     bad = tmp_path / "doctored.tlog"
-    # 2 s of the tlog's wall clock: 10 s of flight at 5x, less on a loaded machine
+    # 2 s of the tlog's wall clock: 10 s of flight at 5x, less on a loaded machine, or up to
+    # MAX_LAG_WALL_S x 5 more where the swarm was catching up a lag (it runs the missed ticks
+    # back to back: 11.21 s was cut once beside `stress-ng --cpu 2`), each end +- a frame
     silent_s = doctored_tlog(station.links[0].tlog.path, bad, 5, 2, 3, (3.0, 5.0))
-    assert 2.0 * 5.0 * 0.5 < silent_s < 2.0 * 5.0 + 0.5
+    assert 2.0 * 5.0 * 0.5 < silent_s < (2.0 + MAX_LAG_WALL_S) * 5.0 + 0.5
     rows, events = report.rows_from_tlog(bad, cfg)
     m = report.metrics(report.from_rows(rows), [tuple(e) for e in cfg.graph.edges], 10.0)
     assert m["loss_pct"]["2"] == pytest.approx(20.0, abs=1.0)
