@@ -1,15 +1,11 @@
 """`fgcs` as a user runs it: the installed console script, real files, real exit codes."""
 
 import json
-import shutil
 import subprocess
-import sys
-from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[2]
-FGCS = shutil.which("fgcs") or str(Path(sys.executable).with_name("fgcs"))
+from tests import FGCS, ROOT
 
 
 def fgcs(*args, cwd=ROOT):

@@ -2,10 +2,8 @@
 resumed without redoing its finished chunks, and its report."""
 
 import os
-import shutil
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -13,8 +11,8 @@ import yaml
 
 from sim.sweep.runner import read_rows, run_sweep, same_rows
 from sim.sweep.spec import load_sweep
+from tests import FGCS
 
-FGCS = shutil.which("fgcs") or str(Path(sys.executable).with_name("fgcs"))
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 
 

@@ -3,15 +3,12 @@
 import signal
 import socket
 import subprocess
-import sys
 import threading
 import time
-from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[2]
-FGCS = str(Path(sys.executable).with_name("fgcs"))
+from tests import FGCS, ROOT
 
 
 def free_udp_port() -> int:

@@ -3,16 +3,12 @@ ArduPlanes, `fgcs sim swarm` flying them, and `fgcs agent`'s refusals of bad arg
 
 import signal
 import subprocess
-import sys
 import time
-from pathlib import Path
 
 import yaml
 
+from tests import FGCS, ROOT
 from tests.gcs.test_station_cli import free_udp_port
-
-ROOT = Path(__file__).resolve().parents[2]
-FGCS = str(Path(sys.executable).with_name("fgcs"))
 
 
 def test_the_station_hosts_the_agents_and_sees_the_stock_planes(tmp_path):

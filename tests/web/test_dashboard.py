@@ -10,9 +10,9 @@ import urllib.request
 import pytest
 import yaml
 
+from tests import FGCS
 from tests.web.browser import (
     ARTIFACTS,
-    FGCS,
     ROOT,
     free_tcp_port,
     needs_chromium,

@@ -14,9 +14,9 @@ import urllib.request
 import pymap3d
 import pytest
 
+from tests import FGCS
 from tests.web.browser import (
     ARTIFACTS,
-    FGCS,
     ROOT,
     free_tcp_port,
     needs_chromium,

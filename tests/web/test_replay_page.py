@@ -12,10 +12,10 @@ from pathlib import Path
 import pytest
 
 from formation.config import load_config
+from tests import FGCS
 from tests.gcs.flights import fly
 from tests.web.browser import (
     ARTIFACTS,
-    FGCS,
     ROOT,
     free_tcp_port,
     needs_chromium,

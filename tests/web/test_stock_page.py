@@ -7,10 +7,10 @@ import subprocess
 import pytest
 import yaml
 
+from tests import FGCS
 from tests.gcs.test_station_cli import free_udp_port
 from tests.web.browser import (
     ARTIFACTS,
-    FGCS,
     ROOT,
     free_tcp_port,
     needs_chromium,

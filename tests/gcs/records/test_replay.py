@@ -11,11 +11,10 @@ import pytest
 from formation.config import load_config
 from gcs.core.station import Station
 from gcs.records.replay import Replay, TlogEnd, read_tlog
+from tests import FGCS, ROOT
 from tests.gcs.flights import fly
 
-ROOT = Path(__file__).resolve().parents[3]
 CFG = load_config(ROOT / "configs" / "delta_3.yaml")
-FGCS = str(Path(sys.executable).with_name("fgcs"))
 
 
 @pytest.fixture(scope="module")

@@ -5,7 +5,6 @@ import asyncio
 import json
 import re
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -14,11 +13,10 @@ import pytest
 from formation.config import load_config
 from gcs.records import report
 from sim.output import read_csv
+from tests import FGCS, ROOT
 from tests.gcs.flights import MAX_LAG_WALL_S, fly
 
-ROOT = Path(__file__).resolve().parents[3]
 DELTA = ROOT / "configs" / "delta_3.yaml"
-FGCS = str(Path(sys.executable).with_name("fgcs"))
 
 
 def test_report_metrics_agree_with_the_simulators_summary(tmp_path):

@@ -4,9 +4,7 @@ import signal
 import socket
 import sqlite3
 import subprocess
-import sys
 import time
-from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
@@ -19,10 +17,8 @@ from gcs.records.store import (
     migrate,
     schema_version,
 )
+from tests import FGCS, ROOT
 from wire.messages import FormationStatus
-
-ROOT = Path(__file__).resolve().parents[3]
-FGCS = str(Path(sys.executable).with_name("fgcs"))
 
 
 def vehicle(sysid, ms):

@@ -11,7 +11,6 @@ import itertools
 import os
 import socket
 import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
@@ -21,12 +20,12 @@ from websockets.sync.client import connect
 
 from gcs.server.app import create_app
 from gcs.server.settings import Settings
+from tests import FGCS
 from tests.gcs.server.test_api import TOKEN, wait_for
 
 CONFIG = Path(__file__).resolve().parents[3] / "configs" / "default_8.yaml"
 HZ = 20.0
 SECONDS = 4.0  # measured after the stalled client's socket is full
-FGCS = str(Path(sys.executable).with_name("fgcs"))
 
 
 def free_port() -> int:
