@@ -7,7 +7,7 @@ BIN := $(VENV)/bin
 RUNTIME := $(VENV)/.installed-runtime
 STAMP := $(VENV)/.installed
 
-.PHONY: demo figures test lint bench screenshots clean
+.PHONY: demo figures test test-parallel lint bench screenshots clean
 
 $(VENV)/bin/python:
 	$(PYTHON) -m venv $(VENV)
@@ -30,6 +30,12 @@ figures: $(RUNTIME)
 	$(BIN)/fgcs reproduce --out figures
 
 test: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/python -m pytest -q
+
+# on an idle machine only: two workers, the flights one after another (tests/conftest.py);
+# beside other load its flights fail (README, Limitations)
+test-parallel: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/python -m pytest -q -n 2 --dist loadgroup
 

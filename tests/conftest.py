@@ -1,9 +1,11 @@
-"""How the suite shares the machine when run with ``pytest -n 2`` (pytest-xdist, as `make test`
-does): the flights, modules that fly a formation against the wall clock and judge it by the
-drones' own clock, run one after another on one worker, in collection order; every other module
-runs whole on whichever worker is free. Two flights at once would each get half the cores
-they were measured against; each flight passes beside `stress-ng --cpu 2`, a load the other
-worker's tests stay under. Without xdist the marks do nothing and the suite runs serially."""
+"""How the suite shares the machine when run on two workers (``make test-parallel``:
+``pytest -n 2 --dist loadgroup``, pytest-xdist): the flights, modules that fly a formation
+against the wall clock and judge it by the drones' own clock, run one after another on one
+worker, in collection order; every other module runs whole on whichever worker is free. 15.5
+min on an idle machine against ~27 serially. ``make test`` stays serial: beside
+`stress-ng --cpu 2` the other worker's load on top failed relay flights (README,
+Limitations), where each flight passes beside that load alone. Without xdist the marks do
+nothing."""
 
 import pytest
 
