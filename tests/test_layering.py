@@ -7,9 +7,9 @@ core and the records never reach the server; only the CLI may start a simulator.
 """
 
 import ast
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+from tests import ROOT
+
 LAYERS = ("guidance", "formation", "wire", "airborne", "sim", "gcs")
 CLI = {"gcs/cli.py", "gcs/cli_records.py", "gcs/cli_sweep.py"}
 

@@ -16,10 +16,9 @@ from pathlib import Path
 import pytest
 import yaml
 
+from tests import ROOT
 from wire import formation_dialect as mavlink
 from wire.messages import AGENT_COMPID
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def _free_udp_port() -> int:

@@ -1,6 +1,5 @@
 """The airborne agent, fed only relayed values, against the batch simulator and faults."""
 
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -9,9 +8,8 @@ from airborne.agent import FormationAgent
 from formation.config import load_config
 from guidance.pathset import LineSpec
 from sim.simulator import Simulation
+from tests import CONFIGS
 from wire.messages import Assignment, Flags, NeighborState
-
-CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 
 
 def _relay(status, ids, j, i, held_ms=0):

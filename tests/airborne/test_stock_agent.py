@@ -4,15 +4,15 @@ geofence and altitude band, the bank clamp, lost telemetry, both command mapping
 
 import asyncio
 import math
-from pathlib import Path
 
 import numpy as np
 
 from formation.config import load_config, parse_config
+from tests import CONFIGS
 from tests.gcs.flights import StockFlight
 from wire import formation_dialect as mavlink
 
-CFG = Path(__file__).resolve().parents[2] / "configs" / "arduplane_3.yaml"
+CFG = CONFIGS / "arduplane_3.yaml"
 
 
 def config(**stock):

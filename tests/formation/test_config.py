@@ -1,14 +1,12 @@
 """Formation config: shipped configs load; every invalid input is refused, naming its field."""
 
 import json
-from pathlib import Path
 
 import pytest
 import yaml
 
 from formation.config import ConfigError, FormationConfig, load_config, parse_config
-
-CONFIGS = Path(__file__).resolve().parents[2] / "configs"
+from tests import CONFIGS
 
 
 def _base():

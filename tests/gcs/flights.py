@@ -5,6 +5,7 @@ import time
 
 from gcs.core.station import Station
 from sim.swarm import Swarm, build_drones
+from tests import free_tcp_port
 from wire.loop import settled_heap
 
 MAX_LAG_WALL_S = 0.25  # a flight that falls further behind the wall clock slows down
@@ -37,13 +38,6 @@ async def fly(cfg, duration_s, speedup, seed=0, link="udpin:127.0.0.1:0", statio
         station.close()
     return station, swarm
 
-
-def free_tcp_port() -> int:
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 class StockFlight:

@@ -11,9 +11,7 @@ import yaml
 
 from sim.sweep.runner import read_rows, run_sweep, same_rows
 from sim.sweep.spec import load_sweep
-from tests import FGCS
-
-CONFIGS = Path(__file__).resolve().parents[2] / "configs"
+from tests import CONFIGS, FGCS
 
 
 def _spec(tmp_path, **body) -> Path:

@@ -18,9 +18,9 @@ from pathlib import Path
 
 import pytest
 
+from tests import ROOT
 from tests.gcs.test_station_cli import free_udp_port
 
-ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
 FGCS, MAVPROXY = str(BIN / "fgcs"), str(BIN / "mavproxy.py")
 DELTA = str(ROOT / "configs" / "delta_3.yaml")

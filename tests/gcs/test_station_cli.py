@@ -8,7 +8,7 @@ import time
 
 import pytest
 
-from tests import FGCS, ROOT
+from tests import FGCS, ROOT, free_tcp_port
 
 
 def free_udp_port() -> int:
@@ -150,8 +150,6 @@ def test_usage_errors_name_the_argument_not_a_formation_config(tmp_path):
 def test_demo_prints_the_station_status_line_a_second(tmp_path):
     """As `fgcs station` does: the operator sees the drones come in and the formation converge
     in the terminal too (--quiet turns them off)."""
-    from tests.web.browser import free_tcp_port
-
     port = free_tcp_port()
     demo = subprocess.Popen([FGCS, "demo", "--port", str(port), "--speedup", "4",
                              "--sweep-dir", "none"], cwd=ROOT, stdout=subprocess.PIPE,

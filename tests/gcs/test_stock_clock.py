@@ -9,15 +9,15 @@ way at 8x, 2.4 / 7.2 m. Judged from the simulated autopilots' own positions.
 """
 
 import asyncio
-from pathlib import Path
 
 import numpy as np
 
 from formation.config import load_config, parse_config
+from tests import CONFIGS
 from tests.gcs.flights import StockFlight, converged_at
 from wire.clock import PeerClock
 
-CFG = Path(__file__).resolve().parents[2] / "configs" / "arduplane_3.yaml"
+CFG = CONFIGS / "arduplane_3.yaml"
 LATENCY_WALL_S = 0.010  # each way, autopilot <-> agent
 OUT_OF_STEP_M = 25.0  # the outer planes start this far ahead of and behind the middle one
 FLIGHT_S = 170.0  # after engaging: ~45 s to converge, ~45 s more for the rear role's first

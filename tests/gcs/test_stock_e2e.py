@@ -9,15 +9,15 @@ geofence. The bound (``sim.bounds``) is measured on the batch plant
 speed loop make its real figure a little different, which the 1.25 absorbs either way."""
 
 import asyncio
-from pathlib import Path
 
 import numpy as np
 
 from formation.config import load_config, parse_config
 from sim.bounds import convergence_bound
+from tests import CONFIGS
 from tests.gcs.flights import StockFlight, converged_at
 
-CFG = Path(__file__).resolve().parents[2] / "configs" / "arduplane_3.yaml"
+CFG = CONFIGS / "arduplane_3.yaml"
 SPEEDUP = 2.0  # at 4x, beside stress-ng --cpu 2, two flights in three failed (RMS 0.66 and
 # 0.73 m, or never within 2 m for good; the landed code too): each wait for a core is four
 # times as long in the drones' clock. At 2x under that load: 0.19-0.21 m, 97-99 s, as at 4x

@@ -1,7 +1,6 @@
 """Many formations in one simulation (sim.batch): each run's figures are exactly those of
 the same config and seed flown alone, whatever else shares its arrays."""
 
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -10,8 +9,7 @@ from formation.config import load_config, parse_config
 from sim.batch import BatchWind, batch
 from sim.dynamics import Wind
 from sim.simulator import Simulation
-
-CONFIGS = Path(__file__).resolve().parents[2] / "configs"
+from tests import CONFIGS
 
 
 def _variant(name: str, **changes) -> dict:

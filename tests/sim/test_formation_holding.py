@@ -5,7 +5,6 @@ benchmark (``benchmarks/formation_holding.py``) flies seeds 0-9 of every scenari
 suite flies the first five of the hardest.
 """
 
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,8 +13,8 @@ from formation.config import load_config, parse_config
 from sim.batch import batch
 from sim.bounds import convergence_bound
 from sim.simulator import Simulation
+from tests import CONFIGS
 
-CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 SEEDS = range(5)
 
 

@@ -1,6 +1,5 @@
 """The CSV and summary of `fgcs simulate` are honest functions of the simulated run."""
 
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -8,8 +7,7 @@ import pytest
 from formation.config import load_config
 from sim.output import CSV_COLUMNS, read_csv, write_csv
 from sim.simulator import Simulation
-
-CONFIGS = Path(__file__).resolve().parents[2] / "configs"
+from tests import CONFIGS
 
 
 @pytest.fixture(scope="module")

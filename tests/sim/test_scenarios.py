@@ -1,6 +1,5 @@
 """End to end: the paper's scenario behaves as the authors', the defaults converge faster."""
 
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -9,8 +8,8 @@ from formation.config import load_config
 from guidance import amplitude as amp
 from sim.batch import batch
 from sim.simulator import Simulation
+from tests import CONFIGS
 
-CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 SEEDS = range(10)
 
 

@@ -10,12 +10,12 @@ slows every swarm together.
 
 import asyncio
 import time
-from pathlib import Path
 
 from formation.config import load_config
 from sim.swarm import Pace, Swarm, build_drones
+from tests import CONFIGS
 
-CFG = load_config(Path(__file__).resolve().parents[2] / "configs" / "default_8.yaml")
+CFG = load_config(CONFIGS / "default_8.yaml")
 SPEEDUP = 8.0
 LAG_WALL_S = 0.05
 

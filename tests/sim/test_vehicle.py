@@ -1,7 +1,6 @@
 """A simulated drone as a MAVLink vehicle: telemetry in MAVLink units, commands, assignments."""
 
 import math
-from pathlib import Path
 
 import pymap3d
 import pytest
@@ -9,11 +8,10 @@ import pytest
 from formation.config import load_config
 from guidance.pathset import LineSpec
 from sim.swarm import build_drones
+from tests import CONFIGS
 from wire import formation_dialect as mavlink
 from wire.codec import Codec
 from wire.messages import AGENT_COMPID, Assignment
-
-CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 
 
 @pytest.fixture

@@ -4,7 +4,6 @@ process waited for until it answers ``/api/health``."""
 import contextlib
 import os
 import shutil
-import socket
 import subprocess
 import time
 import urllib.request
@@ -24,11 +23,6 @@ needs_chromium = pytest.mark.skipif(
     not Path(CHROMIUM).exists() and not shutil.which("chromium"),
     reason="Debian's chromium is not installed (.ci/run installs it)")
 
-
-def free_tcp_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def wait_until_up(proc: subprocess.Popen, base: str, what: str = "the server",

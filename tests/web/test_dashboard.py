@@ -10,11 +10,10 @@ import urllib.request
 import pytest
 import yaml
 
-from tests import FGCS
+from tests import FGCS, free_tcp_port
 from tests.web.browser import (
     ARTIFACTS,
     ROOT,
-    free_tcp_port,
     needs_chromium,
     new_page,
     opened,

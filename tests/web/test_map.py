@@ -14,11 +14,10 @@ import urllib.request
 import pymap3d
 import pytest
 
-from tests import FGCS
+from tests import FGCS, free_tcp_port
 from tests.web.browser import (
     ARTIFACTS,
     ROOT,
-    free_tcp_port,
     needs_chromium,
     opened,
     wait_until_up,

@@ -12,12 +12,11 @@ from pathlib import Path
 import pytest
 
 from formation.config import load_config
-from tests import FGCS
+from tests import FGCS, free_tcp_port
 from tests.gcs.flights import fly
 from tests.web.browser import (
     ARTIFACTS,
     ROOT,
-    free_tcp_port,
     needs_chromium,
     opened,
     wait_until_up,

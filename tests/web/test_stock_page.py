@@ -7,12 +7,11 @@ import subprocess
 import pytest
 import yaml
 
-from tests import FGCS
+from tests import FGCS, free_tcp_port
 from tests.gcs.test_station_cli import free_udp_port
 from tests.web.browser import (
     ARTIFACTS,
     ROOT,
-    free_tcp_port,
     needs_chromium,
     opened,
     wait_until_up,

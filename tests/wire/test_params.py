@@ -5,7 +5,6 @@ import asyncio
 import os
 import socket
 import threading
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,7 +16,8 @@ from wire import params
 os.environ.setdefault("MAVLINK20", "1")  # before mavutil: MAVLink 2 on the client side
 from pymavlink import mavutil
 
-CONFIGS = Path(__file__).resolve().parents[2] / "configs"
+from tests import CONFIGS
+
 REAL32 = mavutil.mavlink.MAV_PARAM_TYPE_REAL32
 
 

@@ -3,7 +3,6 @@
 import asyncio
 import os
 import struct
-from pathlib import Path
 
 import pytest
 
@@ -11,12 +10,11 @@ os.environ.setdefault("MAVLINK20", "1")  # before mavutil: its MAVLink 2 parser
 from pymavlink import mavutil
 
 from formation.config import load_config
+from tests import CONFIGS
 from tests.gcs.flights import fly
 from wire import formation_dialect as mavlink
 from wire.codec import Codec
 from wire.tlog import TlogWriter, tlog_name
-
-CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 
 
 def _heartbeat(codec):

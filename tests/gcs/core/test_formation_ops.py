@@ -1,12 +1,12 @@
 """Formation edits on their own: what a diff names, and an order of parameter sets whose
 every intermediate gain set a drone would accept."""
 
-from pathlib import Path
 
 from formation.config import load_config, parse_config
 from gcs.core.formation_ops import diff, neighbours_of, param_order
+from tests import CONFIGS
 
-CFG = load_config(Path(__file__).resolve().parents[3] / "configs" / "delta_3.yaml")
+CFG = load_config(CONFIGS / "delta_3.yaml")
 
 
 def _variant(**changes):

@@ -9,16 +9,16 @@ the station reads across the stalls, no measured gap may come near the 1 m that 
 median (in CI: a formation holding 0.4 m read as unconverged at 80 s).
 """
 
-from pathlib import Path
 
 import numpy as np
 
 from formation.config import load_config
 from gcs.core.fleet import Vehicle
 from gcs.records.replay import replay_station
+from tests import CONFIGS
 from wire.messages import Flags, FormationStatus
 
-CFG = Path(__file__).resolve().parents[3] / "configs" / "default_8.yaml"
+CFG = CONFIGS / "default_8.yaml"
 V_MPS = 15.0
 RATE = 2.0  # drone s per wall s, between stalls
 STATUS_S = 0.1  # drone s between statuses

@@ -4,16 +4,16 @@ never sent TIMESYNC or relayed values."""
 
 import asyncio
 import time
-from pathlib import Path
 
 from formation.config import load_config
 from gcs.core.alerts import alerts
 from gcs.core.station import Station
+from tests import CONFIGS
 from tests.gcs.core.test_station_links import udp, with_station
 from wire import formation_dialect as mavlink
 from wire.codec import Codec
 
-CFG = load_config(Path(__file__).resolve().parents[3] / "configs" / "delta_3.yaml")
+CFG = load_config(CONFIGS / "delta_3.yaml")
 
 
 def _gcs_heartbeat():

@@ -7,16 +7,16 @@ flew 68 (the average never forgets the fast start); under stress-ng the dashboar
 10.1 against 14.2 (a slow start, the other way).
 """
 
-from pathlib import Path
 
 import numpy as np
 
 from formation.config import load_config
 from gcs.core.fleet import Vehicle
 from gcs.records.replay import replay_station
+from tests import CONFIGS
 from wire.messages import Flags, FormationStatus
 
-CFG = Path(__file__).resolve().parents[3] / "configs" / "delta_3.yaml"
+CFG = CONFIGS / "delta_3.yaml"
 V_MPS = 15.0
 
 

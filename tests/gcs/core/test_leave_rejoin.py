@@ -7,18 +7,18 @@ estimate, the tree's parts converge on their own, and the alerts say so.
 """
 
 import asyncio
-from pathlib import Path
 
 import numpy as np
 
 from formation.config import load_config
 from gcs.core.station import Station
 from sim.swarm import Swarm, build_drones
+from tests import CONFIGS
 from tests.gcs.flights import MAX_LAG_WALL_S
 from wire import formation_dialect as mavlink
 from wire.messages import AGENT_COMPID
 
-CFG = Path(__file__).resolve().parents[3] / "configs" / "default_8.yaml"
+CFG = CONFIGS / "default_8.yaml"
 SPEEDUP = 2.0
 OUT_AT_S, BACK_AT_S, END_S = 60.0, 75.0, 95.0  # drone time: converged by 60 s
 

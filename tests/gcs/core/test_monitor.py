@@ -1,15 +1,15 @@
 """The ground monitor from positions alone: x, phi and x_bar recomputed with ``guidance``, edge
 errors against the closed form, and its states (waiting, capturing, converged, stalled)."""
 
-from pathlib import Path
 
 import pymap3d
 import pytest
 
 from formation.config import load_config
 from gcs.core.monitor import GroundMonitor
+from tests import CONFIGS
 
-CFG = load_config(Path(__file__).resolve().parents[3] / "configs" / "delta_3.yaml")
+CFG = load_config(CONFIGS / "delta_3.yaml")
 V_MPS = 8.0
 ORIGIN = {d.id: d.path.origin_m for d in CFG.drones}  # lines heading east
 

@@ -3,7 +3,6 @@
 import asyncio
 import json
 import statistics
-from pathlib import Path
 
 import pytest
 
@@ -11,11 +10,11 @@ from formation.config import load_config
 from gcs.core.station import Station
 from sim.simulator import Simulation
 from sim.swarm import Pace, Swarm, build_drones
+from tests import CONFIGS
 from tests.gcs.flights import MAX_LAG_WALL_S as LAG
 from tests.gcs.flights import fly
 from wire.faults import Faults
 
-CONFIGS = Path(__file__).resolve().parents[3] / "configs"
 # Drone time per wall second. Kept low for slack: a process that cannot keep up with its
 # speedup slows the flight down (``fly``), and its stalls and catch-ups move the drones' clocks
 # against the station's wall clock; at 4-5x this flaked on a loaded machine (before the

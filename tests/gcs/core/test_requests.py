@@ -1,16 +1,16 @@
 """Requests with answers, end to end over loopback: parameters, assignments, commands."""
 
 import asyncio
-from pathlib import Path
 
 from formation.config import load_config
 from gcs.core.station import Station
 from guidance.pathset import LineSpec
 from sim.swarm import Swarm, build_drones
+from tests import CONFIGS
 from wire import formation_dialect as mavlink
 from wire.messages import AGENT_COMPID, Assignment, Flags
 
-CFG = load_config(Path(__file__).resolve().parents[3] / "configs" / "delta_3.yaml")
+CFG = load_config(CONFIGS / "delta_3.yaml")
 
 
 def test_requests_get_their_own_answers():

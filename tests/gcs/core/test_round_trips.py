@@ -10,13 +10,13 @@ looked 1-4 ms younger per end: 0.06-0.28 m of steady gap on arduplane_3 at 4x.
 
 import asyncio
 import time
-from pathlib import Path
 
 from formation.config import load_config, parse_config
 from gcs.core.station import Station
+from tests import CONFIGS
 from tests.gcs.flights import fly
 
-CFG = Path(__file__).resolve().parents[3] / "configs" / "default_8.yaml"
+CFG = CONFIGS / "default_8.yaml"
 BUSY_S = 0.03  # wall seconds each relay round also takes (a large fleet's round)
 
 

@@ -5,18 +5,18 @@ code before ``wire.signing``."""
 
 import asyncio
 import time
-from pathlib import Path
 
 from formation.config import load_config
 from gcs.core.alerts import alerts
 from gcs.core.station import Station
+from tests import CONFIGS
 from tests.gcs.core.test_station_links import hb, udp, with_station
 from wire.codec import Codec, signing_key
 from wire.links import StreamLink
 from wire.signing import SigningState, signing_timestamp
 from wire.urls import parse_link
 
-CFG = load_config(Path(__file__).resolve().parents[3] / "configs" / "delta_3.yaml")
+CFG = load_config(CONFIGS / "delta_3.yaml")
 SECRET = "formation flight test"
 KEY = signing_key(SECRET)
 

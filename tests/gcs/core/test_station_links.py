@@ -6,18 +6,17 @@ import json
 import random
 import socket
 import time
-from pathlib import Path
 
 import pytest
 
 from formation.config import load_config
 from gcs.core.station import SIGNING_STATE, Station
 from sim.swarm import Swarm, build_drones
+from tests import CONFIGS
 from wire import formation_dialect as mavlink
 from wire.codec import Codec, signing_key
 from wire.messages import AGENT_COMPID, Flags, FormationStatus
 
-CONFIGS = Path(__file__).resolve().parents[3] / "configs"
 CFG = load_config(CONFIGS / "delta_3.yaml")  # drones 1, 2, 3; edges 1-2, 2-3
 
 

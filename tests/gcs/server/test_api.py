@@ -18,11 +18,11 @@ from formation.config import load_config
 from gcs.server.app import create_app
 from gcs.server.settings import Settings
 from sim.swarm import Swarm, build_drones
+from tests import CONFIGS
 from wire import formation_dialect as mavlink
 from wire.codec import Codec
 from wire.messages import Flags
 
-CONFIGS = Path(__file__).resolve().parents[3] / "configs"
 DELTA = CONFIGS / "delta_3.yaml"
 TOKEN, READ = "write-token-for-tests", "read-token-for-tests"
 W = {"Authorization": f"Bearer {TOKEN}"}

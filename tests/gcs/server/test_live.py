@@ -13,25 +13,19 @@ import socket
 import subprocess
 import threading
 import time
-from pathlib import Path
 
 import uvicorn
 from websockets.sync.client import connect
 
 from gcs.server.app import create_app
 from gcs.server.settings import Settings
-from tests import FGCS
+from tests import CONFIGS, FGCS, free_tcp_port
 from tests.gcs.server.test_api import TOKEN, wait_for
 
-CONFIG = Path(__file__).resolve().parents[3] / "configs" / "default_8.yaml"
+CONFIG = CONFIGS / "default_8.yaml"
 HZ = 20.0
 SECONDS = 4.0  # measured after the stalled client's socket is full
 
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def stalled_client(port: int) -> socket.socket:
@@ -54,7 +48,7 @@ def stalled_client(port: int) -> socket.socket:
 def test_a_stalled_client_never_holds_up_a_reading_one():
     app = create_app(Settings(config_path=CONFIG, links=["udpin:127.0.0.1:0"], token=TOKEN,
                               record_dir=None, live_hz=HZ, viser=False))
-    port = free_port()
+    port = free_tcp_port()
     server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port,
                                            log_level="warning"))
     serving = threading.Thread(target=server.run)

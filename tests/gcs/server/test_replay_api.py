@@ -14,10 +14,11 @@ from gcs.records.replay import frame_length, read_tlog
 from gcs.records.store import session_sources
 from gcs.server.app import create_app
 from gcs.server.settings import Settings
+from tests import CONFIGS
 from tests.gcs.flights import fly
 from wire.formation_dialect import MAVLink
 
-DELTA = Path(__file__).resolve().parents[3] / "configs" / "delta_3.yaml"
+DELTA = CONFIGS / "delta_3.yaml"
 TOKEN, READ = "write-token-for-tests", "read-token-for-tests"
 W = {"Authorization": f"Bearer {TOKEN}"}
 R = {"Authorization": f"Bearer {READ}"}

@@ -1,7 +1,6 @@
 """The Sessions card's sweeps: the station lists fgcs sweep's results folders (progress from
 the chunk files) and serves their reports, reading the folders alone."""
 
-from pathlib import Path
 
 import yaml
 from fastapi.testclient import TestClient
@@ -11,9 +10,8 @@ from gcs.server.settings import Settings
 from sim.sweep.report import write_report
 from sim.sweep.runner import run_sweep
 from sim.sweep.spec import load_sweep
+from tests import CONFIGS
 from tests.gcs.server.test_api import DELTA, READ, TOKEN
-
-CONFIGS = Path(__file__).resolve().parents[3] / "configs"
 
 
 def test_sweeps_are_listed_with_their_progress_and_report(tmp_path):

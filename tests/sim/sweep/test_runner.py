@@ -11,8 +11,7 @@ import yaml
 from gcs.cli import main
 from sim.sweep.runner import MAX_AUTO_DRONES, plan_chunks, read_rows, run_sweep, same_rows
 from sim.sweep.spec import load_sweep
-
-CONFIGS = Path(__file__).resolve().parents[3] / "configs"
+from tests import CONFIGS
 
 
 def _spec(tmp_path, **body) -> Path:

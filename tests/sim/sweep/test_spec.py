@@ -7,8 +7,7 @@ import pytest
 import yaml
 
 from sim.sweep.spec import SpecError, load_sweep
-
-CONFIGS = Path(__file__).resolve().parents[3] / "configs"
+from tests import CONFIGS
 
 
 def _spec(tmp_path, **body) -> Path:
