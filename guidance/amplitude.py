@@ -38,7 +38,7 @@ def average_velocity(a, v: float, w: float) -> np.ndarray:
 
 def amplitude_k_a(x_bar_dot_d, v: float, w: float, k_a: float) -> np.ndarray:
     """Paper ``A_i``: A = k_a sqrt(v^2 - x_bar_dot_d^2) / w  [m]."""
-    xd = np.minimum(np.asarray(x_bar_dot_d, float), v)
+    xd = np.minimum(x_bar_dot_d, v)
     return k_a * np.sqrt(v * v - xd * xd) / w
 
 
@@ -80,10 +80,18 @@ def amplitude(x_bar_dot_d, v: float, w: float, law: str, k_a: float, a_max: floa
         a = amplitude_exact(x_bar_dot_d, v, w)
     else:
         raise ValueError(f"unknown amplitude law {law!r}; expected one of {AMPLITUDE_LAWS}")
-    # at the cap within the inverse table's accuracy (1e-8 v/w): a drone held at the law's
-    # floor, whose inverse is the cap itself, counts as capped
-    capped = a >= a_max * (1.0 - CAP_RTOL)
-    return np.minimum(a, a_max), capped
+    return cap_amplitude(a, a_max)
+
+
+def capped_k_a(x_bar_dot_d, v, w, k_a, a_max):
+    """``amplitude`` for the ``k_a`` law: (A_d, at the cap). A kernel (``guidance.kernels``)."""
+    return cap_amplitude(amplitude_k_a(x_bar_dot_d, v, w, k_a), a_max)
+
+
+def cap_amplitude(a, a_max):
+    """(min(A, a_max), at the cap) [m]. At the cap within the inverse table's accuracy
+    (1e-8 v/w): a drone held at the law's floor, whose inverse is the cap itself, counts."""
+    return np.minimum(a, a_max), a >= a_max * (1.0 - CAP_RTOL)
 
 
 def velocity_at_amplitude(a, v, w, law: str, k_a):

@@ -25,80 +25,93 @@ import numpy as np
 
 
 class MovingAverage:
-    """Time-weighted moving average over ``window_s`` of N signals sampled at shared times."""
+    """Time-weighted moving average over ``window_s`` of N signals sampled at shared times.
+    ``kernel``: ``window_update`` or the same function compiled (``guidance.kernels``)."""
 
-    def __init__(self, n: int, window_s: float, capacity: int = 64) -> None:
+    def __init__(self, n: int, window_s: float, capacity: int = 64, kernel=None) -> None:
         if not window_s > 0:
             raise ValueError(f"averaging window must be > 0 s, got {window_s}")
         self.n, self.window_s = n, float(window_s)
         self._inv_w = 1.0 / self.window_s
         self._cap = max(int(capacity), 4)
-        self._t = [0.0] * self._cap  # sample times: Python floats, cheap to compare
+        self._t = np.zeros(self._cap)  # sample times [s]
         self._x = np.empty((self._cap, n))
         self._i = np.empty((self._cap, n))  # running trapezoid integral of x
         self._head = 0  # index of the oldest stored sample
         self._len = 0
+        self._last_t = -np.inf  # time of the newest sample [s]
         self.full = False
         self.x_bar = np.zeros(n)
         self.x_bar_dot = np.zeros(n)
+        self._kernel = window_update if kernel is None else kernel
 
     @classmethod
-    def for_rate(cls, n: int, window_s: float, dt_s: float) -> MovingAverage:
+    def for_rate(cls, n: int, window_s: float, dt_s: float, kernel=None) -> MovingAverage:
         """Pre-size the ring for regular samples every ``dt_s`` (no growth while running)."""
-        return cls(n, window_s, capacity=math.ceil(window_s / dt_s) + 4)
+        return cls(n, window_s, capacity=math.ceil(window_s / dt_s) + 4, kernel=kernel)
 
     def _grow(self) -> None:
         order = [(self._head + k) % self._cap for k in range(self._len)]
         cap = 2 * self._cap
-        x, i = np.empty((cap, self.n)), np.empty((cap, self.n))
+        t, x, i = np.zeros(cap), np.empty((cap, self.n)), np.empty((cap, self.n))
+        t[: self._len] = self._t[order]
         x[: self._len] = self._x[order]
         i[: self._len] = self._i[order]
-        self._t = [self._t[k] for k in order] + [0.0] * (cap - self._len)
-        self._x, self._i, self._cap, self._head = x, i, cap, 0
+        self._t, self._x, self._i, self._cap, self._head = t, x, i, cap, 0
 
     def update(self, t_s: float, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Add the sample x(t_s) (N,); return (x_bar, x_bar_dot) at t_s."""
         t_s = float(t_s)
-        ts, cap = self._t, self._cap
-        if self._len == 0:
-            integral = np.zeros(self.n)
-        else:
-            last = (self._head + self._len - 1) % cap
-            if not t_s > ts[last]:
+        if self._len:
+            if not t_s > self._last_t:
                 return self.x_bar, self.x_bar_dot
-            integral = self._i[last] + (0.5 * (t_s - ts[last])) * (self._x[last] + x)
-            if self._len == cap:
+            if self._len == self._cap:
                 self._grow()
-                ts, cap = self._t, self._cap
-        slot = (self._head + self._len) % cap
-        ts[slot] = t_s
-        self._x[slot] = x
-        self._i[slot] = integral
-        self._len += 1
-        start = t_s - self.window_s
-        head = self._head
-        # keep exactly one sample at or before the window start
-        while self._len >= 2 and ts[(head + 1) % cap] <= start:
-            head = (head + 1) % cap
-            self._len -= 1
-        self._head = head
-        t_k = ts[head]
-        if t_k <= start:
-            self.full = True
-            k1 = (head + 1) % cap
-            tau = start - t_k
-            x_k = self._x[head]
-            slope = (self._x[k1] - x_k) * (1.0 / (ts[k1] - t_k))
-            self.x_bar = (integral - self._i[head] - tau * (x_k + (0.5 * tau) * slope)) * \
-                self._inv_w
-            self.x_bar_dot = (x - x_k - tau * slope) * self._inv_w
-        else:
-            self.full = False
-            span = t_s - t_k
-            if span > 0:
-                self.x_bar = (integral - self._i[head]) * (1.0 / span)
-                self.x_bar_dot = (x - self._x[head]) * (1.0 / span)
-            else:
-                self.x_bar = np.array(x, float)
-                self.x_bar_dot = np.zeros(self.n)
+        self._last_t = t_s
+        self._head, self._len, self.full = self._kernel(
+            self._t, self._x, self._i, self._head, self._len, t_s, x, self.window_s,
+            self._inv_w, self.x_bar, self.x_bar_dot)
         return self.x_bar, self.x_bar_dot
+
+
+def window_update(ts, xs, ints, head: int, length: int, t_s: float, x, window_s: float,
+                  inv_w: float, x_bar, x_bar_dot):
+    """Store the sample x(t_s) in the ring (``ts`` times, ``xs`` samples, ``ints`` running
+    integrals; ``head`` its oldest entry, ``length`` entries, one free slot at least), drop
+    what the window no longer needs and write the window's ``x_bar`` and ``x_bar_dot`` in
+    place. Returns (head, length, full). A kernel (``guidance.kernels``): arrays and numbers
+    in, no objects, and no new array out (a compiled kernel pays more to return one than to
+    compute it)."""
+    cap = ts.shape[0]
+    slot = (head + length) % cap
+    if length == 0:
+        ints[slot] = 0.0
+    else:
+        last = (head + length - 1) % cap
+        ints[slot] = ints[last] + (0.5 * (t_s - ts[last])) * (xs[last] + x)
+    integral = ints[slot]
+    ts[slot] = t_s
+    xs[slot] = x
+    length += 1
+    start = t_s - window_s
+    # keep exactly one sample at or before the window start
+    while length >= 2 and ts[(head + 1) % cap] <= start:
+        head = (head + 1) % cap
+        length -= 1
+    t_k = ts[head]
+    if t_k <= start:
+        k1 = (head + 1) % cap
+        tau = start - t_k
+        x_k = xs[head]
+        slope = (xs[k1] - x_k) * (1.0 / (ts[k1] - t_k))
+        x_bar[:] = (integral - ints[head] - tau * (x_k + (0.5 * tau) * slope)) * inv_w
+        x_bar_dot[:] = (x - x_k - tau * slope) * inv_w
+        return head, length, True
+    span = t_s - t_k
+    if span > 0:
+        x_bar[:] = (integral - ints[head]) * (1.0 / span)
+        x_bar_dot[:] = (x - xs[head]) * (1.0 / span)
+    else:
+        x_bar[:] = x
+        x_bar_dot[:] = 0.0
+    return head, length, False

@@ -101,7 +101,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from guidance.graph import EdgeLayout
+from guidance.graph import EdgeLayout, owner_argmin, owner_min
 
 CONSENSUS_LAWS = ("paper", "rearmost")
 REAR_HYSTERESIS_M = 2.0  # speed adaptation: how far a faster drone may overshoot the rear
@@ -110,7 +110,7 @@ SAME_SPEED_MPS = 0.05  # speed adaptation: top speeds closer than this count as 
 
 def semi_line(s, tau_l: float, tau_h: float, r: float) -> np.ndarray:
     """Non-negative linear saturation, paper ``semi_line`` (``tau_l`` <= output <= ``tau_h``)."""
-    return np.minimum(np.maximum((tau_h - tau_l) / r * np.asarray(s, float) + tau_l, tau_l), tau_h)
+    return np.minimum(np.maximum((tau_h - tau_l) / r * (s * 1.0) + tau_l, tau_l), tau_h)
 
 
 class NeighbourValues(NamedTuple):
@@ -130,8 +130,9 @@ class PaperConsensus:
     name = "paper"
 
     def __init__(self, layout: EdgeLayout, v: float, epsilon: float, slope: float,
-                 k_u: float = 1.0) -> None:
+                 k_u: float = 1.0, kernel=None) -> None:
         self.layout, self.v, self.epsilon = layout, v, epsilon
+        self._kernel = paper_desired if kernel is None else kernel
         self.tau_h = (v - epsilon) / k_u
         self.k_u = k_u
         self.r = k_u * self.tau_h / slope
@@ -140,11 +141,22 @@ class PaperConsensus:
     def desired(self, x_bar, x_bar_dot, nb: NeighbourValues, dt_s: float,
                 rho: np.ndarray | None = None) -> np.ndarray:
         """``rho`` (speed factor) is ignored: the published law stays the reference."""
-        diff = x_bar[self.layout.owner] - nb.x_bar
-        if nb.fresh is not None:
-            diff = np.where(nb.fresh, diff, 0.0)
-        self.e = self.layout.neighbour_sum(diff)
-        return self.v - self.k_u * semi_line(self.e, 0.0, self.tau_h, self.r)
+        lay = self.layout
+        self.e, out = self._kernel(x_bar, lay.owner, nb.x_bar, nb.fresh, lay.n, self.v,
+                                   self.k_u, self.tau_h, self.r)
+        return out
+
+
+def paper_desired(x_bar, owner, nb_x_bar, fresh, n: int, v: float, k_u: float, tau_h: float,
+                  r: float):
+    """The paper law on arrays: e_i (``x_consensus``, summed over drone i's entries
+    ``owner``; stale entries count 0) and x_bar_dot_d (``eq: dot_x_d``). A kernel
+    (``guidance.kernels``)."""
+    diff = x_bar[owner] - nb_x_bar
+    if fresh is not None:
+        diff = np.where(fresh, diff, 0.0)
+    e = np.bincount(owner, weights=diff, minlength=n)
+    return e, v - k_u * semi_line(e, 0.0, tau_h, r)
 
 
 class RearmostConsensus:
@@ -153,7 +165,10 @@ class RearmostConsensus:
     name = "rearmost"
 
     def __init__(self, layout: EdgeLayout, v: float, floor: float, slope: float,
-                 k_i: float = 0.0, max_age_s: float = 5.0, damping_s: float = 0.0) -> None:
+                 k_i: float = 0.0, max_age_s: float = 5.0, damping_s: float = 0.0,
+                 kernel=None) -> None:
+        """``kernel``: ``rearmost_desired`` (None) or the same function compiled
+        (``guidance.kernels``)."""
         self.layout, self.v, self.floor = layout, v, floor
         self.damping_s = damping_s
         self.ff = np.full(layout.n, v)  # achieved speed asked of each drone at g = 0 [m/s]
@@ -166,72 +181,99 @@ class RearmostConsensus:
         self.via = np.full(n, -1)  # entry each estimate was taken from (-1: own x_bar)
         self.integral = np.zeros(n)
         self.e = np.zeros(n)  # own gap g_i [m]
+        self._kernel = rearmost_desired if kernel is None else kernel
 
     def desired(self, x_bar, x_bar_dot, nb: NeighbourValues, dt_s: float,
                 rho: np.ndarray | None = None) -> np.ndarray:
         """x_bar_dot_d [m/s] per drone; with ``rho`` (``guidance.adaptation``) the speed
-        adaptation of the module docstring."""
+        adaptation of the module docstring. The law's state (``rear``, ``rear_rate``,
+        ``rear_age``, ``via``, ``ff``, ``integral``, ``e``) is updated in place."""
         lay = self.layout
-        top = None if rho is None else rho * self.v  # each drone's own top speed [m/s]
-        # a rearmost relays its top speed: its mean (a max() with the noisy x_bar_dot would
-        # bias the reference up in gusts: 2 m of steady gap in paper_flight_2)
-        own_rate = x_bar_dot if top is None else top
-        cand = nb.rear
-        ok = nb.rear_age < self.max_age_s
-        if nb.fresh is not None:
-            ok &= nb.fresh
-        if nb.rear_echo is not None:
-            ok &= ~nb.rear_echo  # split horizon
-        cand = np.where(ok, cand, np.inf)
-        # best: each drone's chosen estimate (inf: none); pick: the entry holding it
-        if not lay.owner.size:
-            best, pick = np.full(lay.n, np.inf), np.zeros(lay.n, np.int64)
-        elif top is None:
-            best, pick = lay.neighbour_argmin(cand)
-        else:
-            # between neighbours' estimates: one faster than the slowest on offer counts
-            # only once REAR_HYSTERESIS_M below it (module docstring)
-            slowest = lay.neighbour_min(np.where(ok, nb.rear_rate, np.inf))
-            key = cand + np.where(nb.rear_rate > slowest[lay.owner] + SAME_SPEED_MPS,
-                                  REAR_HYSTERESIS_M, 0.0)
-            best_key, pick = lay.neighbour_argmin(key)
-            best = np.where(np.isfinite(best_key), cand[pick], np.inf)
-        own = x_bar <= best
-        if top is not None and lay.owner.size:
-            # a drone faster than the reference it would replace catches up by itself: it
-            # takes the rear's place only beyond REAR_HYSTERESIS_M (no swap, no new reference)
-            faster = top > nb.rear_rate[pick] + SAME_SPEED_MPS
-            own = np.where(faster, x_bar < best - REAR_HYSTERESIS_M, own)
-        if lay.owner.size:
-            self.via = np.where(own, -1, pick)
-            self.rear_rate = np.where(own, own_rate, nb.rear_rate[pick])
-            self.rear_age = np.where(own, 0.0, nb.rear_age[pick])
-        else:
-            self.rear_rate, self.rear_age = own_rate.copy(), np.zeros(lay.n)
-            self.via = np.full(lay.n, -1)
-        self.rear = np.where(own, x_bar, best)
-        gap = x_bar - self.rear  # < 0 only for a faster drone just behind the reference
-        self.e = gap
-        if top is None:  # the rearmost flies at v: its integral is kept, not applied
-            raw = np.where(own, self.v, self.v - self.slope * gap - self.integral)
-        else:  # achieved speed asked: the reference less the P term, through rho
-            self.ff = np.minimum(self.rear_rate, top)  # the slowest waits, it cannot keep up
-            lead = gap + self.damping_s * (x_bar_dot - self.ff)  # the gap, damped by its rate
-            raw = np.where(own, np.inf, (self.ff - self.slope * lead) / rho) - self.integral
-        out = np.minimum(np.maximum(raw, self.floor), self.v)
-        if self._integrates:
-            self._integrate(x_bar, nb, best, raw, dt_s)
-        return out
+        return self._kernel(
+            x_bar, x_bar_dot, rho, nb.x_bar, nb.fresh, nb.rear, nb.rear_rate, nb.rear_age,
+            nb.rear_echo, lay.owner, lay.starts, lay.with_neighbours, self.v, self.floor,
+            self.slope, self.k_i, self.max_age_s, self.damping_s, dt_s, self._integrates,
+            self.rear, self.rear_rate, self.rear_age, self.via, self.ff, self.integral, self.e)
 
-    def _integrate(self, x_bar, nb: NeighbourValues, best, raw, dt_s: float) -> None:
-        """I += k_i s dt, s signed (module docstring); held at the floor, kept in range."""
-        lay = self.layout
-        direct = nb.x_bar if nb.fresh is None else np.where(nb.fresh, nb.x_bar, np.inf)
-        nearest = np.minimum(best, lay.neighbour_min(direct))
+
+def rearmost_desired(x_bar, x_bar_dot, rho, nb_x_bar, fresh, nb_rear, nb_rate, nb_age, echo,
+                     owner, starts, drones_with, v, floor, slope, k_i, max_age_s, damping_s,
+                     dt_s, integrates,
+                     rear, rear_rate, rear_age, via, ff, integral, e):
+    """The ``rearmost`` law on arrays (module docstring): x_bar_dot_d [m/s] per drone.
+
+    Inputs per drone (N,): ``x_bar``, ``x_bar_dot``, ``rho`` (None: no speed adaptation);
+    per neighbour entry (E,), sorted by the drone ``owner`` that uses it: the neighbours'
+    ``nb_x_bar``, ``nb_rear``, ``nb_rate``, ``nb_age``, ``fresh`` and ``echo`` (None: all
+    fresh, none an echo), with the layout's ``starts`` and ``drones_with``
+    (``EdgeLayout``). The state (N,) ``rear``, ``rear_rate``, ``rear_age``, ``via``,
+    ``ff``, ``integral`` and ``e`` is written in place. The per-drone minima over the
+    entries are ``guidance.graph.owner_argmin`` and ``owner_min``. A kernel
+    (``guidance.kernels``)."""
+    n = x_bar.shape[0]
+    if rho is not None:
+        top = rho * v  # each drone's own top speed [m/s]
+    ok = nb_age < max_age_s
+    if fresh is not None:
+        ok = ok & fresh
+    if echo is not None:
+        ok = ok & ~echo  # split horizon
+    cand = np.where(ok, nb_rear, np.inf)
+    # best: each drone's chosen estimate (inf: none); pick: the entry holding it
+    if owner.size == 0:
+        best, pick = np.full(n, np.inf), np.zeros(n, np.int64)
+    elif rho is None:
+        best, pick = owner_argmin(cand, owner, starts, drones_with, n)
+    else:
+        # between neighbours' estimates: one faster than the slowest on offer counts
+        # only once REAR_HYSTERESIS_M below it (module docstring)
+        slowest = owner_min(np.where(ok, nb_rate, np.inf), owner, starts, drones_with, n)
+        key = cand + np.where(nb_rate > slowest[owner] + SAME_SPEED_MPS,
+                              REAR_HYSTERESIS_M, 0.0)
+        best_key, pick = owner_argmin(key, owner, starts, drones_with, n)
+        best = np.where(np.isfinite(best_key), cand[pick], np.inf)
+    own = x_bar <= best
+    if rho is not None and owner.size:
+        # a drone faster than the reference it would replace catches up by itself: it
+        # takes the rear's place only beyond REAR_HYSTERESIS_M (no swap, no new reference)
+        faster = top > nb_rate[pick] + SAME_SPEED_MPS
+        own = np.where(faster, x_bar < best - REAR_HYSTERESIS_M, own)
+    # a rearmost relays its top speed: its mean (a max() with the noisy x_bar_dot would
+    # bias the reference up in gusts: 2 m of steady gap in paper_flight_2)
+    if rho is None:
+        own_rate = x_bar_dot
+    else:
+        own_rate = top
+    if owner.size:
+        via[:] = np.where(own, -1, pick)
+        rear_rate[:] = np.where(own, own_rate, nb_rate[pick])
+        rear_age[:] = np.where(own, 0.0, nb_age[pick])
+    else:
+        rear_rate[:] = own_rate
+        rear_age[:] = 0.0
+        via[:] = -1
+    rear[:] = np.where(own, x_bar, best)
+    gap = x_bar - rear  # < 0 only for a faster drone just behind the reference
+    e[:] = gap
+    if rho is None:  # the rearmost flies at v: its integral is kept, not applied
+        raw = np.where(own, v, v - slope * gap - integral)
+    else:  # achieved speed asked: the reference less the P term, through rho
+        ff[:] = np.minimum(rear_rate, top)  # the slowest waits, it cannot keep up
+        lead = gap + damping_s * (x_bar_dot - ff)  # the gap, damped by its rate
+        raw = np.where(own, np.inf, (ff - slope * lead) / rho) - integral
+    out = np.minimum(np.maximum(raw, floor), v)
+    if integrates:
+        # I += k_i s dt, s signed (module docstring); held at the floor, kept in range
+        if fresh is None:
+            direct = nb_x_bar
+        else:
+            direct = np.where(fresh, nb_x_bar, np.inf)
+        nearest = np.minimum(best, owner_min(direct, owner, starts, drones_with, n))
         signed = np.where(np.isfinite(nearest), x_bar - nearest, 0.0)
-        wind_up = (raw <= self.floor) & (signed > 0)
-        step = np.where(wind_up, 0.0, self.k_i * signed * dt_s)
-        self.integral = np.clip(self.integral + step, 0.0, self.v - self.floor)
+        wind_up = (raw <= floor) & (signed > 0)
+        step = np.where(wind_up, 0.0, k_i * signed * dt_s)
+        integral[:] = np.minimum(np.maximum(integral + step, 0.0), v - floor)
+    return out
 
 
 def advance_estimate(rear, rate, age, dt_s, v: float):
@@ -243,10 +285,13 @@ def advance_estimate(rear, rate, age, dt_s, v: float):
 
 def make_consensus(law: str, layout: EdgeLayout, v: float, epsilon: float, floor: float,
                    slope: float, k_i: float = 0.0, max_age_s: float = 5.0,
-                   damping_s: float = 0.0):
-    """Construct a consensus law by name (``CONSENSUS_LAWS``)."""
+                   damping_s: float = 0.0, kernels=None):
+    """Construct a consensus law by name (``CONSENSUS_LAWS``); ``kernels`` a
+    ``guidance.kernels.Kernels`` table (None: the numpy functions)."""
     if law == "paper":
-        return PaperConsensus(layout, v, epsilon, slope)
+        return PaperConsensus(layout, v, epsilon, slope,
+                              kernel=None if kernels is None else kernels.paper_desired)
     if law == "rearmost":
-        return RearmostConsensus(layout, v, floor, slope, k_i, max_age_s, damping_s)
+        return RearmostConsensus(layout, v, floor, slope, k_i, max_age_s, damping_s,
+                                 None if kernels is None else kernels.rearmost_desired)
     raise ValueError(f"unknown consensus law {law!r}; expected one of {CONSENSUS_LAWS}")

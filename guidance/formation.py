@@ -27,8 +27,8 @@ from guidance.adaptation import SpeedFactor
 from guidance.averaging import MovingAverage
 from guidance.consensus import NeighbourValues, make_consensus
 from guidance.graph import EdgeLayout
-from guidance.gvf import turn_rate
-from guidance.oscillation import AmplitudeFilter, oscillation
+from guidance.kernels import NUMPY, Kernels
+from guidance.oscillation import AmplitudeFilter
 from guidance.pathset import PathSet
 
 PER_DRONE_GAINS = ("v", "k_e", "k_n", "k_a", "a_max", "slope", "k_i", "max_age_s", "damping_s")
@@ -95,16 +95,20 @@ class FormationGuidance:
     """Stateful guidance of N drones: moving averages, consensus state, amplitude filters."""
 
     def __init__(self, paths: PathSet, layout: EdgeLayout, gains: Gains,
-                 dt_hint_s: float | None = None) -> None:
+                 dt_hint_s: float | None = None, kernels: Kernels = NUMPY) -> None:
+        """``kernels``: how the per-tick arithmetic runs (``guidance.kernels``)."""
         n = paths.n
         self.paths, self.layout, self.gains = paths, layout, gains
+        self.kernels = kernels
         window = gains.window_periods * gains.period_s
-        self.average = (MovingAverage.for_rate(n, window, dt_hint_s) if dt_hint_s
-                        else MovingAverage(n, window))
+        kw = kernels.window_update
+        self.average = (MovingAverage.for_rate(n, window, dt_hint_s, kw) if dt_hint_s
+                        else MovingAverage(n, window, kernel=kw))
         self.law = make_consensus(gains.consensus_law, layout, gains.v, gains.epsilon,
                                   gains.floor, gains.slope, gains.k_i, gains.max_age_s,
-                                  gains.damping_s)
-        self.filter = AmplitudeFilter(n, gains.w_f)
+                                  gains.damping_s, kernels)
+        self.filter = AmplitudeFilter(n, gains.w_f)  # stepped by kernels.steer
+        self._a_cap = gains.amplitude_cap  # [m] (a property: computed once, not per tick)
         self.speed = (SpeedFactor(n, gains.v, gains.w, gains.speed_adapt_s, dt_hint_s,
                                   gains.amplitude_law, gains.k_a)
                       if gains.adaptive else None)
@@ -125,7 +129,7 @@ class FormationGuidance:
         jumps), the moving average when the window length is unchanged (else it refills),
         and the consensus law's state when the law is unchanged. ``self`` is left untouched,
         so a caller can swap the new guidance in whole."""
-        new = FormationGuidance(self.paths, self.layout, gains, dt_hint_s)
+        new = FormationGuidance(self.paths, self.layout, gains, dt_hint_s, self.kernels)
         new.x = None if self.x is None else self.x.copy()
         f = new.filter
         f.a, f.a_dot, f.a_ddot = self.filter.a.copy(), self.filter.a_dot.copy(), \
@@ -179,11 +183,14 @@ class FormationGuidance:
         if not hold:
             rho = None if self.speed is None else self.speed.rho
             self.x_bar_dot_d = self.law.desired(self.x_bar, self.x_bar_dot, nb, dt_s, rho)
-        a_d, self.capped = amp.amplitude(self.x_bar_dot_d, g.v, g.w, g.amplitude_law, g.k_a,
-                                         g.amplitude_cap)
-        a, a_dot, a_ddot = self.filter.step(a_d, dt_s)
-        osc = oscillation(a, a_dot, a_ddot, g.w, t_s)
-        self.gamma = osc.gamma
-        self.omega, self.inside = turn_rate(self.ev, vx, vy, osc.gamma, osc.gamma_dot,
-                                            osc.gamma_ddot, g.k_e, g.k_n, g.v, g.omega_max)
+        k, a_cap = self.kernels, self._a_cap
+        if g.amplitude_law == "k_a":
+            a_d, self.capped = k.capped_k_a(self.x_bar_dot_d, g.v, g.w, g.k_a, a_cap)
+        else:
+            a_d, self.capped = amp.amplitude(self.x_bar_dot_d, g.v, g.w, g.amplitude_law,
+                                             g.k_a, a_cap)
+        f, ev = self.filter, self.ev
+        self.omega, self.inside = k.steer(
+            a_d, f.a, f.a_dot, f.a_ddot, f.w_f, dt_s, f.decay(dt_s), g.w, t_s, ev.phi, ev.gx,
+            ev.gy, ev.hxx, ev.hxy, ev.hyy, vx, vy, g.k_e, g.k_n, g.v, g.omega_max, self.gamma)
         return self.omega

@@ -120,6 +120,58 @@ class EdgeLayout:
         return self._other_ext[entries]
 
 
+def owner_argmin(values, owner, starts, drones_with, n: int):
+    """``EdgeLayout.neighbour_argmin`` as a function of the layout's arrays (``owner`` of
+    each entry, sorted; ``starts`` of each drone's entries; ``drones_with`` entries): per
+    drone the minimum of ``values`` (inf with none) and the entry holding it (the last of
+    equal ones; 0 with none). For kernels (``guidance.kernels``), which take arrays, not a
+    layout; compiled, its loop twin ``argmin_by_owner`` runs in its place."""
+    best = owner_min(values, owner, starts, drones_with, n)
+    pick = np.zeros(n, np.int64)
+    if owner.size:
+        hit = np.flatnonzero(values == best[owner])
+        pick[owner[hit]] = hit  # the last hit of a drone is written last
+    return best, pick
+
+
+def owner_min(values, owner, starts, drones_with, n: int):
+    """``EdgeLayout.neighbour_min`` on the layout's arrays (``owner_argmin``), inf for a
+    drone with none; compiled, ``min_by_owner`` runs in its place."""
+    if not owner.size:
+        return np.full(n, np.inf)
+    if drones_with.size == n:  # connected: every drone has an entry
+        return np.minimum.reduceat(values, starts)
+    out = np.full(n, np.inf)
+    out[drones_with] = np.minimum.reduceat(values, starts)
+    return out
+
+
+def argmin_by_owner(values, owner, starts, drones_with, n: int):
+    """``EdgeLayout.neighbour_argmin`` as one pass over the entries (``owner``: the drone
+    each entry belongs to): per drone the minimum of ``values`` (inf with none) and the entry
+    holding it (the last of equal ones; 0 with none). The loop a compiled kernel runs in place
+    of ``owner_argmin``: numba has no ``ufunc.reduceat`` (``guidance.kernels``; a test holds
+    the two equal). ``starts`` and ``drones_with`` are not needed here."""
+    best, pick = np.full(n, np.inf), np.zeros(n, np.int64)
+    for k in range(values.shape[0]):
+        o = owner[k]
+        if values[k] <= best[o]:
+            best[o] = values[k]
+            pick[o] = k
+    return best, pick
+
+
+def min_by_owner(values, owner, starts, drones_with, n: int):
+    """``owner_min`` as one pass over the entries (inf for a drone with none): compiled in
+    its place."""
+    best = np.full(n, np.inf)
+    for k in range(values.shape[0]):
+        o = owner[k]
+        if values[k] < best[o]:
+            best[o] = values[k]
+    return best
+
+
 def components(n: int, edges: Iterable[tuple[int, int]]) -> np.ndarray:
     """Connected-component label of each drone (0..N-1)."""
     e = np.asarray(list(edges), dtype=np.int64).reshape(-1, 2)

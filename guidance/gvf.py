@@ -38,6 +38,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from guidance.oscillation import filter_step, oscillation
 from guidance.paths import PathEval
 
 ALPHA_FLOOR = 0.05  # fraction of v: alpha_dot is evaluated at alpha >= 0.05 v (see docstring)
@@ -130,18 +131,25 @@ def turn_rate(ev: PathEval, vx, vy, gamma, gamma_dot, gamma_ddot, k_e: float, k_
               \qquad -v\,\mathrm{sgn}(b)\,(t\cdot\dot p)\;(\text{outside}),
 
     with b_dot = u_phi_dot / s - u_phi (n . H p_dot) / s^2. Returns (omega [rad/s], inside).
-    """
-    gx, gy = ev.gx, ev.gy
+    The arithmetic is ``turn_rate_kernel``'s."""
+    return turn_rate_kernel(ev.phi, ev.gx, ev.gy, ev.hxx, ev.hxy, ev.hyy, vx, vy, gamma,
+                            gamma_dot, gamma_ddot, k_e, k_n, v, omega_max)
+
+
+def turn_rate_kernel(phi, gx, gy, hxx, hxy, hyy, vx, vy, gamma, gamma_dot, gamma_ddot, k_e,
+                     k_n, v, omega_max):
+    """``turn_rate`` on the PathEval's arrays (``hxx``, ``hxy``, ``hyy`` None on straight
+    paths): a kernel (``guidance.kernels``), so ``rho`` exists only where the path curves."""
     pn = gx * vx + gy * vy  # = phi_dot = s (n . p_dot)
     pt = gy * vx - gx * vy  # = s (t . p_dot)
-    u = gamma_dot - k_e * (ev.phi - gamma)
+    u = gamma_dot - k_e * (phi - gamma)
     u_dot = gamma_ddot - k_e * (pn - gamma_dot)
-    if ev.hxx is None:  # ||grad phi|| = 1 on lines, frame fixed
-        b, b_dot, rho = u, u_dot, None
+    if hxx is None:  # ||grad phi|| = 1 on lines, frame fixed
+        b, b_dot = u, u_dot
     else:
         inv_s = 1.0 / np.sqrt(gx * gx + gy * gy)
-        hx = ev.hxx * vx + ev.hxy * vy
-        hy = ev.hxy * vx + ev.hyy * vy
+        hx = hxx * vx + hxy * vy
+        hy = hxy * vx + hyy * vy
         inv_s2 = inv_s * inv_s
         h_n = (gx * hx + gy * hy) * inv_s
         rho = -(gy * hx - gx * hy) * inv_s2
@@ -154,11 +162,26 @@ def turn_rate(ev: PathEval, vx, vy, gamma, gamma_dot, gamma_ddot, k_e: float, k_
     alpha = np.sqrt(np.maximum(v * v - b2, 0.0))
     k = k_n / (v * v)
     omega = b_dot / np.maximum(alpha, ALPHA_FLOOR * v) - k * (alpha * pn - b * pt)
-    if rho is not None:
+    if hxx is not None:
         omega = omega + rho
     if not inside.all():
         out = k * v * np.sign(b) * pt
-        omega = np.where(inside, omega, out if rho is None else out + rho)
+        if hxx is not None:
+            out = out + rho
+        omega = np.where(inside, omega, out)
     if omega_max is not None:
         omega = np.minimum(np.maximum(omega, -omega_max), omega_max)
     return omega, inside
+
+
+def steer(a_d, a, a_dot, a_ddot, w_f, dt_s: float, decay: float, w: float, t_s: float, phi,
+          gx, gy, hxx, hxy, hyy, vx, vy, k_e, k_n, v, omega_max, gamma):
+    """One tick from the desired amplitude ``a_d`` [m] to the turn rate: the amplitude filter
+    steps (``a``, ``a_dot``, ``a_ddot`` in place), gamma follows (``gamma_eq``, written into
+    ``gamma``), then ``turn_rate_kernel``. Returns (omega [rad/s], inside). A kernel
+    (``guidance.kernels``): one call where three would each pay to return their arrays."""
+    filter_step(a, a_dot, a_ddot, a_d, w_f, dt_s, decay)
+    g, g_dot, g_ddot = oscillation(a, a_dot, a_ddot, w, t_s)
+    gamma[:] = g
+    return turn_rate_kernel(phi, gx, gy, hxx, hxy, hyy, vx, vy, g, g_dot, g_ddot, k_e, k_n,
+                            v, omega_max)

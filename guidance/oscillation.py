@@ -34,9 +34,10 @@ class Gamma(NamedTuple):
 
 
 class AmplitudeFilter:
-    """Critically damped second-order filter of the amplitude, vectorised over N drones."""
+    """Critically damped second-order filter of the amplitude, vectorised over N drones.
+    ``kernel``: ``filter_step`` or the same function compiled (``guidance.kernels``)."""
 
-    def __init__(self, n: int, w_f: float, a0=0.0) -> None:
+    def __init__(self, n: int, w_f: float, a0=0.0, kernel=None) -> None:
         if w_f <= 0:
             raise ValueError(f"amplitude filter frequency must be > 0 rad/s, got {w_f}")
         self.w_f = float(w_f)
@@ -44,22 +45,32 @@ class AmplitudeFilter:
         self.a_dot = np.zeros(n)
         self.a_ddot = np.zeros(n)
         self._dt, self._decay = None, 1.0
+        self._kernel = filter_step if kernel is None else kernel
 
     def step(self, a_d: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Advance ``dt_s`` towards ``a_d`` (held); returns (A, A_dot, A_ddot) at the new time."""
-        w = self.w_f
-        if dt_s != self._dt:
-            self._dt, self._decay = dt_s, float(np.exp(-w * dt_s))
-        decay = self._decay
-        e0 = self.a - a_d
-        c2 = self.a_dot + w * e0
-        q = e0 + c2 * dt_s
-        e = q * decay
-        e_dot = (c2 - w * q) * decay
-        self.a = a_d + e
-        self.a_dot = e_dot
-        self.a_ddot = (-w * w) * e - (2.0 * w) * e_dot
+        self._kernel(self.a, self.a_dot, self.a_ddot, a_d, self.w_f, dt_s, self.decay(dt_s))
         return self.a, self.a_dot, self.a_ddot
+
+    def decay(self, dt_s: float) -> float:
+        """exp(-w_f dt_s), kept for the last step length."""
+        if dt_s != self._dt:
+            self._dt, self._decay = dt_s, float(np.exp(-self.w_f * dt_s))
+        return self._decay
+
+
+def filter_step(a, a_dot, a_ddot, a_d, w, dt_s: float, decay: float) -> None:
+    """The filter's exact step, in place: (A, A_dot, A_ddot) after ``dt_s`` with A_d held,
+    for ``decay`` = exp(-w dt_s). The error e = A - A_d evolves as (e0 + c2 t) exp(-w t).
+    (In place: a compiled kernel pays more to return a new array than to compute one.)"""
+    e0 = a - a_d
+    c2 = a_dot + w * e0
+    q = e0 + c2 * dt_s
+    e = q * decay
+    e_dot = (c2 - w * q) * decay
+    a[:] = a_d + e
+    a_dot[:] = e_dot
+    a_ddot[:] = (-w * w) * e - (2.0 * w) * e_dot
 
 
 def oscillation(a, a_dot, a_ddot, w: float, t_s: float) -> Gamma:

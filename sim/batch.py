@@ -18,6 +18,7 @@ import numpy as np
 
 from formation.config import FormationConfig
 from guidance.formation import PER_DRONE_GAINS, Gains
+from guidance.kernels import Kernels
 from sim.dynamics import Wind
 from sim.simulator import RunSetup, Simulation
 
@@ -116,8 +117,10 @@ def batch_gains(runs: list[RunSetup]) -> Gains:
     return Gains(**values)
 
 
-def batch(runs: list[tuple[FormationConfig, int]]) -> Simulation:
-    """One Simulation of ``runs`` ((config, seed) pairs of one ``structure_key``)."""
+def batch(runs: list[tuple[FormationConfig, int]], kernels: Kernels | None = None
+          ) -> Simulation:
+    """One Simulation of ``runs`` ((config, seed) pairs of one ``structure_key``);
+    ``kernels`` as for ``Simulation``."""
     if not runs:
         raise ValueError("a batch needs at least one run")
     keys = {structure_key(c) for c, _ in runs}
@@ -127,5 +130,5 @@ def batch(runs: list[tuple[FormationConfig, int]]) -> Simulation:
     setups = [RunSetup.of(c, s) for c, s in runs]
     sim = Simulation.__new__(Simulation)
     sim._setup(setups, gains=batch_gains(setups) if len(setups) > 1 else None,
-               wind_of=BatchWind if len(setups) > 1 else None)
+               wind_of=BatchWind if len(setups) > 1 else None, kernels=kernels)
     return sim

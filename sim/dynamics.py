@@ -27,6 +27,7 @@ from __future__ import annotations
 import numpy as np
 
 RESYNC_STEPS = 1024  # steps between taking the carried heading afresh from theta
+SERIES_MAX_RAD = 0.02  # turn per step up to which sin is its series (``turn_trig``)
 
 
 class Wind:
@@ -61,7 +62,8 @@ class Unicycles:
     """State (p_x, p_y, theta) of N fixed-wing unicycles."""
 
     def __init__(self, px, py, theta, airspeed_mps, wind: Wind,
-                 omega_limit: float | None = None, integrator: str = "euler") -> None:
+                 omega_limit: float | None = None, integrator: str = "euler",
+                 step=None) -> None:
         self.px, self.py = np.array(px, float), np.array(py, float)
         self.theta = np.array(theta, float)
         self.airspeed = np.broadcast_to(np.asarray(airspeed_mps, float), self.px.shape).copy()
@@ -73,6 +75,7 @@ class Unicycles:
         self.saturated = np.zeros(self.px.size, bool)
         self._cos = self._sin = self._theta_seen = None
         self._since_sync = 0
+        self._step = unicycle_step if step is None else step  # or it compiled
 
     def velocity(self) -> tuple[np.ndarray, np.ndarray]:
         """Ground velocity p_dot [m/s] (air-relative velocity plus wind)."""
@@ -90,40 +93,62 @@ class Unicycles:
         return self._cos, self._sin
 
     def step(self, omega: np.ndarray, dt_s: float) -> None:
-        """Advance by ``dt_s`` with ``omega`` [rad/s] held (clipped to the plant limit)."""
-        lim = self.omega_limit
-        if lim is not None:
-            self.saturated = np.abs(omega) > lim
-            omega = np.minimum(np.maximum(omega, -lim), lim)
-        v, th = self.airspeed, self.theta
-        wx, wy = self.wind.wx, self.wind.wy
+        """Advance by ``dt_s`` with ``omega`` [rad/s] held (clipped to the plant limit).
+        The state arrays are updated in place (``unicycle_step``)."""
         c0, s0 = self._heading()
-        if self.rk4:
-            # RK4 with omega held is Simpson's rule for cos, sin over theta .. theta + 2a:
-            # (h0 + 4 h0 r + h0 r^2) / 6 = h_half (2 + cos a) / 3 for the heading h and r = e^ia
-            ca, sa = turn_trig((0.5 * dt_s) * omega, None if lim is None else 0.5 * dt_s * lim)
-            c_half, s_half = c0 * ca - s0 * sa, s0 * ca + c0 * sa
-            c1, s1 = c_half * ca - s_half * sa, s_half * ca + c_half * sa
-            k = (2.0 + ca) * (1.0 / 3.0)
-            c, s = c_half * k, s_half * k
-        else:
-            ca, sa = turn_trig(dt_s * omega, None if lim is None else dt_s * lim)
-            c, s = c0, s0
-            c1, s1 = c0 * ca - s0 * sa, s0 * ca + c0 * sa
-        self.px = self.px + dt_s * (v * c + wx)
-        self.py = self.py + dt_s * (v * s + wy)
-        self.theta = th + dt_s * omega
-        self._theta_seen, self._cos, self._sin = self.theta, c1, s1
+        self._step(self.px, self.py, self.theta, c0, s0, self.airspeed, self.wind.wx,
+                   self.wind.wy, omega, dt_s, self.omega_limit, self.rk4, self.saturated)
         self._since_sync += 1
         self.wind.step(dt_s)
 
 
+def unicycle_step(px, py, theta, c0, s0, v, wx, wy, omega, dt_s: float, lim, rk4: bool,
+                  saturated) -> None:
+    """One step of the unicycles in place: position, theta, the carried heading (c0, s0) and,
+    with a turn-rate limit ``lim`` [rad/s] (None: none), which drones it clipped. A kernel
+    (``guidance.kernels``: arrays and numbers, nothing returned), compiled by ``sim.compiled``."""
+    if lim is not None:
+        saturated[:] = np.abs(omega) > lim
+        omega = np.minimum(np.maximum(omega, -lim), lim)
+    if rk4:
+        # RK4 with omega held is Simpson's rule for cos, sin over theta .. theta + 2a:
+        # (h0 + 4 h0 r + h0 r^2) / 6 = h_half (2 + cos a) / 3 for the heading h and r = e^ia
+        h = 0.5 * dt_s
+        if lim is None:
+            ca, sa = turn_trig(h * omega, None)
+        else:
+            ca, sa = turn_trig(h * omega, h * lim)
+        c_half, s_half = c0 * ca - s0 * sa, s0 * ca + c0 * sa
+        c1, s1 = c_half * ca - s_half * sa, s_half * ca + c_half * sa
+        k = (2.0 + ca) * (1.0 / 3.0)
+        px += dt_s * (v * (c_half * k) + wx)
+        py += dt_s * (v * (s_half * k) + wy)
+    else:
+        if lim is None:
+            ca, sa = turn_trig(dt_s * omega, None)
+        else:
+            ca, sa = turn_trig(dt_s * omega, dt_s * lim)
+        c1, s1 = c0 * ca - s0 * sa, s0 * ca + c0 * sa
+        px += dt_s * (v * c0 + wx)
+        py += dt_s * (v * s0 + wy)
+    theta += dt_s * omega
+    c0[:] = c1
+    s0[:] = s1
+
+
 def turn_trig(a: np.ndarray, a_max: float | None) -> tuple[np.ndarray, np.ndarray]:
     """cos a, sin a of a step's turn angle a [rad], |a| <= ``a_max`` (the turn-rate limit
-    times the step; None: unbounded). Where the bound keeps cos a > 0, cos a is
-    sqrt(1 - sin^2 a) (within an ulp of libm's, for a square root's cost: 6 us against 45 us
-    at 4 000 drones); else np.cos. The choice is the step's, never the drones' values, so a
-    batch runs the same arithmetic as each of its runs alone."""
+    times the step; None: unbounded). Where the bound keeps |a| <= ``SERIES_MAX_RAD``, sin a
+    is its Taylor series to a^7 (truncation below 1e-19 relative: within an ulp of libm's,
+    at a tenth of its cost where the arithmetic is fused, compiled or over many drones);
+    where it keeps cos a > 0, cos a is sqrt(1 - sin^2 a) (within an ulp of libm's, for a
+    square root's cost: 6 us against 45 us at 4 000 drones); else np.cos. The choice is the
+    step's, never the drones' values, so a batch runs the same arithmetic as each of its runs
+    alone."""
+    if a_max is not None and a_max <= SERIES_MAX_RAD:
+        a2 = a * a
+        s = a * (1.0 - a2 * (1.0 / 6.0) * (1.0 - a2 * (1.0 / 20.0) * (1.0 - a2 * (1.0 / 42.0))))
+        return np.sqrt(1.0 - s * s), s
     s = np.sin(a)
     if a_max is not None and a_max < 1.5:
         return np.sqrt(1.0 - s * s), s

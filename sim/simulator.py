@@ -16,7 +16,9 @@ from formation.config import FormationConfig
 from guidance.consensus import NeighbourValues, advance_estimate
 from guidance.formation import FormationGuidance
 from guidance.graph import EdgeLayout
+from guidance.kernels import Kernels
 from guidance.pathset import PathSet, PathSpec
+from sim import compiled
 from sim.dynamics import Unicycles, Wind
 
 LOG_FIELDS = ("x_m", "y_m", "heading_rad", "x", "x_bar", "phi", "gamma", "amplitude", "e",
@@ -112,23 +114,30 @@ class Simulation:
     """A formation config made runnable: paths, graph, guidance and plant.
 
     It may hold several disjoint formations (``runs``), flown in the same arrays with
-    per-drone gains: ``sim.batch`` builds those for sweeps; the maths is the same call."""
+    per-drone gains: ``sim.batch`` builds those for sweeps; the maths is the same call.
 
-    def __init__(self, cfg: FormationConfig, seed: int | None = None) -> None:
-        self._setup([RunSetup.of(cfg, seed)])
+    ``kernels``: how the per-tick arithmetic runs; None takes ``sim.compiled.kernels()``
+    (the guidance's functions compiled by numba where it is installed), ``NUMPY`` the
+    reference (``guidance.kernels``). The plant's step follows the same choice."""
+
+    def __init__(self, cfg: FormationConfig, seed: int | None = None,
+                 kernels: Kernels | None = None) -> None:
+        self._setup([RunSetup.of(cfg, seed)], kernels=kernels)
 
     @classmethod
     def fleet(cls, template: FormationConfig, specs: list[PathSpec],
-              edges: list[tuple[int, int]], seed: int | None = None) -> Simulation:
+              edges: list[tuple[int, int]], seed: int | None = None,
+              kernels: Kernels | None = None) -> Simulation:
         """A synthetic fleet of any size (beyond the 250 sysids a config can name) that takes
         gains and sim settings from ``template``; drones are indexed 0..N-1. For benchmarks."""
         sim = cls.__new__(cls)
         seed = template.sim.seed if seed is None else seed
         sim._setup([RunSetup(template, seed, specs, edges, np.zeros(len(specs)),
-                             list(range(len(specs))), configured=False)])
+                             list(range(len(specs))), configured=False)], kernels=kernels)
         return sim
 
-    def _setup(self, runs: list[RunSetup], gains=None, wind_of=None) -> None:
+    def _setup(self, runs: list[RunSetup], gains=None, wind_of=None,
+               kernels: Kernels | None = None) -> None:
         """``gains`` (per-drone for a batch) and ``wind_of`` (the runs' winds as one) come
         from ``sim.batch``; a single run uses its config's gains and its own wind."""
         self.runs = runs
@@ -143,27 +152,39 @@ class Simulation:
         self.layout = EdgeLayout(self.paths.n, edges)
         self.gains = cfg.gains.gains() if gains is None else gains
         self.dt = cfg.sim.dt_s
-        self.guidance = FormationGuidance(self.paths, self.layout, self.gains, self.dt)
+        self.kernels = compiled.kernels(self.paths.n) if kernels is None else kernels
+        self.guidance = FormationGuidance(self.paths, self.layout, self.gains, self.dt,
+                                          self.kernels)
         drawn = [r.draw(PathSet(r.specs)) for r in runs]
         px, py, theta, offsets = (np.concatenate([d[k] for d in drawn]) for k in range(4))
         winds = [d[4] for d in drawn]
         wind = winds[0] if wind_of is None else wind_of(winds)
         sim = cfg.sim
         self.plant = Unicycles(px, py, theta, self.gains.v + offsets, wind,
-                               sim.omega_limit_radps, sim.integrator)
+                               sim.omega_limit_radps, sim.integrator,
+                               compiled.plant_step(self.kernels))
         self._k = 0  # index of the next tick
+        self._relay = None  # (layout, NeighbourValues buffers, other + [-1], relay kernel)
+
     def _neighbours(self) -> NeighbourValues:
         g, lay = self.guidance, self.layout
         other = lay.other
         law = g.law
         if law.name == "paper":
             return NeighbourValues(g.x_bar[other])
-        rate = law.rear_rate[other]
-        rear, age = advance_estimate(law.rear[other], rate, law.rear_age[other], self.dt,
-                                     self.gains.advance_floor)
-        via = law.via[other]  # entry the neighbour took its estimate from
-        echo = lay.entry_other(via) == lay.owner  # via -1 (its own x_bar) never
-        return NeighbourValues(g.x_bar[other], None, rear, rate, age, echo)
+        buf = self._relay
+        if buf is None or buf[0] is not lay:
+            e = other.size
+            buf = self._relay = (lay, NeighbourValues(np.zeros(e), None, np.zeros(e),
+                                                      np.zeros(e), np.zeros(e),
+                                                      np.zeros(e, bool)),
+                                 np.append(lay.other, -1),
+                                 compiled.compiled_like(self.kernels, relay_ideal))
+        _, nb, other_ext, relay = buf
+        relay(g.x_bar, law.rear, law.rear_rate, law.rear_age, law.via, other, lay.owner,
+              other_ext, self.dt, self.gains.advance_floor, nb.x_bar, nb.rear,
+              nb.rear_rate, nb.rear_age, nb.rear_echo)
+        return nb
 
     @property
     def t_s(self) -> float:
@@ -251,6 +272,22 @@ class Simulation:
             res.summary = summarise(res)
             out.append(res)
         return out
+
+
+def relay_ideal(x_bar, rear, rear_rate, rear_age, via, other, owner, other_ext, dt_s: float,
+                floor: float, nb_x_bar, nb_rear, nb_rate, nb_age, nb_echo) -> None:
+    """The simulator's zero-delay relay for the ``rearmost`` law, into the entry buffers
+    ``nb_*`` in place: each entry gets its neighbour ``other``'s x_bar of this tick and its
+    rearmost estimate of the previous one, advanced by one step (``advance_estimate``), and
+    whether that neighbour took its estimate from the entry's owner (``via``; -1, its own
+    x_bar, never: ``other_ext`` is ``other`` with -1 appended). A kernel (arrays in, nothing
+    returned), compiled alike with the guidance's (``sim.compiled``)."""
+    nb_x_bar[:] = x_bar[other]
+    nb_rate[:] = rear_rate[other]
+    advanced, age = advance_estimate(rear[other], nb_rate, rear_age[other], dt_s, floor)
+    nb_rear[:] = advanced
+    nb_age[:] = age
+    nb_echo[:] = other_ext[via[other]] == owner
 
 
 def summarise(res: Result) -> dict:

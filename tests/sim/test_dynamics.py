@@ -60,11 +60,15 @@ def test_unknown_integrator_is_refused():
 
 
 def test_the_step_angles_cos_is_libms_within_an_ulp_where_the_turn_limit_bounds_it():
-    from sim.dynamics import turn_trig
+    from sim.dynamics import SERIES_MAX_RAD, turn_trig
 
     a = np.linspace(-0.02, 0.02, 200001)  # 2 rad/s over a half step of 0.02 s
+    assert SERIES_MAX_RAD >= 0.02  # so sin here is the series
     c, s = turn_trig(a, 0.02)
-    assert np.max(np.abs(c - np.cos(a))) <= 2.3e-16 and np.array_equal(s, np.sin(a))
+    assert np.max(np.abs(c - np.cos(a))) <= 2.3e-16
+    assert np.all(np.abs(s - np.sin(a)) <= np.spacing(np.abs(np.sin(a))))  # one ulp
+    c, s = turn_trig(a, 0.5)  # beyond the series: libm's sin, cos from it
+    assert np.array_equal(s, np.sin(a)) and np.max(np.abs(c - np.cos(a))) <= 2.3e-16
     wide = np.array([3.0, -2.5, 0.1])  # no bound: cos may be negative, libm's throughout
     assert np.array_equal(turn_trig(wide, None)[0], np.cos(wide))
 

@@ -1,0 +1,108 @@
+"""The guidance's kernels compiled with numba: the batch simulator's and the sweeps' fast path.
+
+``guidance.kernels.NUMPY`` is the table of the per-tick functions as written; ``kernels()``
+returns the same table with every function compiled by ``numba.njit`` (nopython, no
+fastmath: IEEE arithmetic in numpy's order, so a compiled flight matches the reference to the
+last few ulps and a batch's runs stay bit-equal to the same runs flown alone). Nothing is
+rewritten: the compiler reads the very functions ``guidance`` runs. A helper a kernel calls
+(``semi_line`` in ``paper_desired``) is compiled with it: the kernel is compiled as a copy of
+itself whose globals name the compiled helpers.
+
+Compiled code is cached on disk by numba (``cache=True``: next to the sources, or numba's
+cache directory where those are read-only), so only the first flight of a new build pays the
+few seconds of compiling. Without numba installed, or with ``FGCS_KERNELS=numpy`` in the
+environment, ``kernels()`` is the numpy table: same results, slower.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import types
+from functools import cache
+from pathlib import Path
+
+from guidance.kernels import COMPILED_TWINS, NUMPY, Kernels
+from sim.dynamics import unicycle_step
+
+ENV = "FGCS_KERNELS"  # "numpy" forces the reference path
+FUSE_DRONES = 512  # from this many drones up, the fused table (module docstring)
+
+
+def available() -> bool:
+    try:
+        import numba  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def kernels(n: int = 1) -> Kernels:
+    """The compiled table for ``n`` drones when numba is installed and not switched off
+    (module docstring), else ``NUMPY``."""
+    if os.environ.get(ENV, "").strip().lower() == "numpy" or not available():
+        return NUMPY
+    return compiled(fused=n >= FUSE_DRONES)
+
+
+@cache
+def compiled(fused: bool = False) -> Kernels:
+    """``NUMPY`` with each function compiled (lazily per argument types, on first call)."""
+    return Kernels(*(jit(f, fused) for f in NUMPY[:-1]),
+                   name="numba-fused" if fused else "numba")
+
+
+def plant_step(table: Kernels):
+    """``sim.dynamics.unicycle_step`` to go with a kernel table: compiled with it or not."""
+    return compiled_like(table, unicycle_step)
+
+
+def compiled_like(table: Kernels, fn: types.FunctionType):
+    """``fn`` as ``table`` runs its kernels: itself for ``NUMPY``, else compiled alike."""
+    if table.name == NUMPY.name:
+        return fn
+    return jit(fn, table.name == "numba-fused")
+
+
+@cache
+def jit(fn: types.FunctionType, fused: bool = False):
+    """``fn`` compiled by numba, with the plain functions of ours that it calls (found in
+    its globals, from a ``guidance`` or ``sim`` module) compiled first and bound in its
+    place; a helper with a loop twin (``guidance.kernels.COMPILED_TWINS``) by its twin.
+    ``fused``: numba's parallel pipeline on one thread, for its loop fusion (module
+    docstring)."""
+    import numba
+
+    _cache_dir()
+    helpers = {}
+    for name in fn.__code__.co_names:
+        ref = fn.__globals__.get(name)
+        if (isinstance(ref, types.FunctionType) and ref is not fn
+                and ref.__module__.split(".")[0] in ("guidance", "sim")):
+            helpers[name] = jit(COMPILED_TWINS.get(ref, ref), fused)
+    if helpers or fused:
+        fn = types.FunctionType(fn.__code__, {**fn.__globals__, **helpers}, fn.__name__,
+                                fn.__defaults__, fn.__closure__)
+        if fused:  # its own entry in numba's cache (keyed by the qualified name)
+            fn.__qualname__ += "__fused"
+    if fused:
+        numba.set_num_threads(1)
+        return numba.njit(cache=True, nogil=True, parallel=True)(fn)
+    return numba.njit(cache=True, nogil=True)(fn)
+
+
+@cache
+def _cache_dir() -> Path:
+    """Numba's cache, in a directory named by a hash of every source a kernel may inline.
+    Numba checks only the compiled function's own file for changes; a kernel inlines its
+    helpers from other modules, so an edit there would otherwise load stale machine code."""
+    import numba
+
+    digest = hashlib.sha256(numba.__version__.encode())
+    root = Path(__file__).resolve().parent.parent
+    for src in sorted([*root.glob("guidance/*.py"), *root.glob("sim/*.py")]):
+        digest.update(src.read_bytes())
+    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    path = base / "formation-gcs" / "numba" / digest.hexdigest()[:16]
+    numba.config.CACHE_DIR = str(path)
+    return path
