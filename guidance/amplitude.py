@@ -54,17 +54,24 @@ _M_GRID = 1.0 - np.linspace(1.0, 0.0, 65537) ** 2
 _E_REV = np.ascontiguousarray(ellipe(_M_GRID)[::-1])  # increasing 1 .. pi/2; contiguous, or
 # np.interp copies the whole table on every call
 _M_REV = np.ascontiguousarray(_M_GRID[::-1])
-
-
-def _m_of_ratio(q: np.ndarray) -> np.ndarray:
-    """Solve E(m) = q for m in [0, 1], q clipped to [1, pi/2]."""
-    return np.interp(q, _E_REV, _M_REV)
+EXACT_TABLE = (_E_REV, _M_REV)  # (E(m), m) for np.interp: the exact law's inverse
 
 
 def amplitude_exact(x_bar_dot_d, v: float, w: float) -> np.ndarray:
     """Exact inverse of the elliptic average: A with (2v/pi) E((A w/v)^2) = x_bar_dot_d [m]."""
-    q = np.asarray(x_bar_dot_d, float) * np.pi / (2.0 * v)
-    return np.sqrt(_m_of_ratio(q)) * v / w
+    return exact_from_table(np.asarray(x_bar_dot_d, float), v, w, *EXACT_TABLE)
+
+
+def exact_from_table(x_bar_dot_d, v, w, e_rev, m_rev):
+    """``amplitude_exact`` with the inverse table passed in (``EXACT_TABLE``: E(m) and m,
+    increasing), as a kernel takes it (``guidance.kernels``)."""
+    q = x_bar_dot_d * np.pi / (2.0 * v)
+    return np.sqrt(np.interp(q, e_rev, m_rev)) * v / w
+
+
+def capped_exact(x_bar_dot_d, v, w, a_max, e_rev, m_rev):
+    """``amplitude`` for the ``exact`` law: (A_d, at the cap). A kernel."""
+    return cap_amplitude(exact_from_table(x_bar_dot_d, v, w, e_rev, m_rev), a_max)
 
 
 def epsilon_exact(v: float) -> float:

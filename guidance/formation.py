@@ -187,8 +187,8 @@ class FormationGuidance:
         if g.amplitude_law == "k_a":
             a_d, self.capped = k.capped_k_a(self.x_bar_dot_d, g.v, g.w, g.k_a, a_cap)
         else:
-            a_d, self.capped = amp.amplitude(self.x_bar_dot_d, g.v, g.w, g.amplitude_law,
-                                             g.k_a, a_cap)
+            a_d, self.capped = k.capped_exact(self.x_bar_dot_d, g.v, g.w, a_cap,
+                                              *amp.EXACT_TABLE)
         f, ev = self.filter, self.ev
         self.omega, self.inside = k.steer(
             a_d, f.a, f.a_dot, f.a_ddot, f.w_f, dt_s, f.decay(dt_s), g.w, t_s, ev.phi, ev.gx,

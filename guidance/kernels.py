@@ -13,7 +13,8 @@ call their kernel through this table, so the table decides how the arithmetic ru
 
 Which kernel does what (paper labels in each function's docstring):
 
-* ``capped_k_a``: ``amplitude.capped_k_a`` (``A_i`` and the cap);
+* ``capped_k_a``, ``capped_exact``: ``amplitude`` (``A_i``, or the exact inverse of the
+  elliptic average by ``np.interp`` in ``EXACT_TABLE``, and the cap);
 * ``steer``: ``gvf.steer``: the amplitude filter (``oscillation.filter_step``), gamma
   (``oscillation.oscillation``: ``gamma_eq``, ``dotgamma``) and the turn rate
   (``gvf.turn_rate_kernel``: ``gvf``, ``heading_controller``), one call;
@@ -30,7 +31,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import NamedTuple
 
-from guidance.amplitude import capped_k_a
+from guidance.amplitude import capped_exact, capped_k_a
 from guidance.averaging import window_update
 from guidance.consensus import paper_desired, rearmost_desired
 from guidance.graph import argmin_by_owner, min_by_owner, owner_argmin, owner_min
@@ -41,6 +42,7 @@ class Kernels(NamedTuple):
     """One implementation of each kernel (module docstring)."""
 
     capped_k_a: Callable
+    capped_exact: Callable
     steer: Callable
     window_update: Callable
     paper_desired: Callable
@@ -48,7 +50,7 @@ class Kernels(NamedTuple):
     name: str = "numpy"
 
 
-NUMPY = Kernels(capped_k_a, steer, window_update, paper_desired, rearmost_desired)
+NUMPY = Kernels(capped_k_a, capped_exact, steer, window_update, paper_desired, rearmost_desired)
 # helpers a compiler runs in place of the numpy ones (numba has no ufunc.reduceat): the same
 # result by one loop over the entries (tests hold each pair equal)
 COMPILED_TWINS = {owner_argmin: argmin_by_owner, owner_min: min_by_owner}

@@ -19,6 +19,7 @@ from __future__ import annotations
 import hashlib
 import os
 import types
+import warnings
 from functools import cache
 from pathlib import Path
 
@@ -27,6 +28,10 @@ from sim.dynamics import unicycle_step
 
 ENV = "FGCS_KERNELS"  # "numpy" forces the reference path
 FUSE_DRONES = 512  # from this many drones up, the fused table (module docstring)
+# a fused helper with nothing to fuse (a loop twin, advance_estimate's few operations) says
+# so as it compiles: expected, not a fault
+warnings.filterwarnings("ignore", message=r"\s*The keyword argument 'parallel=True' was "
+                        "specified but no transformation")
 
 
 def available() -> bool:

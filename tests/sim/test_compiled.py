@@ -1,0 +1,96 @@
+"""The compiled kernels (sim.compiled) against the numpy reference they are compiled from.
+
+Every flight here is flown twice or three times, from the same seed: with ``NUMPY`` (the
+functions as written), with them compiled by numba, and with the fused compile a large batch
+takes. The logs must be bit-equal: the compiler reads the same arithmetic in the same order
+(no fastmath), so any difference is a kernel that compiles to something else.
+"""
+
+import numpy as np
+import pytest
+
+from formation.config import load_config, parse_config
+from guidance.graph import EdgeLayout, argmin_by_owner, min_by_owner, owner_argmin, owner_min
+from guidance.kernels import NUMPY
+from sim import compiled
+from sim.batch import batch
+from sim.simulator import Simulation
+from tests import CONFIGS
+
+pytestmark = pytest.mark.skipif(not compiled.available(), reason="numba is not installed")
+
+# what each config exercises in the kernels: rearmost law + exact amplitude + RK4 (default_8);
+# speed adaptation, gusts per run, airspeed offsets (wind_mismatch_8); the paper law, k_a
+# amplitude, shared gusts (paper_flight_2); ellipses: curved paths (the Hessian branch)
+FLIGHTS = [("default_8.yaml", 60.0), ("wind_mismatch_8.yaml", 60.0),
+           ("paper_flight_2.yaml", 60.0), ("ellipses_3.yaml", 60.0)]
+
+
+def _logs(cfg, seed: int, table, duration_s: float):
+    return Simulation(cfg, seed, kernels=table).run(duration_s, log_every=5)
+
+
+@pytest.mark.parametrize(("name", "duration_s"), FLIGHTS)
+def test_a_compiled_flight_is_bit_equal_to_the_numpy_one(name, duration_s):
+    cfg = load_config(CONFIGS / name)
+    ref = _logs(cfg, 3, NUMPY, duration_s)
+    for table in (compiled.compiled(), compiled.compiled(fused=True)):
+        got = _logs(cfg, 3, table, duration_s)
+        for field, values in ref.logs.items():
+            assert np.array_equal(values, got.logs[field]), (table.name, field)
+        assert got.summary == ref.summary
+
+
+def test_integral_action_and_a_batch_with_per_drone_gains_compile_alike():
+    """k_i > 0 runs the integral branch; three runs with different gains share one batch,
+    so the per-drone gain arrays broadcast inside the kernels."""
+    runs = []
+    for k, (slope, k_i) in enumerate([(0.1, 0.0), (0.07, 0.002), (0.13, 0.01)]):
+        data = load_config(CONFIGS / "default_8.yaml").model_dump(mode="json")
+        data["gains"]["consensus"].update(slope_mps_per_m=slope, k_i_mps_per_m_s=k_i)
+        runs.append((parse_config(data), k))
+    ref = batch(runs, kernels=NUMPY).run_batch(80.0)
+    got = batch(runs, kernels=compiled.compiled()).run_batch(80.0)
+    assert [r.summary for r in got] == [r.summary for r in ref]
+    assert all(np.array_equal(a.max_gap_m, b.max_gap_m) for a, b in zip(ref, got, strict=True))
+
+
+def test_a_large_batch_takes_the_fused_table_and_matches_its_runs_alone():
+    cfg = load_config(CONFIGS / "default_8.yaml")
+    n_runs = -(-compiled.FUSE_DRONES // len(cfg.drones))  # just enough to be fused
+    sim = batch([(cfg, s) for s in range(n_runs)])
+    assert sim.kernels.name == "numba-fused"
+    results = sim.run_batch(40.0)
+    for seed in (0, n_runs - 1):
+        alone = Simulation(cfg, seed)
+        assert alone.kernels.name == "numba"
+        assert results[seed].summary == alone.run(40.0).summary
+
+
+def test_the_loop_twins_find_the_same_minima_as_the_numpy_helpers():
+    rng = np.random.default_rng(4)
+    for n, edges in [(6, [(0, 1), (1, 2), (2, 0), (3, 4)]),  # drone 5 has no entry
+                     (40, [(int(rng.integers(0, i)), i) for i in range(1, 40)])]:
+        lay = EdgeLayout(n, edges)
+        arrays = (lay.owner, lay.starts, lay.with_neighbours, n)
+        for _ in range(50):
+            values = rng.integers(0, 4, lay.owner.size).astype(float)  # ties on purpose
+            values[rng.random(values.size) < 0.2] = np.inf
+            best, pick = owner_argmin(values, *arrays)
+            for fn in (argmin_by_owner, compiled.jit(argmin_by_owner)):
+                b, p = fn(values, *arrays)
+                assert np.array_equal(b, best) and np.array_equal(p, pick)
+            assert np.array_equal(best, lay.neighbour_argmin(values)[0])
+            assert np.array_equal(pick, lay.neighbour_argmin(values)[1])
+            low = owner_min(values, *arrays)
+            assert np.array_equal(compiled.jit(min_by_owner)(values, *arrays), low)
+            assert np.array_equal(low, lay.neighbour_min(values))
+
+
+def test_the_table_follows_the_environment_and_the_size(monkeypatch):
+    monkeypatch.setenv(compiled.ENV, "numpy")
+    assert compiled.kernels(8) is NUMPY
+    assert Simulation(load_config(CONFIGS / "default_8.yaml")).kernels is NUMPY
+    monkeypatch.delenv(compiled.ENV)
+    assert compiled.kernels(8).name == "numba"
+    assert compiled.kernels(compiled.FUSE_DRONES).name == "numba-fused"
