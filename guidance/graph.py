@@ -14,8 +14,6 @@ import numpy as np
 from scipy.sparse import coo_array
 from scipy.sparse.csgraph import connected_components
 
-COLUMN_COST_DRONES = 300  # neighbour_argmin goes by columns when degree x this <= N
-
 
 class EdgeLayout:
     """Directed neighbour entries of an undirected graph on ``n`` drones."""
@@ -50,68 +48,17 @@ class EdgeLayout:
         return np.bincount(self.owner, weights=values, minlength=self.n)
 
     def neighbour_min(self, values: np.ndarray, fill: float = np.inf) -> np.ndarray:
-        """Per drone, the minimum of ``values`` over its entries (``fill`` with none)."""
-        if self.with_neighbours.size == self.n:  # connected: every drone has an entry
-            return np.minimum.reduceat(values, self.starts)
-        out = np.full(self.n, fill)
-        if self.owner.size:
-            out[self.with_neighbours] = np.minimum.reduceat(values, self.starts)
+        """Per drone, the minimum of ``values`` (one per entry) over its entries (``fill``
+        with none)."""
+        out = owner_min(values, self.owner, self.starts, self.with_neighbours, self.n)
+        if fill != np.inf and self.with_neighbours.size < self.n:
+            out[self.degree == 0] = fill
         return out
 
     def neighbour_argmin(self, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Per drone, the minimum of ``values`` over its entries (inf with none) and the entry
-        holding it (the last of equal ones; 0 with none). Large graphs of low degree (a
-        sweep's batch) go column by column: with the drones ordered by degree, every drone's
-        first entries, then the second entries of the prefix that has two..., a few slices
-        instead of a ``reduceat`` whose cost is per drone. Both give the same result (tests)."""
-        if self._columns_pay():
-            return self._argmin_columns(values)
-        return self._argmin_reduceat(values)
-
-    def _columns_pay(self) -> bool:
-        """A column costs about what reduceat spends on COLUMN_COST_DRONES drones (measured:
-        at 4 000 drones of degree <= 3, 48 us against 123 us; at 1 000 of degree 10, 121 us
-        against 55 us). Decided once per layout: it is asked every tick."""
-        if "_pay" not in self.__dict__:
-            deg = int(self.degree.max(initial=0))
-            self._pay = 0 < deg and deg * COLUMN_COST_DRONES <= self.n
-        return self._pay
-
-    def _argmin_columns(self, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        inv, prefixes = self._columns()
-        best, pick = np.full(self.n, np.inf), np.zeros(self.n, np.int64)
-        n0, e0 = prefixes[0]
-        best[:n0], pick[:n0] = values[e0], e0
-        for nj, ej in prefixes[1:]:
-            v = values[ej]
-            take = v <= best[:nj]  # <=: the later entry wins a tie
-            np.copyto(best[:nj], v, where=take)
-            np.copyto(pick[:nj], ej, where=take)
-        return best[inv], pick[inv]
-
-    def _argmin_reduceat(self, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        best, pick = np.full(self.n, np.inf), np.zeros(self.n, np.int64)
-        if self.owner.size:
-            best = self.neighbour_min(values)
-            hit = np.flatnonzero(values == best[self.owner])
-            pick[self.owner[hit]] = hit  # the last hit of a drone is written last
-        return best, pick
-
-    def _columns(self):
-        """For ``_argmin_columns``: where each drone sits in degree order, and per column j
-        the length of the prefix of drones with more than j entries and their j-th entries."""
-        if "_cols" not in self.__dict__:
-            deg = self.degree
-            order = np.argsort(-deg, kind="stable")
-            inv = np.empty_like(order)
-            inv[order] = np.arange(order.size)
-            first = np.concatenate([[0], np.cumsum(deg)[:-1]])
-            prefixes = []
-            for j in range(int(deg.max(initial=0))):
-                nj = int(np.count_nonzero(deg > j))
-                prefixes.append((nj, first[order[:nj]] + j))
-            self._cols = (inv, prefixes)
-        return self._cols
+        holding it (the last of equal ones; 0 with none): ``owner_argmin``."""
+        return owner_argmin(values, self.owner, self.starts, self.with_neighbours, self.n)
 
     def entry_other(self, entries: np.ndarray) -> np.ndarray:
         """The neighbour ``other`` of each entry index, -1 for index -1 (a drone's own)."""

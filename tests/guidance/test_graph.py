@@ -3,7 +3,15 @@ components, cycles (paper ``graph``, Assumption 1)."""
 
 import numpy as np
 
-from guidance.graph import EdgeLayout, components, has_cycle, is_connected, laplacian
+from guidance.graph import (
+    EdgeLayout,
+    argmin_by_owner,
+    components,
+    has_cycle,
+    is_connected,
+    laplacian,
+    min_by_owner,
+)
 
 TREE = [(0, 1), (1, 2), (1, 3), (3, 4)]
 
@@ -66,7 +74,7 @@ def _dense_argmin(n, lay, values):
     return best, pick
 
 
-def test_neighbour_argmin_by_columns_and_by_reduceat_match_brute_force():
+def test_neighbour_argmin_and_its_loop_twin_match_brute_force():
     rng = np.random.default_rng(4)
     for trial in range(40):
         n = int(rng.integers(2, 300))
@@ -79,13 +87,10 @@ def test_neighbour_argmin_by_columns_and_by_reduceat_match_brute_force():
         values = rng.integers(0, 4, lay.owner.size).astype(float)
         values[rng.random(lay.owner.size) < 0.2] = np.inf
         want = _dense_argmin(n, lay, values)
-        for best, pick in (lay._argmin_columns(values), lay._argmin_reduceat(values),
-                           lay.neighbour_argmin(values)):
+        arrays = (lay.owner, lay.starts, lay.with_neighbours, n)
+        for best, pick in (lay.neighbour_argmin(values), argmin_by_owner(values, *arrays)):
             assert np.array_equal(best, want[0]) and np.array_equal(pick, want[1]), trial
-    # which path runs: low degree and many drones by columns, a hub or few drones by reduceat
-    assert EdgeLayout(1000, [(i, i + 1) for i in range(999)])._columns_pay()
-    assert not EdgeLayout(1000, [(0, i) for i in range(1, 1000)])._columns_pay()
-    assert not EdgeLayout(8, [(i, i + 1) for i in range(7)])._columns_pay()
+        assert np.array_equal(min_by_owner(values, *arrays), want[0])
 
 
 def test_entry_other_maps_an_entry_to_its_neighbour_and_minus_one_to_none():

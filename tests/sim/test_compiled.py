@@ -80,11 +80,8 @@ def test_the_loop_twins_find_the_same_minima_as_the_numpy_helpers():
             for fn in (argmin_by_owner, compiled.jit(argmin_by_owner)):
                 b, p = fn(values, *arrays)
                 assert np.array_equal(b, best) and np.array_equal(p, pick)
-            assert np.array_equal(best, lay.neighbour_argmin(values)[0])
-            assert np.array_equal(pick, lay.neighbour_argmin(values)[1])
             low = owner_min(values, *arrays)
             assert np.array_equal(compiled.jit(min_by_owner)(values, *arrays), low)
-            assert np.array_equal(low, lay.neighbour_min(values))
 
 
 def test_the_table_follows_the_environment_and_the_size(monkeypatch):
