@@ -1,23 +1,34 @@
 """The guidance's kernels compiled with numba: the batch simulator's and the sweeps' fast path.
 
-``guidance.kernels.NUMPY`` is the table of the per-tick functions as written; ``kernels()``
+``guidance.kernels.NUMPY`` is the table of the per-tick functions as written; ``kernels(n)``
 returns the same table with every function compiled by ``numba.njit`` (nopython, no
-fastmath: IEEE arithmetic in numpy's order, so a compiled flight matches the reference to the
-last few ulps and a batch's runs stay bit-equal to the same runs flown alone). Nothing is
-rewritten: the compiler reads the very functions ``guidance`` runs. A helper a kernel calls
-(``semi_line`` in ``paper_desired``) is compiled with it: the kernel is compiled as a copy of
-itself whose globals name the compiled helpers.
+fastmath: IEEE arithmetic in numpy's order; ``tests/sim/test_compiled.py`` holds compiled
+flights bit-equal to numpy ones). Nothing is rewritten: the compiler reads the very functions
+``guidance`` runs. A helper a kernel calls (``semi_line`` in ``paper_desired``) is compiled
+with it: the kernel is compiled as a copy of itself whose globals name the compiled helpers,
+or a helper's loop twin where numba lacks what the numpy one uses
+(``guidance.kernels.COMPILED_TWINS``). ``sim`` kernels (the plant's step, the simulator's
+relay) are compiled alike (``compiled_like``).
 
-Compiled code is cached on disk by numba (``cache=True``: next to the sources, or numba's
-cache directory where those are read-only), so only the first flight of a new build pays the
-few seconds of compiling. Without numba installed, or with ``FGCS_KERNELS=numpy`` in the
-environment, ``kernels()`` is the numpy table: same results, slower.
+From ``FUSE_DRONES`` drones up the table is *fused*: compiled through numba's parallel
+pipeline, run on one thread, for its loop fusion (each statement of array arithmetic
+otherwise allocates and fills its own temporary): ~2x at 10 000 drones, but ~10 us of
+scheduling per call, which at 8 drones is more than the kernel. The numbers are the same, so
+a large batch stays bit-equal to its runs flown alone. The parallel runtime is numba's
+``workqueue`` layer (it survives a fork; GNU OpenMP does not), which terminates the process if
+two threads enter it at once: fused calls take one process-wide lock.
+
+Compiled code is cached on disk (``_cache_dir``), so only the first flight after an install
+or an edit of ``guidance/`` or ``sim/`` pays the compiling (seconds per kernel and argument
+types). Without numba installed, or with ``FGCS_KERNELS=numpy`` in the environment,
+``kernels()`` is the numpy table: same results, slower.
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
+import threading
 import types
 import warnings
 from functools import cache
@@ -53,7 +64,7 @@ def kernels(n: int = 1) -> Kernels:
 @cache
 def compiled(fused: bool = False) -> Kernels:
     """``NUMPY`` with each function compiled (lazily per argument types, on first call)."""
-    return Kernels(*(jit(f, fused) for f in NUMPY[:-1]),
+    return Kernels(*(_entered(jit(f, fused), fused) for f in NUMPY[:-1]),
                    name="numba-fused" if fused else "numba")
 
 
@@ -66,7 +77,33 @@ def compiled_like(table: Kernels, fn: types.FunctionType):
     """``fn`` as ``table`` runs its kernels: itself for ``NUMPY``, else compiled alike."""
     if table.name == NUMPY.name:
         return fn
-    return jit(fn, table.name == "numba-fused")
+    fused = table.name == "numba-fused"
+    return _entered(jit(fn, fused), fused)
+
+
+_FUSED = threading.Lock()
+_ONE_THREAD = threading.local()  # .set: this thread's numba runs parallel code on 1 thread
+
+
+def _entered(kernel, fused: bool):
+    """A fused kernel behind one process-wide lock, on one thread: numba's ``workqueue``
+    threading layer (``_cache_dir`` picks it: the one that survives a fork) aborts the
+    process when two threads enter it at once (a Dask worker with several threads runs two
+    chunks side by side), and numba's thread count is per calling thread. A serial kernel
+    as it is."""
+    if not fused:
+        return kernel
+    import numba
+
+    def call(*args):
+        with _FUSED:
+            if not getattr(_ONE_THREAD, "set", False):
+                numba.set_num_threads(1)
+                _ONE_THREAD.set = True
+            return kernel(*args)
+
+    call.__wrapped__ = kernel
+    return call
 
 
 @cache
@@ -91,7 +128,6 @@ def jit(fn: types.FunctionType, fused: bool = False):
         if fused:  # its own entry in numba's cache (keyed by the qualified name)
             fn.__qualname__ += "__fused"
     if fused:
-        numba.set_num_threads(1)
         return numba.njit(cache=True, nogil=True, parallel=True)(fn)
     return numba.njit(cache=True, nogil=True)(fn)
 
@@ -107,6 +143,10 @@ def _cache_dir() -> Path:
     root = Path(__file__).resolve().parent.parent
     for src in sorted([*root.glob("guidance/*.py"), *root.glob("sim/*.py")]):
         digest.update(src.read_bytes())
+    if "NUMBA_THREADING_LAYER" not in os.environ:
+        # fork-safe (GNU OpenMP, numba's first choice here, is not: a forked child that
+        # runs a fused kernel would be terminated); thread safety is _entered's lock
+        numba.config.THREADING_LAYER = "workqueue"
     base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
     path = base / "formation-gcs" / "numba" / digest.hexdigest()[:16]
     numba.config.CACHE_DIR = str(path)

@@ -278,13 +278,15 @@ def _on_dask(sweep: Sweep, res: Results, todo: list[int], client):
 
 def estimate(sweep: Sweep, workers: int) -> dict[str, float]:
     """Drone-steps and wall time of the whole sweep, timed on a short batch of its first
-    chunk's runs flown here (a sweep's cost is its drone-steps)."""
+    chunk's runs flown here (a sweep's cost is its drone-steps), once compiled."""
     chunks = plan_chunks(sweep, workers)
     steps = sum(len(r.cfg.drones) * round(r.cfg.sim.duration_s / r.cfg.sim.dt_s)
                 for r in sweep.runs)
     first = [sweep.runs[i] for i in chunks[0]]
     sim = batch([(r.cfg, r.seed) for r in first])
-    probe_s = min(2.0, first[0].cfg.sim.duration_s)
+    dt = first[0].cfg.sim.dt_s
+    sim.run_batch(dt)  # compiles the kernels (or loads numba's cache) before the clock starts
+    probe_s = max(min(2.0, first[0].cfg.sim.duration_s) - dt, dt)
     t0 = time.perf_counter()
     sim.run_batch(probe_s)
     wall = time.perf_counter() - t0

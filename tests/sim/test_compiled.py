@@ -91,3 +91,39 @@ def test_the_table_follows_the_environment_and_the_size(monkeypatch):
     monkeypatch.delenv(compiled.ENV)
     assert compiled.kernels(8).name == "numba"
     assert compiled.kernels(compiled.FUSE_DRONES).name == "numba-fused"
+
+
+THREADS = """
+import json, sys, threading
+from formation.config import load_config
+from sim.batch import batch
+from sim.compiled import FUSE_DRONES
+cfg = load_config(sys.argv[1])
+n_runs = -(-FUSE_DRONES // len(cfg.drones))
+out = {}
+def fly(k):
+    sim = batch([(cfg, s) for s in range(n_runs)])
+    assert sim.kernels.name == "numba-fused"
+    out[k] = [r.summary for r in sim.run_batch(5.0)]
+threads = [threading.Thread(target=fly, args=(k,)) for k in range(2)]
+[t.start() for t in threads]
+[t.join() for t in threads]
+print(json.dumps([out[0] == out[1], out[0][0]]))
+"""
+
+
+def test_two_threads_fly_fused_batches_side_by_side():
+    """numba's workqueue layer terminates the process when two threads enter parallel code
+    at once (a Dask worker with several threads); sim.compiled serialises fused calls."""
+    import json
+    import subprocess
+    import sys
+
+    cfg = CONFIGS / "default_8.yaml"
+    proc = subprocess.run([sys.executable, "-c", THREADS, str(cfg)], capture_output=True,
+                          text=True, timeout=600, cwd=CONFIGS.parent)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    same, first = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert same
+    alone = Simulation(load_config(cfg), 0, kernels=NUMPY).run(5.0).summary
+    assert json.loads(json.dumps(alone)) == first
