@@ -15,8 +15,10 @@ pipeline, run on one thread, for its loop fusion (each statement of array arithm
 otherwise allocates and fills its own temporary): ~2x at 10 000 drones, but ~10 us of
 scheduling per call, which at 8 drones is more than the kernel. The numbers are the same, so
 a large batch stays bit-equal to its runs flown alone. The parallel runtime is numba's
-``workqueue`` layer (it survives a fork; GNU OpenMP does not), which terminates the process if
-two threads enter it at once: fused calls take one process-wide lock.
+choice: OpenMP here (numba's ``workqueue`` fallback was 5x slower on a 4 000-drone step, and
+terminates the process if two threads enter it at once, so fused calls take one process-wide
+lock). GNU OpenMP does not survive a ``fork``: the sweep's pool and Dask's workers are
+spawned, never forked (a forked child that ran a fused kernel would be terminated by numba).
 
 Compiled code is cached on disk (``_cache_dir``), so only the first flight after an install
 or an edit of ``guidance/`` or ``sim/`` pays the compiling (seconds per kernel and argument
@@ -38,7 +40,7 @@ from guidance.kernels import COMPILED_TWINS, NUMPY, Kernels
 from sim.dynamics import unicycle_step
 
 ENV = "FGCS_KERNELS"  # "numpy" forces the reference path
-FUSE_DRONES = 512  # from this many drones up, the fused table (module docstring)
+FUSE_DRONES = 2048  # from this many drones up, the fused table (module docstring)
 # a fused helper with nothing to fuse (a loop twin, advance_estimate's few operations) says
 # so as it compiles: expected, not a fault
 warnings.filterwarnings("ignore", message=r"\s*The keyword argument 'parallel=True' was "
@@ -86,11 +88,10 @@ _ONE_THREAD = threading.local()  # .set: this thread's numba runs parallel code 
 
 
 def _entered(kernel, fused: bool):
-    """A fused kernel behind one process-wide lock, on one thread: numba's ``workqueue``
-    threading layer (``_cache_dir`` picks it: the one that survives a fork) aborts the
-    process when two threads enter it at once (a Dask worker with several threads runs two
-    chunks side by side), and numba's thread count is per calling thread. A serial kernel
-    as it is."""
+    """A fused kernel behind one process-wide lock, on one thread: where numba falls back to
+    its ``workqueue`` threading layer (no OpenMP runtime), two threads entering it at once
+    terminate the process (a Dask worker with several threads runs two chunks side by
+    side); and numba's thread count is per calling thread. A serial kernel as it is."""
     if not fused:
         return kernel
     import numba
@@ -143,10 +144,6 @@ def _cache_dir() -> Path:
     root = Path(__file__).resolve().parent.parent
     for src in sorted([*root.glob("guidance/*.py"), *root.glob("sim/*.py")]):
         digest.update(src.read_bytes())
-    if "NUMBA_THREADING_LAYER" not in os.environ:
-        # fork-safe (GNU OpenMP, numba's first choice here, is not: a forked child that
-        # runs a fused kernel would be terminated); thread safety is _entered's lock
-        numba.config.THREADING_LAYER = "workqueue"
     base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
     path = base / "formation-gcs" / "numba" / digest.hexdigest()[:16]
     numba.config.CACHE_DIR = str(path)
