@@ -39,7 +39,6 @@ class MovingAverage:
         self._i = np.empty((self._cap, n))  # running trapezoid integral of x
         self._head = 0  # index of the oldest stored sample
         self._len = 0
-        self._last_t = -np.inf  # time of the newest sample [s]
         self.full = False
         self.x_bar = np.zeros(n)
         self.x_bar_dot = np.zeros(n)
@@ -63,11 +62,10 @@ class MovingAverage:
         """Add the sample x(t_s) (N,); return (x_bar, x_bar_dot) at t_s."""
         t_s = float(t_s)
         if self._len:
-            if not t_s > self._last_t:
+            if not t_s > self._t[(self._head + self._len - 1) % self._cap]:  # the newest
                 return self.x_bar, self.x_bar_dot
             if self._len == self._cap:
                 self._grow()
-        self._last_t = t_s
         self._head, self._len, self.full = self._kernel(
             self._t, self._x, self._i, self._head, self._len, t_s, x, self.window_s,
             self._inv_w, self.x_bar, self.x_bar_dot)

@@ -110,7 +110,7 @@ SAME_SPEED_MPS = 0.05  # speed adaptation: top speeds closer than this count as 
 
 def semi_line(s, tau_l: float, tau_h: float, r: float) -> np.ndarray:
     """Non-negative linear saturation, paper ``semi_line`` (``tau_l`` <= output <= ``tau_h``)."""
-    return np.minimum(np.maximum((tau_h - tau_l) / r * (s * 1.0) + tau_l, tau_l), tau_h)
+    return np.minimum(np.maximum((tau_h - tau_l) / r * np.asarray(s) + tau_l, tau_l), tau_h)
 
 
 class NeighbourValues(NamedTuple):

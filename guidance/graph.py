@@ -60,11 +60,17 @@ class EdgeLayout:
         holding it (the last of equal ones; 0 with none): ``owner_argmin``."""
         return owner_argmin(values, self.owner, self.starts, self.with_neighbours, self.n)
 
-    def entry_other(self, entries: np.ndarray) -> np.ndarray:
-        """The neighbour ``other`` of each entry index, -1 for index -1 (a drone's own)."""
+    @property
+    def other_ext(self) -> np.ndarray:
+        """``other`` with -1 appended, so entry index -1 (a drone's own value) maps to -1;
+        made once (it is asked every tick)."""
         if "_other_ext" not in self.__dict__:
             self._other_ext = np.append(self.other, -1)
-        return self._other_ext[entries]
+        return self._other_ext
+
+    def entry_other(self, entries: np.ndarray) -> np.ndarray:
+        """The neighbour ``other`` of each entry index, -1 for index -1 (a drone's own)."""
+        return self.other_ext[entries]
 
 
 def owner_argmin(values, owner, starts, drones_with, n: int):

@@ -35,9 +35,10 @@ class Gamma(NamedTuple):
 
 class AmplitudeFilter:
     """Critically damped second-order filter of the amplitude, vectorised over N drones.
-    ``kernel``: ``filter_step`` or the same function compiled (``guidance.kernels``)."""
+    ``FormationGuidance`` steps it through ``guidance.gvf.steer`` (a kernel); ``step`` is
+    the same ``filter_step`` for a caller on its own."""
 
-    def __init__(self, n: int, w_f: float, a0=0.0, kernel=None) -> None:
+    def __init__(self, n: int, w_f: float, a0=0.0) -> None:
         if w_f <= 0:
             raise ValueError(f"amplitude filter frequency must be > 0 rad/s, got {w_f}")
         self.w_f = float(w_f)
@@ -45,11 +46,10 @@ class AmplitudeFilter:
         self.a_dot = np.zeros(n)
         self.a_ddot = np.zeros(n)
         self._dt, self._decay = None, 1.0
-        self._kernel = filter_step if kernel is None else kernel
 
     def step(self, a_d: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Advance ``dt_s`` towards ``a_d`` (held); returns (A, A_dot, A_ddot) at the new time."""
-        self._kernel(self.a, self.a_dot, self.a_ddot, a_d, self.w_f, dt_s, self.decay(dt_s))
+        filter_step(self.a, self.a_dot, self.a_ddot, a_d, self.w_f, dt_s, self.decay(dt_s))
         return self.a, self.a_dot, self.a_ddot
 
     def decay(self, dt_s: float) -> float:

@@ -37,7 +37,6 @@ from functools import cache
 from pathlib import Path
 
 from guidance.kernels import COMPILED_TWINS, NUMPY, Kernels
-from sim.dynamics import unicycle_step
 
 ENV = "FGCS_KERNELS"  # "numpy" forces the reference path
 FUSE_DRONES = 2048  # from this many drones up, the fused table (module docstring)
@@ -68,11 +67,6 @@ def compiled(fused: bool = False) -> Kernels:
     """``NUMPY`` with each function compiled (lazily per argument types, on first call)."""
     return Kernels(*(_entered(jit(f, fused), fused) for f in NUMPY[:-1]),
                    name="numba-fused" if fused else "numba")
-
-
-def plant_step(table: Kernels):
-    """``sim.dynamics.unicycle_step`` to go with a kernel table: compiled with it or not."""
-    return compiled_like(table, unicycle_step)
 
 
 def compiled_like(table: Kernels, fn: types.FunctionType):

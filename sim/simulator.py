@@ -19,7 +19,7 @@ from guidance.graph import EdgeLayout
 from guidance.kernels import Kernels
 from guidance.pathset import PathSet, PathSpec
 from sim import compiled
-from sim.dynamics import Unicycles, Wind
+from sim.dynamics import Unicycles, Wind, unicycle_step
 
 LOG_FIELDS = ("x_m", "y_m", "heading_rad", "x", "x_bar", "phi", "gamma", "amplitude", "e",
               "x_bar_dot_d", "omega")  # the CSV's columns after t_s, drone
@@ -162,9 +162,9 @@ class Simulation:
         sim = cfg.sim
         self.plant = Unicycles(px, py, theta, self.gains.v + offsets, wind,
                                sim.omega_limit_radps, sim.integrator,
-                               compiled.plant_step(self.kernels))
+                               compiled.compiled_like(self.kernels, unicycle_step))
         self._k = 0  # index of the next tick
-        self._relay = None  # (layout, NeighbourValues buffers, other + [-1], relay kernel)
+        self._relay = None  # (layout, NeighbourValues buffers, relay kernel)
 
     def _neighbours(self) -> NeighbourValues:
         g, lay = self.guidance, self.layout
@@ -178,11 +178,10 @@ class Simulation:
             buf = self._relay = (lay, NeighbourValues(np.zeros(e), None, np.zeros(e),
                                                       np.zeros(e), np.zeros(e),
                                                       np.zeros(e, bool)),
-                                 np.append(lay.other, -1),
                                  compiled.compiled_like(self.kernels, relay_ideal))
-        _, nb, other_ext, relay = buf
+        _, nb, relay = buf
         relay(g.x_bar, law.rear, law.rear_rate, law.rear_age, law.via, other, lay.owner,
-              other_ext, self.dt, self.gains.advance_floor, nb.x_bar, nb.rear,
+              lay.other_ext, self.dt, self.gains.advance_floor, nb.x_bar, nb.rear,
               nb.rear_rate, nb.rear_age, nb.rear_echo)
         return nb
 
@@ -280,7 +279,7 @@ def relay_ideal(x_bar, rear, rear_rate, rear_age, via, other, owner, other_ext, 
     ``nb_*`` in place: each entry gets its neighbour ``other``'s x_bar of this tick and its
     rearmost estimate of the previous one, advanced by one step (``advance_estimate``), and
     whether that neighbour took its estimate from the entry's owner (``via``; -1, its own
-    x_bar, never: ``other_ext`` is ``other`` with -1 appended). A kernel (arrays in, nothing
+    x_bar, never: ``other_ext`` is ``EdgeLayout.other_ext``). A kernel (arrays in, nothing
     returned), compiled alike with the guidance's (``sim.compiled``)."""
     nb_x_bar[:] = x_bar[other]
     nb_rate[:] = rear_rate[other]
