@@ -30,7 +30,9 @@ from __future__ import annotations
 
 import hashlib
 import os
+import shutil
 import threading
+import time
 import types
 import warnings
 from functools import cache
@@ -40,6 +42,7 @@ from guidance.kernels import COMPILED_TWINS, NUMPY, Kernels
 
 ENV = "FGCS_KERNELS"  # "numpy" forces the reference path
 FUSE_DRONES = 2048  # from this many drones up, the fused table (module docstring)
+STALE_CACHE_S = 14 * 86400.0  # another sources' cache unused this long is removed [s, Unix]
 # a fused helper with nothing to fuse (a loop twin, advance_estimate's few operations) says
 # so as it compiles: expected, not a fault
 warnings.filterwarnings("ignore", message=r"\s*The keyword argument 'parallel=True' was "
@@ -131,7 +134,9 @@ def jit(fn: types.FunctionType, fused: bool = False):
 def _cache_dir() -> Path:
     """Numba's cache, in a directory named by a hash of every source a kernel may inline.
     Numba checks only the compiled function's own file for changes; a kernel inlines its
-    helpers from other modules, so an edit there would otherwise load stale machine code."""
+    helpers from other modules, so an edit there would otherwise load stale machine code.
+    Every edit or upgrade leaves the previous directory behind (a few to 30 MB): those not
+    used for ``STALE_CACHE_S`` are removed; the one in use is touched."""
     import numba
 
     digest = hashlib.sha256(numba.__version__.encode())
@@ -141,4 +146,14 @@ def _cache_dir() -> Path:
     base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
     path = base / "formation-gcs" / "numba" / digest.hexdigest()[:16]
     numba.config.CACHE_DIR = str(path)
+    path.mkdir(parents=True, exist_ok=True)
+    os.utime(path)
+    now_s = time.time()
+    for other in path.parent.iterdir():
+        try:
+            stale = other != path and now_s - other.stat().st_mtime > STALE_CACHE_S
+        except OSError:  # removed meanwhile by another process
+            continue
+        if stale and other.is_dir():
+            shutil.rmtree(other, ignore_errors=True)
     return path

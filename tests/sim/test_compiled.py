@@ -6,6 +6,8 @@ takes. The logs must be bit-equal: the compiler reads the same arithmetic in the
 (no fastmath), so any difference is a kernel that compiles to something else.
 """
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -127,3 +129,30 @@ def test_two_threads_fly_fused_batches_side_by_side():
     assert same
     alone = Simulation(load_config(cfg), 0, kernels=NUMPY).run(5.0).summary
     assert json.loads(json.dumps(alone)) == first
+
+
+def test_the_cache_of_other_sources_goes_once_stale_and_the_one_in_use_stays(tmp_path):
+    """Every edit of guidance/ or sim/ names a new cache directory; the old ones are removed
+    once unused for ``STALE_CACHE_S`` (a sibling used recently, e.g. by another checkout,
+    stays)."""
+    import os
+    import subprocess
+    import sys
+    import time
+
+    root = tmp_path / "formation-gcs" / "numba"
+    stale, recent = root / "0123456789abcdef", root / "fedcba9876543210"
+    for d in (stale, recent):
+        (d / "guidance").mkdir(parents=True)
+        (d / "guidance" / "kernel.nbi").write_bytes(b"old")
+    old_s = time.time() - compiled.STALE_CACHE_S - 3600.0
+    os.utime(stale, (old_s, old_s))
+    code = "from sim.compiled import _cache_dir; print(_cache_dir())"
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120, cwd=CONFIGS.parent,
+                          env={**os.environ, "XDG_CACHE_HOME": str(tmp_path)})
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    in_use = Path(proc.stdout.strip())
+    assert in_use.parent == root and in_use.is_dir()
+    assert not stale.exists()
+    assert (recent / "guidance" / "kernel.nbi").read_bytes() == b"old"
