@@ -39,13 +39,14 @@ class Bound:
     capture_s: float  # path capture, measured [s]
 
 
-def _alone(cfg: FormationConfig, seed: int, at_cap: bool):
-    """(average path speed [m/s], capture time [s]) of every drone flown alone."""
+def speed_alone(cfg: FormationConfig, seed: int, desired_mps: float):
+    """(average path speed [m/s], capture time [s]) of every drone flown alone for
+    ``CALIBRATION_S`` with the amplitude law asked for the model speed ``desired_mps``
+    (``Gains.floor``: the cap; ``Gains.v``: amplitude 0); speeds over the last half."""
     sim = Simulation(cfg, seed)
     n = sim.paths.n
     sim.layout = sim.guidance.layout = EdgeLayout(n, [])
-    desired = sim.gains.floor if at_cap else sim.gains.v
-    sim.guidance.law.desired = lambda *a, **k: np.full(n, desired)
+    sim.guidance.law.desired = lambda *a, **k: np.full(n, desired_mps)
     r = sim.run(CALIBRATION_S)
     k0 = np.searchsorted(r.t_s, CALIBRATION_S / 2)
     speed = (r.logs["x"][-1] - r.logs["x"][k0]) / (r.t_s[-1] - r.t_s[k0])
@@ -56,8 +57,9 @@ def _alone(cfg: FormationConfig, seed: int, at_cap: bool):
 def convergence_bound(cfg: FormationConfig, seed: int | None = None) -> Bound:
     """The physical bound of ``cfg`` flown with ``seed`` (see the module docstring)."""
     seed = cfg.sim.seed if seed is None else seed
-    (top, capture), (cap, _) = _alone(cfg, seed, False), _alone(cfg, seed, True)
     sim = Simulation(cfg, seed)
+    (top, capture), (cap, _) = (speed_alone(cfg, seed, sim.gains.v),
+                                speed_alone(cfg, seed, sim.gains.floor))
     x0 = sim.paths.parameter(sim.plant.px, sim.plant.py, None)
     worst, pair = 0.0, (0, 0)
     for i in range(top.size):
