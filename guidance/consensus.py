@@ -65,8 +65,11 @@ What this cannot do: the reference is whoever is rearmost, at that drone's top s
 fast drone is the rear, fast drones from behind may overtake a slower one ahead, and once that
 one falls to the rear everything ahead of it loses the ground at its top speed minus their own
 speed at the cap (0.5-0.7 m/s on wind_mismatch_8: up to 2x ``sim.bounds``' time). The bound's
-plan meets where its pair's front drone gets at the cap; a law for it needs a max-propagated
-front estimate (x_bar and speed at the cap) beside the rear one (README "Formation holding").
+plan meets where its pair's front drone gets at the cap. A front estimate beside the rear one
+was tried and was worse; a centralised plan on x_bar + x_bar_dot T / 2 stays within 1.35x the
+bound only knowing each drone's speed curve (model speed asked -> achieved) before the
+approach, and loses it on rho as learned in flight (``benchmarks/bound_oracle.py``, README
+"Formation holding").
 
 The rearmost drone (g = 0) flies straight at v, as in the paper; feeding forward the rear's
 *measured* rate instead lets a slow transient of the rearmost become a fixed point in which every
