@@ -54,12 +54,15 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from formation.config import load_config  # noqa: E402
+from guidance.amplitude import amplitude  # noqa: E402
 from sim.bounds import Bound, convergence_bound, speed_alone  # noqa: E402
 from sim.simulator import Simulation  # noqa: E402
 
 LEARN_S = 60.0  # the plant's speeds map u to the model until then, the learned rho after
 CURVE_POINTS = 9  # model speeds between floor and v at which each drone's plant is flown alone
 SIGNALS = ("x_bar", "x_bar + lag", "x")
+KNOWS = {"plant": "the plant's speeds", "wind": "the wind triangle's speeds",
+         "ends": "the plant's top and cap speeds", "own": "each drone's own rho"}
 
 
 def speed_curves(cfg, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -78,7 +81,7 @@ def wind_curves(cfg, seed: int) -> tuple[np.ndarray, np.ndarray]:
     sim = Simulation(cfg, seed)
     g = sim.gains
     model = np.linspace(g.floor, g.v, CURVE_POINTS)
-    amp = velocity_amplitudes(model, g)
+    amp, _ = amplitude(model, g.v, g.w, g.amplitude_law, g.k_a, g.amplitude_cap)
     phase = np.linspace(0.0, 2 * np.pi, 721)[:-1]
     wx, wy = cfg.sim.wind.east_mps, cfg.sim.wind.north_mps
     plant = np.empty((model.size, len(cfg.drones)))
@@ -94,12 +97,6 @@ def wind_curves(cfg, seed: int) -> tuple[np.ndarray, np.ndarray]:
     return model, plant
 
 
-def velocity_amplitudes(model_mps: np.ndarray, gains) -> np.ndarray:
-    """The amplitude [m] the exact law gives for each model speed asked."""
-    from guidance.amplitude import EXACT_TABLE, exact_from_table
-    return exact_from_table(model_mps, gains.v, gains.w, *EXACT_TABLE)
-
-
 def fly_oracle(cfg, seed: int, bound: Bound, curves, signal: str, horizon_s: float,
                duration_s: float, knows: str = "plant") -> float | None:
     """Convergence time [s, sim clock] of ``cfg`` flown by the centralised plan. ``knows``:
@@ -113,7 +110,7 @@ def fly_oracle(cfg, seed: int, bound: Bound, curves, signal: str, horizon_s: flo
     plant_top, plant_cap = bound.top_mps, bound.at_cap_mps
     if knows == "wind":
         plant_top, plant_cap = plant_kn[-1], plant_kn[0]
-    lag_s = cfg.gains.consensus.window_periods * math.pi / cfg.gains.w_radps  # T / 2
+    lag_s = guidance.average.window_s / 2  # the window's lag T / 2 [s]
     law_desired = law.desired
     clock = {"t_s": 0.0}
 
@@ -149,17 +146,14 @@ def main() -> None:
     ap.add_argument("--horizons", default="10,15,20", help="horizon_s values; the best counts")
     ap.add_argument("--duration", type=float, default=400.0)
     ap.add_argument("--signals", default=",".join(SIGNALS))
-    ap.add_argument("--knows", choices=("plant", "wind", "ends", "own"), default="plant")
+    ap.add_argument("--knows", choices=tuple(KNOWS), default="plant")
     args = ap.parse_args()
     cfg = load_config(args.config)
     seeds = [int(s) for s in args.seeds.split(",")]
     horizons = [float(h) for h in args.horizons.split(",")]
     signals = [s for s in SIGNALS if s in args.signals.split(",")]
-    knows = {"plant": "the plant's speeds", "wind": "the wind triangle's speeds",
-             "ends": "the plant's top and cap speeds", "own": "each drone's own rho"}[
-        args.knows]
-    print(f"{cfg.name}: convergence time [s] (/ bound); the plan knowing {knows}, the best "
-          f"over horizon_s {horizons}")
+    print(f"{cfg.name}: convergence time [s] (/ bound); the plan knowing "
+          f"{KNOWS[args.knows]}, the best over horizon_s {horizons}")
     print("| seed | bound [s] | the product's law | " + " | ".join(
         f"plan on {s}" for s in signals) + " |")
     print("|---:|---:|---:|" + "---:|" * len(signals))
