@@ -85,23 +85,51 @@ _ONE_THREAD = threading.local()  # .set: this thread's numba runs parallel code 
 
 
 def _entered(kernel, fused: bool):
-    """A fused kernel behind one process-wide lock, on one thread: where numba falls back to
-    its ``workqueue`` threading layer (no OpenMP runtime), two threads entering it at once
-    terminate the process (a Dask worker with several threads runs two chunks side by
-    side); and numba's thread count is per calling thread. A serial kernel as it is."""
-    if not fused:
-        return kernel
-    import numba
+    """``kernel`` behind the wrapper every compiled kernel is called through: Ctrl-C stays a
+    ``KeyboardInterrupt`` (``_reraise_interrupt``), and a fused kernel runs behind one
+    process-wide lock, on one thread: where numba falls back to its ``workqueue`` threading
+    layer (no OpenMP runtime), two threads entering it at once terminate the process (a Dask
+    worker with several threads runs two chunks side by side); and numba's thread count is
+    per calling thread."""
+    if fused:
+        import numba
 
-    def call(*args):
-        with _FUSED:
-            if not getattr(_ONE_THREAD, "set", False):
-                numba.set_num_threads(1)
-                _ONE_THREAD.set = True
-            return kernel(*args)
+        def call(*args):
+            with _FUSED:
+                if not getattr(_ONE_THREAD, "set", False):
+                    numba.set_num_threads(1)
+                    _ONE_THREAD.set = True
+                try:
+                    return kernel(*args)
+                except SystemError as exc:
+                    _reraise_interrupt(exc)
+                    raise
+    else:
+        def call(*args):
+            try:
+                return kernel(*args)
+            except SystemError as exc:
+                _reraise_interrupt(exc)
+                raise
 
     call.__wrapped__ = kernel
     return call
+
+
+def _reraise_interrupt(exc: SystemError) -> None:
+    """Raise the ``KeyboardInterrupt`` behind ``exc``, if one is. A SIGINT that arrives while
+    compiled code runs is acted on at the next Python bytecode, and compiled code runs some as
+    it returns: numba boxes each returned array with its type, unpickled by a Python callback
+    (``numba.core.serialize._numba_unpickle``, memoised). The interrupt raises in the first
+    such callback, numba carries on to the next array, and that callback returns with the
+    interrupt set, which Python reports as ``SystemError: ... returned a result with an
+    exception set`` caused by it. A sweep stopped with Ctrl-C then exited 1 with a traceback,
+    not 130 with its resume hint: 14 stops in 95 (random moments, ``fgcs sweep``, 1 worker)."""
+    cause: BaseException | None = exc
+    while cause is not None:
+        if isinstance(cause, KeyboardInterrupt):
+            raise cause.with_traceback(None) from None
+        cause = cause.__cause__ or cause.__context__
 
 
 @cache

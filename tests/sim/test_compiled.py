@@ -6,6 +6,8 @@ takes. The logs must be bit-equal: the compiler reads the same arithmetic in the
 (no fastmath), so any difference is a kernel that compiles to something else.
 """
 
+import contextlib
+import ctypes
 from pathlib import Path
 
 import numpy as np
@@ -93,6 +95,35 @@ def test_the_table_follows_the_environment_and_the_size(monkeypatch):
     monkeypatch.delenv(compiled.ENV)
     assert compiled.kernels(8).name == "numba"
     assert compiled.kernels(compiled.FUSE_DRONES).name == "numba-fused"
+
+
+# Ctrl-C as it reaches compiled code: PyErr_SetInterrupt is what the C-level SIGINT handler
+# does (async-signal-safe, no GIL needed), so the interrupt is pending when the kernel returns
+_SIGINT = ctypes.pythonapi.PyErr_SetInterrupt
+_SIGINT.restype, _SIGINT.argtypes = None, []
+
+
+def _interrupted_pair(n):
+    """A kernel that Ctrl-C reaches mid-call and that returns two arrays, as ``steer`` does."""
+    _SIGINT()
+    return np.zeros(n), np.ones(n)
+
+
+@pytest.mark.filterwarnings("ignore:Cannot cache compiled function")
+def test_ctrl_c_that_reaches_compiled_code_stays_a_keyboard_interrupt():
+    """numba boxes each returned array with its type, unpickled by a Python callback; the
+    pending SIGINT raises in the first and the second then returns with it set, which Python
+    reports as a SystemError (the CI run of 2026-12-24: ``fgcs sweep`` stopped with Ctrl-C
+    exited 1 with a traceback instead of 130 and its resume hint). Through either table's
+    wrapper the stop must come out as the KeyboardInterrupt."""
+    for table in (compiled.compiled(), compiled.compiled(fused=True)):
+        kernel = compiled.compiled_like(table, _interrupted_pair)
+        with contextlib.suppress(KeyboardInterrupt):
+            kernel(3)  # compiles; the callback's first call unpickles (not yet the failure)
+        with pytest.raises(KeyboardInterrupt):
+            kernel(3)
+        with pytest.raises(SystemError):  # the failure itself, which the wrapper mends
+            kernel.__wrapped__(3)
 
 
 THREADS = """
