@@ -13,10 +13,12 @@ from __future__ import annotations
 import json
 import math
 import os
+import signal
 import sys
 import time
 from collections import defaultdict
 from collections.abc import Callable
+from contextlib import closing
 from pathlib import Path
 from typing import Any
 
@@ -35,7 +37,8 @@ METRICS = ("drones", "converged", "converged_s", "residual_rms_m", "residual_max
 
 
 class SweepError(RuntimeError):
-    """A results folder that cannot take this sweep, or a cluster that cannot be reached."""
+    """A results folder that cannot take this sweep, a cluster that cannot be reached, or a
+    local worker that died."""
 
 
 def metrics(res: Result) -> dict[str, Any]:
@@ -207,9 +210,10 @@ def run_sweep(sweep: Sweep, out: Path, workers: int = 1, scheduler: str | None =
         try:
             chunks = (_on_dask(sweep, res, todo, client) if client is not None
                       else _locally(sweep, res, todo, workers))
-            for k, rows in chunks:
-                res.write(k, rows)
-                bar.update(len(rows))
+            with closing(chunks):  # a pool's workers go as the loop ends, however it ends
+                for k, rows in chunks:
+                    res.write(k, rows)
+                    bar.update(len(rows))
         finally:
             bar.close()
     finally:
@@ -226,7 +230,17 @@ def _bar(total: int, initial: int, enabled: bool):
 
 
 def _locally(sweep: Sweep, res: Results, todo: list[int], workers: int):
-    """Yield (chunk, rows) as chunks finish on a local process pool (in-process for 1)."""
+    """Yield (chunk, rows) as chunks finish on a local process pool (in-process for 1).
+
+    Ctrl-C reaches the terminal's whole process group. A pool's worker took its interrupt as
+    the running chunk's error and went on to the chunk queued behind it, which shutting the
+    pool down then waited for (6 s with 3 s chunks; a default chunk is minutes), and one still
+    importing printed a traceback. So the workers never act on SIGINT (started with it
+    blocked, which they inherit, then ignoring it), and when this ends with chunks unfinished
+    (Ctrl-C, a chunk's error) they are terminated. ``concurrent.futures`` rather than
+    ``multiprocessing.Pool``: a worker that dies (the out-of-memory killer) fails the sweep
+    with a ``SweepError``, where a Pool waits forever for its chunk; Python 3.11's executor
+    has no public way to stop its workers, hence ``_stop``."""
     if not todo:
         return
     if workers <= 1:
@@ -235,18 +249,51 @@ def _locally(sweep: Sweep, res: Results, todo: list[int], workers: int):
         return
     import multiprocessing as mp
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    from concurrent.futures.process import BrokenProcessPool
 
-    with ProcessPoolExecutor(min(workers, len(todo)), mp_context=mp.get_context("spawn")) \
-            as pool:
-        futures = {pool.submit(fly_chunk, payload(sweep, res.chunks[k])): k for k in todo}
+    pool = ProcessPoolExecutor(min(workers, len(todo)), mp_context=mp.get_context("spawn"),
+                               initializer=_ignore_sigint)
+    futures = {}
+    try:
+        # the submits start the workers, which inherit this thread's mask
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
         try:
-            while futures:
-                finished, _ = wait(futures, return_when=FIRST_COMPLETED)
-                for f in finished:
-                    yield futures.pop(f), f.result()
+            for k in todo:
+                futures[pool.submit(fly_chunk, payload(sweep, res.chunks[k]))] = k
         finally:
-            for f in futures:
-                f.cancel()
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+        while futures:
+            finished, _ = wait(futures, return_when=FIRST_COMPLETED)
+            for f in finished:
+                k = futures.pop(f)
+                try:
+                    rows = f.result()
+                except BrokenProcessPool:
+                    raise SweepError(f"a worker process died (killed, as by the out-of-memory "
+                                     "killer: fewer --workers or a smaller chunk_runs) with "
+                                     f"{len(futures) + 1} chunks unfinished; the finished "
+                                     f"ones are in {res.out} and the same command resumes"
+                                     ) from None
+                yield k, rows
+    finally:
+        if futures:
+            _stop(pool)
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _ignore_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _stop(pool) -> None:
+    """Terminate ``pool``'s workers, chunks and all (``_processes``: the executor's own table
+    of them, there since Python 3.2; 3.14 names this ``terminate_workers``)."""
+    stop = getattr(pool, "terminate_workers", None)
+    if stop is not None:
+        stop()
+        return
+    for proc in list(getattr(pool, "_processes", {}).values()):
+        proc.terminate()
 
 
 def _connect(scheduler: str):

@@ -75,6 +75,107 @@ def test_a_stopped_sweep_resumes_without_redoing_finished_chunks(tmp_path):
     assert same_rows(read_rows(out), read_rows(fresh.out))
 
 
+def _workers_of(pid: int, n: int, deadline_s: float = 120.0) -> list[int]:
+    """The pids of ``pid``'s ``n`` spawned pool workers, once all are there."""
+    deadline = time.monotonic() + deadline_s
+    while time.monotonic() < deadline:
+        kids = []
+        for d in filter(str.isdigit, os.listdir("/proc")):
+            try:
+                stat = Path(f"/proc/{d}/stat").read_text()
+                cmd = Path(f"/proc/{d}/cmdline").read_bytes()
+            except OSError:
+                continue
+            if int(stat.rsplit(")", 1)[1].split()[1]) == pid and b"spawn_main" in cmd:
+                kids.append(int(d))
+        if len(kids) == n:
+            return kids
+        time.sleep(0.02)
+    raise AssertionError(f"{n} workers of {pid} never came")
+
+
+def _sweep_in_its_own_group(spec: Path, out: Path, workers: int) -> subprocess.Popen:
+    return subprocess.Popen([FGCS, "sweep", str(spec), "--out", str(out), "--workers",
+                             str(workers), "--no-progress"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+
+
+def _gone(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] == "Z"
+    except OSError:
+        return True
+
+
+def test_ctrl_c_stops_two_workers_at_once_even_as_they_start(tmp_path):
+    """A terminal's Ctrl-C reaches the whole process group: the workers too, here while they
+    still import. Two chunks of 20 runs x 20 000 s take minutes each; the sweep must stop
+    without waiting for them, without a worker's traceback, and leave no worker behind."""
+    spec = _spec(tmp_path, duration_s=20_000, seeds=20, chunk_runs=20)
+    proc = _sweep_in_its_own_group(spec, tmp_path / "out", workers=2)
+    try:
+        kids = _workers_of(proc.pid, 2)
+        os.killpg(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130, err
+    assert "the same command resumes" in err and "Traceback" not in err, err
+    assert not list((tmp_path / "out" / "chunks").glob("chunk-*.parquet"))
+    assert all(_gone(k) for k in kids)
+
+
+def test_ctrl_c_stops_two_workers_flying_long_chunks_without_waiting_for_them(tmp_path):
+    """Three 40 s runs first, then three of 40 000 s (minutes each, a chunk apiece): Ctrl-C
+    once the short ones are written reaches both workers mid-flight. The pool used to wait
+    for the running chunks and the one queued behind them."""
+    spec = _spec(tmp_path, duration_s=None, seeds=3,
+                 grid={"sim.duration_s": [40, 40_000]})
+    out = tmp_path / "out"
+    proc = _sweep_in_its_own_group(spec, out, workers=2)
+    try:
+        kids = _workers_of(proc.pid, 2)
+        deadline = time.monotonic() + 180
+        while len(list((out / "chunks").glob("chunk-*.parquet"))) < 3:
+            assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+            time.sleep(0.02)
+        os.killpg(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130, err
+    assert "the same command resumes" in err and "Traceback" not in err, err
+    assert len(list((out / "chunks").glob("chunk-*.parquet"))) == 3
+    assert all(_gone(k) for k in kids)
+
+
+def test_a_worker_killed_mid_sweep_is_a_clear_error_and_the_sweep_resumes(tmp_path):
+    spec, out = _spec(tmp_path), tmp_path / "out"
+    proc = _sweep_in_its_own_group(spec, out, workers=2)
+    try:
+        kids = _workers_of(proc.pid, 2)
+        deadline = time.monotonic() + 120
+        while not list((out / "chunks").glob("chunk-*.parquet")):
+            assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+            time.sleep(0.02)
+        os.kill(kids[0], signal.SIGKILL)  # as the out-of-memory killer does
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 1, err
+    assert "error: a worker process died" in err and "Traceback" not in err, err
+    assert "the same command resumes" in err
+    done = sorted(p.name for p in (out / "chunks").glob("chunk-*.parquet"))
+    assert 1 <= len(done) < 8 and all(_gone(k) for k in kids)
+    r = _fgcs("sweep", str(spec), "--out", str(out), "--workers", "2", "--no-progress")
+    assert r.returncode == 0, r.stderr
+    assert f"resuming cli: {len(done)} of 8 chunks done" in r.stdout
+
+
 def test_the_report_ranks_settings_and_draws_the_axes(tmp_path):
     spec = _spec(tmp_path, seeds=2, chunk_runs=None, duration_s=70,
                  grid={"gains.consensus.slope_mps_per_m": [0.04, 0.12],
