@@ -382,6 +382,9 @@ def main(argv: list[str] | None = None) -> int:
     except MissingExtraError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:  # Ctrl-C in a command that does not take it itself: no traceback
+        print("\nstopped by Ctrl-C", file=sys.stderr)
+        return 130
     except BrokenPipeError:  # the reader went away (fgcs schema | head): no traceback
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 1

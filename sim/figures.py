@@ -12,6 +12,7 @@ import numpy as np
 
 from formation.config import load_config
 from guidance import amplitude as amp
+from sim.output import replacing
 from sim.simulator import Result, Simulation
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
@@ -32,8 +33,7 @@ def fig_a(path: Path, v: float = 16.0, k_a: float = 1.35) -> Path:
     ax.set_title(f"fig_A, v = {v} m/s: exact (2v/pi)E((Aw/v)^2) (red, dashed) vs A_i")
     ax.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    _save(fig, path, 120)
     return path
 
 
@@ -80,8 +80,7 @@ def fig_sim(res: Result, path: Path, title: str, v: float) -> Path:
         ax.set_title(label)
         ax.set_xlabel("t [s]")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, path, 110)
     return path
 
 
@@ -101,9 +100,17 @@ def problem_fig(left: Result, right: Result, path: Path) -> Path:
         ax.set_aspect("equal", adjustable="datalim")
         ax.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, path, 110)
     return path
+
+
+def _save(fig, path: Path, dpi: int) -> None:
+    """The figure as a PNG at ``path``, whole or not at all (``sim.output.replacing``)."""
+    try:
+        with replacing(path) as part:
+            fig.savefig(part, dpi=dpi)
+    finally:
+        plt.close(fig)
 
 
 def reproduce(out: Path, seed: int = 0) -> list[Path]:

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import signal
 import sys
 import time
@@ -26,6 +25,7 @@ import numpy as np
 
 from formation.config import ConfigError, parse_config
 from sim.batch import batch, structure_key
+from sim.output import replacing
 from sim.simulator import CONVERGED_GAP_M, Result
 from sim.sweep.spec import Sweep
 
@@ -143,9 +143,8 @@ class Results:
                     "base": s.base.model_dump(mode="json"), "axes": s.spec.axes,
                     "runs": len(s.runs), "chunks": self.chunks,
                     "created_unix_s": time.time()}
-            tmp = self.manifest.with_suffix(".tmp")
-            tmp.write_text(json.dumps(data, indent=1))
-            os.replace(tmp, self.manifest)
+            with replacing(self.manifest) as part:
+                part.write_text(json.dumps(data, indent=1))
 
     def schema(self):
         import pyarrow as pa
@@ -172,9 +171,8 @@ class Results:
             full.append({"run": run.index, "chunk": k, "seed": run.seed, **values,
                          **{m: row[m] for m in METRICS}})
         table = pa.Table.from_pylist(full, schema=self.schema())
-        tmp = self.path(k).with_suffix(".tmp")
-        pq.write_table(table, tmp)
-        os.replace(tmp, self.path(k))
+        with replacing(self.path(k)) as part:
+            pq.write_table(table, part)
 
 
 def payload(sweep: Sweep, indices: list[int]) -> list[tuple[int, int, dict]]:

@@ -1,7 +1,9 @@
 """`fgcs` as a user runs it: the installed console script, real files, real exit codes."""
 
 import json
+import signal
 import subprocess
+import time
 
 import pytest
 
@@ -23,6 +25,30 @@ def test_simulate_prints_summary_and_writes_csv(tmp_path):
     assert lines[0] == "t_s,drone,x_m,y_m,heading_rad,x,x_bar,phi,gamma,amplitude,e," \
                        "x_bar_dot_d,omega"
     assert len(lines) == 1 + 3 * (6000 // 5 + 1)
+
+
+def test_ctrl_c_while_the_csv_is_written_leaves_the_old_file_and_no_part(tmp_path):
+    """240 000 rows take seconds to write: the signal lands while the part file grows."""
+    out, part = tmp_path / "run.csv", tmp_path / ".run.part.csv"
+    out.write_text("the last run's rows\n")
+    proc = subprocess.Popen([FGCS, "simulate", "configs/default_8.yaml", "--duration", "300",
+                             "--log-every", "1", "--output", str(out)], cwd=ROOT, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    try:
+        deadline = time.monotonic() + 120
+        while not part.exists():
+            assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+            time.sleep(0.005)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, err
+    assert "stopped by Ctrl-C" in err and "Traceback" not in err, err
+    assert out.read_text() == "the last run's rows\n"
+    assert not part.exists()
 
 
 def test_simulate_json_summary():
