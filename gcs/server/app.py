@@ -58,10 +58,13 @@ from wire.messages import Flags
 
 
 def _swarm_process(settings: Settings, port: int) -> subprocess.Popen:
+    """``fgcs demo``'s swarm. Its errors go to the station's stderr: a pipe nobody read held
+    them from the operator, would have stalled the swarm once full (64 KiB), and was left
+    unclosed at exit (a ResourceWarning on every stop)."""
     return subprocess.Popen(
         [sys.executable, "-m", "gcs.cli", "sim", "swarm", str(settings.config_path), "--gcs",
          f"udp:127.0.0.1:{port}", "--speedup", f"{settings.demo_speedup:g}",
-         "--duration", "1e6"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+         "--duration", "1e6"], stdout=subprocess.DEVNULL)
 
 
 class StatusPrinter:

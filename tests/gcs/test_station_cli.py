@@ -1,5 +1,6 @@
 """`fgcs station` and `fgcs sim swarm` as processes on loopback: status lines, clean stops."""
 
+import os
 import signal
 import socket
 import subprocess
@@ -149,20 +150,28 @@ def test_usage_errors_name_the_argument_not_a_formation_config(tmp_path):
 
 def test_demo_prints_the_station_status_line_a_second(tmp_path):
     """As `fgcs station` does: the operator sees the drones come in and the formation converge
-    in the terminal too (--quiet turns them off)."""
+    in the terminal too (--quiet turns them off). Ctrl-C (to the terminal's process group:
+    the demo's swarm too) stops both cleanly: exit 0, no traceback, no ResourceWarning (the
+    swarm's stderr was an unread pipe, left unclosed)."""
     port = free_tcp_port()
     demo = subprocess.Popen([FGCS, "demo", "--port", str(port), "--speedup", "4",
                              "--sweep-dir", "none"], cwd=ROOT, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True, start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     lines = []
     try:
         deadline = time.monotonic() + 90
         while not any("drones 8/8" in ln for ln in lines):
             assert time.monotonic() < deadline and demo.poll() is None, (lines, demo.poll())
             lines.append(demo.stdout.readline().strip())
+        os.killpg(demo.pid, signal.SIGINT)
+        _, err = demo.communicate(timeout=30)
     finally:
-        demo.terminate()
-        demo.wait(timeout=20)
+        if demo.poll() is None:
+            os.killpg(demo.pid, signal.SIGKILL)
+            demo.wait(timeout=20)
+    assert demo.returncode == 0, err
+    assert "Traceback" not in err and "unclosed" not in err, err
     assert lines[0].startswith(f"dashboard: http://127.0.0.1:{port}/?token=")
     status = [ln for ln in lines if ln.startswith("t ")]
     assert status and all(" s  drones " in ln and " max gap " in ln and " relayed " in ln
