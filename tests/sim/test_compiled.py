@@ -8,6 +8,7 @@ takes. The logs must be bit-equal: the compiler reads the same arithmetic in the
 
 import contextlib
 import ctypes
+import signal
 from pathlib import Path
 
 import numpy as np
@@ -115,15 +116,21 @@ def test_ctrl_c_that_reaches_compiled_code_stays_a_keyboard_interrupt():
     pending SIGINT raises in the first and the second then returns with it set, which Python
     reports as a SystemError (the CI run of 2026-12-24: ``fgcs sweep`` stopped with Ctrl-C
     exited 1 with a traceback instead of 130 and its resume hint). Through either table's
-    wrapper the stop must come out as the KeyboardInterrupt."""
-    for table in (compiled.compiled(), compiled.compiled(fused=True)):
-        kernel = compiled.compiled_like(table, _interrupted_pair)
-        with contextlib.suppress(KeyboardInterrupt):
-            kernel(3)  # compiles; the callback's first call unpickles (not yet the failure)
-        with pytest.raises(KeyboardInterrupt):
-            kernel(3)
-        with pytest.raises(SystemError):  # the failure itself, which the wrapper mends
-            kernel.__wrapped__(3)
+    wrapper the stop must come out as the KeyboardInterrupt. Under Python's own SIGINT
+    handler, as in a terminal: a run started in the background (``make test &``, CI) has
+    SIGINT ignored, and PyErr_SetInterrupt then does nothing."""
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        for table in (compiled.compiled(), compiled.compiled(fused=True)):
+            kernel = compiled.compiled_like(table, _interrupted_pair)
+            with contextlib.suppress(KeyboardInterrupt):
+                kernel(3)  # compiles; the callback's first call unpickles (not yet the failure)
+            with pytest.raises(KeyboardInterrupt):
+                kernel(3)
+            with pytest.raises(SystemError):  # the failure itself, which the wrapper mends
+                kernel.__wrapped__(3)
+    finally:
+        signal.signal(signal.SIGINT, before)
 
 
 THREADS = """
