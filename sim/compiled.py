@@ -91,29 +91,27 @@ def _entered(kernel, fused: bool):
     layer (no OpenMP runtime), two threads entering it at once terminate the process (a Dask
     worker with several threads runs two chunks side by side); and numba's thread count is
     per calling thread."""
-    if fused:
-        import numba
+    def interruptible(*args):
+        try:
+            return kernel(*args)
+        except SystemError as exc:
+            _reraise_interrupt(exc)
+            raise
 
-        def call(*args):
-            with _FUSED:
-                if not getattr(_ONE_THREAD, "set", False):
-                    numba.set_num_threads(1)
-                    _ONE_THREAD.set = True
-                try:
-                    return kernel(*args)
-                except SystemError as exc:
-                    _reraise_interrupt(exc)
-                    raise
-    else:
-        def call(*args):
-            try:
-                return kernel(*args)
-            except SystemError as exc:
-                _reraise_interrupt(exc)
-                raise
+    interruptible.__wrapped__ = kernel
+    if not fused:
+        return interruptible
+    import numba
 
-    call.__wrapped__ = kernel
-    return call
+    def locked(*args):
+        with _FUSED:
+            if not getattr(_ONE_THREAD, "set", False):
+                numba.set_num_threads(1)
+                _ONE_THREAD.set = True
+            return interruptible(*args)
+
+    locked.__wrapped__ = kernel
+    return locked
 
 
 def _reraise_interrupt(exc: SystemError) -> None:
