@@ -27,6 +27,61 @@ def _fgcs(*args, cwd=None):
     return subprocess.run([FGCS, *args], capture_output=True, text=True, timeout=300, cwd=cwd)
 
 
+def _workers_of(pid: int, n: int, deadline_s: float = 120.0) -> list[int]:
+    """The pids of ``pid``'s ``n`` spawned pool workers, once all are there."""
+    deadline = time.monotonic() + deadline_s
+    while time.monotonic() < deadline:
+        kids = []
+        for d in filter(str.isdigit, os.listdir("/proc")):
+            try:
+                stat = Path(f"/proc/{d}/stat").read_text()
+                cmd = Path(f"/proc/{d}/cmdline").read_bytes()
+            except OSError:
+                continue
+            if int(stat.rsplit(")", 1)[1].split()[1]) == pid and b"spawn_main" in cmd:
+                kids.append(int(d))
+        if len(kids) == n:
+            return kids
+        time.sleep(0.02)
+    raise AssertionError(f"{n} workers of {pid} never came")
+
+
+def _stopped(spec: Path, out: Path, workers: int, stop, chunks: int = 0,
+             deadline_s: float = 120.0) -> tuple[int, str, list[int]]:
+    """``fgcs sweep`` in its own process group, stopped by ``stop(proc, worker_pids)`` once
+    its pool's ``workers`` are up (none for 1) and ``chunks`` chunks are written; returns
+    (exit status, stderr, worker pids). SIGINT as a terminal leaves it: a test run started in
+    the background (`make test &`) ignores SIGINT, its children inherit that and the sweep
+    ran to its end."""
+    proc = subprocess.Popen([FGCS, "sweep", str(spec), "--out", str(out), "--workers",
+                             str(workers), "--no-progress"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    try:
+        kids = _workers_of(proc.pid, workers) if workers > 1 else []
+        deadline = time.monotonic() + deadline_s
+        while len(list((out / "chunks").glob("chunk-*.parquet"))) < chunks:
+            assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+            time.sleep(0.02)
+        stop(proc, kids)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    return proc.returncode, err, kids
+
+
+def _ctrl_c(proc: subprocess.Popen, _) -> None:
+    os.killpg(proc.pid, signal.SIGINT)  # as a terminal's Ctrl-C: the whole group
+
+
+def _gone(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] == "Z"
+    except OSError:
+        return True
+
+
 def test_dry_run_counts_and_estimates_without_flying(tmp_path):
     r = _fgcs("sweep", str(_spec(tmp_path)), "--dry-run", "--workers", "2", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
@@ -47,20 +102,10 @@ def test_a_bad_spec_exits_2_naming_the_field_and_flies_nothing(tmp_path):
 
 def test_a_stopped_sweep_resumes_without_redoing_finished_chunks(tmp_path):
     spec, out = _spec(tmp_path), tmp_path / "out"
-    # Ctrl-C as an operator's terminal sends it: a test run started in the background (`make
-    # test &`) ignores SIGINT, its children inherit that and the sweep ran to its end
-    proc = subprocess.Popen([FGCS, "sweep", str(spec), "--out", str(out), "--workers", "1",
-                             "--no-progress"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     chunks = out / "chunks"
-    deadline = time.monotonic() + 120
-    while len(list(chunks.glob("chunk-*.parquet"))) < 2:
-        assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
-        time.sleep(0.05)
-    proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130, err
+    code, err, _ = _stopped(spec, out, 1, lambda proc, _: proc.send_signal(signal.SIGINT),
+                            chunks=2)
+    assert code == 130, err
     assert "the same command resumes" in err
     done = {p.name: os.stat(p) for p in chunks.glob("chunk-*.parquet")}
     assert 2 <= len(done) < 8, "stopped before the end"
@@ -75,53 +120,13 @@ def test_a_stopped_sweep_resumes_without_redoing_finished_chunks(tmp_path):
     assert same_rows(read_rows(out), read_rows(fresh.out))
 
 
-def _workers_of(pid: int, n: int, deadline_s: float = 120.0) -> list[int]:
-    """The pids of ``pid``'s ``n`` spawned pool workers, once all are there."""
-    deadline = time.monotonic() + deadline_s
-    while time.monotonic() < deadline:
-        kids = []
-        for d in filter(str.isdigit, os.listdir("/proc")):
-            try:
-                stat = Path(f"/proc/{d}/stat").read_text()
-                cmd = Path(f"/proc/{d}/cmdline").read_bytes()
-            except OSError:
-                continue
-            if int(stat.rsplit(")", 1)[1].split()[1]) == pid and b"spawn_main" in cmd:
-                kids.append(int(d))
-        if len(kids) == n:
-            return kids
-        time.sleep(0.02)
-    raise AssertionError(f"{n} workers of {pid} never came")
-
-
-def _sweep_in_its_own_group(spec: Path, out: Path, workers: int) -> subprocess.Popen:
-    return subprocess.Popen([FGCS, "sweep", str(spec), "--out", str(out), "--workers",
-                             str(workers), "--no-progress"], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
-
-
-def _gone(pid: int) -> bool:
-    try:
-        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] == "Z"
-    except OSError:
-        return True
-
-
 def test_ctrl_c_stops_two_workers_at_once_even_as_they_start(tmp_path):
     """A terminal's Ctrl-C reaches the whole process group: the workers too, here while they
     still import. Two chunks of 20 runs x 20 000 s take minutes each; the sweep must stop
     without waiting for them, without a worker's traceback, and leave no worker behind."""
     spec = _spec(tmp_path, duration_s=20_000, seeds=20, chunk_runs=20)
-    proc = _sweep_in_its_own_group(spec, tmp_path / "out", workers=2)
-    try:
-        kids = _workers_of(proc.pid, 2)
-        os.killpg(proc.pid, signal.SIGINT)
-        _, err = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-    assert proc.returncode == 130, err
+    code, err, kids = _stopped(spec, tmp_path / "out", 2, _ctrl_c)
+    assert code == 130, err
     assert "the same command resumes" in err and "Traceback" not in err, err
     assert not list((tmp_path / "out" / "chunks").glob("chunk-*.parquet"))
     assert all(_gone(k) for k in kids)
@@ -134,19 +139,8 @@ def test_ctrl_c_stops_two_workers_flying_long_chunks_without_waiting_for_them(tm
     spec = _spec(tmp_path, duration_s=None, seeds=3,
                  grid={"sim.duration_s": [40, 40_000]})
     out = tmp_path / "out"
-    proc = _sweep_in_its_own_group(spec, out, workers=2)
-    try:
-        kids = _workers_of(proc.pid, 2)
-        deadline = time.monotonic() + 180
-        while len(list((out / "chunks").glob("chunk-*.parquet"))) < 3:
-            assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
-            time.sleep(0.02)
-        os.killpg(proc.pid, signal.SIGINT)
-        _, err = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-    assert proc.returncode == 130, err
+    code, err, kids = _stopped(spec, out, 2, _ctrl_c, chunks=3, deadline_s=180)
+    assert code == 130, err
     assert "the same command resumes" in err and "Traceback" not in err, err
     assert len(list((out / "chunks").glob("chunk-*.parquet"))) == 3
     assert all(_gone(k) for k in kids)
@@ -154,19 +148,10 @@ def test_ctrl_c_stops_two_workers_flying_long_chunks_without_waiting_for_them(tm
 
 def test_a_worker_killed_mid_sweep_is_a_clear_error_and_the_sweep_resumes(tmp_path):
     spec, out = _spec(tmp_path), tmp_path / "out"
-    proc = _sweep_in_its_own_group(spec, out, workers=2)
-    try:
-        kids = _workers_of(proc.pid, 2)
-        deadline = time.monotonic() + 120
-        while not list((out / "chunks").glob("chunk-*.parquet")):
-            assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
-            time.sleep(0.02)
-        os.kill(kids[0], signal.SIGKILL)  # as the out-of-memory killer does
-        _, err = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-    assert proc.returncode == 1, err
+    # SIGKILL to one worker, as the out-of-memory killer does
+    code, err, kids = _stopped(spec, out, 2, lambda _, kids: os.kill(kids[0], signal.SIGKILL),
+                               chunks=1)
+    assert code == 1, err
     assert "error: a worker process died" in err and "Traceback" not in err, err
     assert "the same command resumes" in err
     done = sorted(p.name for p in (out / "chunks").glob("chunk-*.parquet"))
