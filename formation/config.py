@@ -138,7 +138,9 @@ class AmplitudeGains(Strict):
 
 
 class ConsensusGains(Strict):
-    law: Literal["paper", "rearmost"] = "paper"
+    law: Literal["paper", "rearmost", "meeting"] = Field(
+        "paper", description="paper (the reference), rearmost (the product's), meeting (the "
+        "bound's plan: batch simulator only, each drone's speed curve flown first)")
     slope_mps_per_m: Gain = Field(0.07, description="d x_bar_dot_d / d e")
     k_i_mps_per_m_s: float = Field(0.0, ge=0, le=100,
         description="integral gain (rearmost law)")
@@ -152,6 +154,13 @@ class ConsensusGains(Strict):
         0.0, ge=0, le=30,
         description="with speed adaptation: the gap's rate (own x_bar_dot minus the "
         "reference) times this is added to the gap, which damps the approach")
+    horizon_s: float = Field(
+        13.0, gt=0, le=600,
+        description="meeting law: the plan's least time to meet, 1 / the slope once close")
+    curve_s: float = Field(
+        60.0, ge=0, le=3600,
+        description="meeting law: speeds are asked through each drone's speed curve this long "
+        "after the start, then through its speed factor")
 
 
 class GainsConfig(Strict):

@@ -36,8 +36,8 @@ GAIN_TABLE: tuple[GainSpec, ...] = (
     GainSpec("FORM_AMAX", "a_max", "amplitude.a_max_m", "m", "amplitude cap (0: 0.97 v/w)",
              optional=True),
     GainSpec("FORM_WF", "w_f", "amplitude.filter_radps", "rad/s", "amplitude filter frequency"),
-    GainSpec("FORM_LAW", "consensus_law", "consensus.law", "", "0 paper, 1 rearmost",
-             choices=("paper", "rearmost")),
+    GainSpec("FORM_LAW", "consensus_law", "consensus.law", "", "0 paper, 1 rearmost, 2 meeting",
+             choices=("paper", "rearmost", "meeting")),
     GainSpec("FORM_SLOPE", "slope", "consensus.slope_mps_per_m", "1/s", "d x_bar_dot_d / d e"),
     GainSpec("FORM_KI", "k_i", "consensus.k_i_mps_per_m_s", "1/s^2", "integral gain"),
     GainSpec("FORM_MAXAGE", "max_age_s", "consensus.max_age_s", "s", "oldest rearmost estimate"),
@@ -46,6 +46,10 @@ GAIN_TABLE: tuple[GainSpec, ...] = (
              "speed adaptation time constant (0: off)"),
     GainSpec("FORM_DAMP", "damping_s", "consensus.damping_s", "s",
              "gap-rate damping (adaptation)"),
+    GainSpec("FORM_HORIZON", "horizon_s", "consensus.horizon_s", "s",
+             "meeting law: least time to meet"),
+    GainSpec("FORM_CURVE", "curve_s", "consensus.curve_s", "s",
+             "meeting law: speed curve used this long"),
 )
 BY_PARAM = {s.param: s for s in GAIN_TABLE}
 

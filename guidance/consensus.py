@@ -105,8 +105,10 @@ from typing import NamedTuple
 import numpy as np
 
 from guidance.graph import EdgeLayout, owner_argmin, owner_min
+from guidance.meeting import MeetingConsensus
 
-CONSENSUS_LAWS = ("paper", "rearmost")
+CONSENSUS_LAWS = ("paper", "rearmost", "meeting")
+RELAYED_LAWS = ("paper", "rearmost")  # the laws whose neighbour values the wire carries
 REAR_HYSTERESIS_M = 2.0  # speed adaptation: how far a faster drone may overshoot the rear
 SAME_SPEED_MPS = 0.05  # speed adaptation: top speeds closer than this count as equal
 
@@ -125,6 +127,8 @@ class NeighbourValues(NamedTuple):
     rear_rate: np.ndarray | None = None  # [m/s]
     rear_age: np.ndarray | None = None  # [s]
     rear_echo: np.ndarray | None = None  # bool: that neighbour took its estimate from us
+    plan: np.ndarray | None = None  # (E, COLUMNS) estimates (meeting law: guidance.meeting)
+    plan_echo: np.ndarray | None = None  # (E, COLUMNS) bool: taken from us
 
 
 class PaperConsensus:
@@ -288,13 +292,19 @@ def advance_estimate(rear, rate, age, dt_s, v: float):
 
 def make_consensus(law: str, layout: EdgeLayout, v: float, epsilon: float, floor: float,
                    slope: float, k_i: float = 0.0, max_age_s: float = 5.0,
-                   damping_s: float = 0.0, kernels=None):
+                   damping_s: float = 0.0, kernels=None, horizon_s: float = 13.0,
+                   curve_s: float = 60.0, lag_s: float = 0.0):
     """Construct a consensus law by name (``CONSENSUS_LAWS``); ``kernels`` a
-    ``guidance.kernels.Kernels`` table (None: the numpy functions)."""
+    ``guidance.kernels.Kernels`` table (None: the numpy functions); ``horizon_s``,
+    ``curve_s`` and ``lag_s`` (x_bar's lag, half the window) for ``meeting``."""
     if law == "paper":
         return PaperConsensus(layout, v, epsilon, slope,
                               kernel=None if kernels is None else kernels.paper_desired)
     if law == "rearmost":
         return RearmostConsensus(layout, v, floor, slope, k_i, max_age_s, damping_s,
                                  None if kernels is None else kernels.rearmost_desired)
+    if law == "meeting":
+        tail = RearmostConsensus(layout, v, floor, slope, k_i, max_age_s, damping_s,
+                                 None if kernels is None else kernels.rearmost_desired)
+        return MeetingConsensus(layout, v, floor, horizon_s, curve_s, lag_s, tail)
     raise ValueError(f"unknown consensus law {law!r}; expected one of {CONSENSUS_LAWS}")

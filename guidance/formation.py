@@ -25,7 +25,7 @@ import numpy as np
 from guidance import amplitude as amp
 from guidance.adaptation import SpeedFactor
 from guidance.averaging import MovingAverage
-from guidance.consensus import NeighbourValues, make_consensus
+from guidance.consensus import RELAYED_LAWS, NeighbourValues, make_consensus
 from guidance.graph import EdgeLayout
 from guidance.kernels import NUMPY, Kernels
 from guidance.oscillation import AmplitudeFilter
@@ -58,6 +58,8 @@ class Gains:
     omega_max: float | None = None  # controller clip [rad/s]
     speed_adapt_s: float = 0.0  # speed-factor time constant [s] (rearmost law); 0: off
     damping_s: float = 0.0  # gap-rate term [s] (rearmost law with speed adaptation)
+    horizon_s: float = 13.0  # meeting law: the plan's least time to meet [s]
+    curve_s: float = 60.0  # meeting law: speeds asked through the curve this long [s]
 
     @property
     def period_s(self) -> float:
@@ -76,7 +78,7 @@ class Gains:
 
     @property
     def adaptive(self) -> bool:
-        return self.speed_adapt_s > 0 and self.consensus_law == "rearmost"
+        return self.speed_adapt_s > 0 and self.consensus_law in ("rearmost", "meeting")
 
     @property
     def advance_floor(self) -> float:
@@ -95,18 +97,26 @@ class FormationGuidance:
     """Stateful guidance of N drones: moving averages, consensus state, amplitude filters."""
 
     def __init__(self, paths: PathSet, layout: EdgeLayout, gains: Gains,
-                 dt_hint_s: float | None = None, kernels: Kernels = NUMPY) -> None:
-        """``kernels``: how the per-tick arithmetic runs (``guidance.kernels``)."""
+                 dt_hint_s: float | None = None, kernels: Kernels = NUMPY,
+                 relayed: bool = True) -> None:
+        """``kernels``: how the per-tick arithmetic runs (``guidance.kernels``).
+        ``relayed``: neighbour values come over the wire, which carries the laws of
+        ``RELAYED_LAWS`` only (the batch simulator passes False)."""
+        if relayed and gains.consensus_law not in RELAYED_LAWS:
+            raise ValueError(f"consensus law {gains.consensus_law!r} is flown by the batch "
+                             "simulator only: the wire does not carry its estimates (one of "
+                             f"{RELAYED_LAWS})")
         n = paths.n
         self.paths, self.layout, self.gains = paths, layout, gains
-        self.kernels = kernels
+        self.kernels, self.relayed = kernels, relayed
         window = gains.window_periods * gains.period_s
         kw = kernels.window_update
         self.average = (MovingAverage.for_rate(n, window, dt_hint_s, kw) if dt_hint_s
                         else MovingAverage(n, window, kernel=kw))
         self.law = make_consensus(gains.consensus_law, layout, gains.v, gains.epsilon,
                                   gains.floor, gains.slope, gains.k_i, gains.max_age_s,
-                                  gains.damping_s, kernels)
+                                  gains.damping_s, kernels, gains.horizon_s, gains.curve_s,
+                                  window / 2)
         self.filter = AmplitudeFilter(n, gains.w_f)  # stepped by kernels.steer
         self._a_cap = gains.amplitude_cap  # [m] (a property: computed once, not per tick)
         self.speed = (SpeedFactor(n, gains.v, gains.w, gains.speed_adapt_s, dt_hint_s,
@@ -129,7 +139,8 @@ class FormationGuidance:
         jumps), the moving average when the window length is unchanged (else it refills),
         and the consensus law's state when the law is unchanged. ``self`` is left untouched,
         so a caller can swap the new guidance in whole."""
-        new = FormationGuidance(self.paths, self.layout, gains, dt_hint_s, self.kernels)
+        new = FormationGuidance(self.paths, self.layout, gains, dt_hint_s, self.kernels,
+                                self.relayed)
         new.x = None if self.x is None else self.x.copy()
         f = new.filter
         f.a, f.a_dot, f.a_ddot = self.filter.a.copy(), self.filter.a_dot.copy(), \
@@ -146,6 +157,8 @@ class FormationGuidance:
             for name, value in vars(self.law).items():
                 if isinstance(value, np.ndarray) and name != "layout":
                     setattr(new.law, name, value.copy())
+                elif name in ("curves", "elapsed_s"):  # the meeting law's
+                    setattr(new.law, name, value)
         new.x_bar, new.x_bar_dot = self.x_bar.copy(), self.x_bar_dot.copy()
         new.x_bar_dot_d = np.minimum(self.x_bar_dot_d, gains.v)
         new.ev, new.gamma, new.omega = self.ev, self.gamma.copy(), self.omega.copy()

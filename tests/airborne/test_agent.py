@@ -110,3 +110,18 @@ def test_assignments_apply_whole_or_not_at_all():
     assert ack.result == "accepted" and ack.revision == 5
     assert a.neighbours == (3,) and a.path == LineSpec(0, 50, 0.1) and a.revision == 5
     assert a.guidance is not old_guidance
+
+
+def test_the_batch_only_meeting_law_is_refused_whole_with_the_reason():
+    # the wire carries the rearmost estimate only: an agent neither starts on the meeting law
+    # nor switches to it, and keeps flying what it had
+    cfg = load_config(CONFIGS / "wind_mismatch_8.yaml")
+    line = LineSpec(0.0, 0.0, 0.0)
+    agent = FormationAgent(1, cfg.gains.gains(), line, (2,))
+    reason = agent.set_param("FORM_LAW", 2.0)
+    assert reason is not None and "batch simulator only" in reason and "meeting" in reason
+    assert agent.gains.consensus_law == "rearmost"
+    assert agent.guidance.law.name == "rearmost"
+    meeting = dict(vars(cfg.gains.gains()), consensus_law="meeting")
+    with pytest.raises(ValueError, match="batch simulator only"):
+        FormationAgent(1, type(cfg.gains.gains())(**meeting), line, (2,))

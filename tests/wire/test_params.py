@@ -33,7 +33,7 @@ def test_names_fit_mavlink_and_values_round_trip():
 
 @pytest.mark.parametrize(("name", "value", "words"), [
     ("FORM_AMAX", 50.0, "exceeds v/w"),  # 8 / 0.6 = 13.3 m
-    ("FORM_LAW", 2.0, "not one of 0 (paper), 1 (rearmost)"),
+    ("FORM_LAW", 3.0, "not one of 0 (paper), 1 (rearmost), 2 (meeting)"),
     ("FORM_KA", 0.5, "greater than 1"),
     ("FORM_V", float("nan"), "not a finite number"),
     ("FORM_BOGUS", 1.0, "no such parameter"),

@@ -1,0 +1,189 @@
+r"""The ``meeting`` law: every drone flies the physical bound's own plan to one meeting point.
+
+Symbols: ``y`` [m] a drone's lag-free average, x_bar + x_bar_dot T_w / 2 (``T_w`` [s] the
+averaging window: x_bar lags x by half of it); ``top`` / ``cap`` [m/s] the achieved average
+path speed at amplitude 0 / at the amplitude cap; ``F`` / ``R`` [m] the frontmost / rearmost
+``y``; ``tau`` [s] time left to the meeting; ``lo`` / ``hi`` [m] the nearest / farthest point
+every drone can reach in ``tau``; ``V_min`` [m/s] the slowest top speed; ``H`` [s]
+``horizon_s``; ``u`` [m/s] the achieved average speed asked of a drone.
+
+``sim.bounds`` reads a formation's physical bound off the plant: the pair (i ahead of k) that
+needs longest to close at its extremes, D_ik / (top_k - cap_i). This law flies that plan,
+recomputed every tick (``benchmarks/bound_oracle.py`` measured it centralised)::
+
+    tau_j = max((F - y_j) / (top_j - cap_F), (y_j - R) / (top_R - cap_j))   own time to meet
+    tau   = max(H, max_j tau_j)
+    lo    = max_j (y_j + cap_j tau),    hi = min_j (y_j + top_j tau)
+    meet  = clip((F + R) / 2 + V_min tau, lo, hi)
+    u_j   = clip((meet - y_j) / tau, cap_j, top_j)
+
+While the formation is apart, the pair that binds flies at its extremes and every other drone
+arrives at the same point at the same time, so no fast drone from behind overtakes a slow one
+ahead (what costs the ``rearmost`` law up to 2x the bound: ``guidance.consensus``). Within
+``H`` of meeting it is a proportional law of slope 1 / H about the pack's middle moving at the
+slowest drone's top speed, the fastest the formation can hold together. Once the time to meet
+at the extremes (max_j tau_j, before the floor H) is below ``TAIL_S`` the formation has met and
+the ``tail`` law holds it: the ``rearmost`` law, stepped every tick so that its estimate is
+current. Left to the plan's own tail (the pack's middle is two extremes, which change hands)
+the gaps kept a limit cycle of 0.25-0.46 m RMS after converging on wind_mismatch_8; handed to
+the rearmost law they settle (README "Formation holding"). The hand-over is sensitive:
+at 0.5 s instead of 1 s seed 2 took 1.83x its bound instead of 1.29x (handed over with gaps of
+~1 m, the rearmost law's fast rear drew the pack from the slowest drone again), and capping
+the tail at the slowest top speed left 0.30-0.34 m RMS. Only the pairs with the front or the
+rear drone enter tau: centralised against every pair (seeds 1, 5, 7, 8 of wind_mismatch_8,
+H = 15 s) the times were the same or shorter.
+
+Distributed: F (with cap_F and its rate), R (with top_R and its rate), V_min, tau, lo and hi
+are each a max or a min over the drones, propagated over the graph as the ``rearmost`` law's
+estimate is: each drone takes the extreme of its own value and its neighbours' copies, with
+split horizon (a copy taken from itself is ignored); F and R copies are advanced at their rate,
+tau copies age at 1 s/s, lo and hi are points in x that stay put as the plan is flown.
+
+Speeds: the plan needs each drone's speed curve, the achieved speed at each model speed asked
+of the amplitude law (``curves``), before the approach: measured against a centralised plan,
+the speed factor rho alone (``guidance.adaptation``, learned in flight) gave up to 2x the bound
+and the wind triangle's curve 2.2x. ``sim.calibration`` flies each drone alone for its curve.
+u is asked through the curve for the first ``curve_s`` seconds and as u / rho afterwards
+(rho has then been measured at the amplitude flown, which the curve, flown alone, misses by a
+few cm/s: left on the curve the formation keeps a steady gap of ~1.5 m).
+
+Not relayed over MAVLink (``RELAYED_LAWS``): the wire carries the ``rearmost`` estimate only.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from guidance.graph import EdgeLayout, owner_min
+
+# the estimates each drone keeps and relays, one column each (``est``, ``via``)
+F, CAP_F, RATE_F, R, TOP_R, RATE_R, V_MIN, TAU, LO, HI = range(10)
+COLUMNS = 10
+TAU_MAX_S = 3600.0  # a pair that cannot close (top <= cap) reads this long
+TAIL_S = 1.0  # the tail law holds the formation once the time to meet is below this [s]
+
+
+class MeetingConsensus:
+    """The ``meeting`` law (module docstring) for the drones of ``layout``."""
+
+    name = "meeting"
+
+    def __init__(self, layout: EdgeLayout, v: float, floor: float, horizon_s: float,
+                 curve_s: float, lag_s: float, tail=None) -> None:
+        """``tail``: the law that holds the formation once met (a ``RearmostConsensus``,
+        stepped every tick so its estimate is current; None: the plan's own tail)."""
+        if not horizon_s > 0:
+            raise ValueError(f"meeting law: horizon_s must be > 0 s, got {horizon_s}")
+        n = layout.n
+        self.layout, self.v, self.floor = layout, v, floor
+        self.horizon_s, self.curve_s, self.lag_s = horizon_s, curve_s, lag_s
+        self.curves: tuple[np.ndarray, np.ndarray] | None = None
+        self.est = np.full((n, COLUMNS), np.nan)  # this tick's estimates (NaN: none yet)
+        self.via = np.full((n, COLUMNS), -1)  # entry each was taken from (-1: own)
+        self.meet = np.zeros(n)  # each drone's meeting point [m]
+        self.tau = np.zeros(n)  # ... and time left to it [s]
+        self.e = np.zeros(n)  # own distance ahead of the rear estimate [m]
+        self.elapsed_s = 0.0
+        self.tail = tail
+
+    def set_curves(self, model_mps: np.ndarray, achieved_mps: np.ndarray) -> None:
+        """Each drone's speed curve: ``achieved_mps`` (K, N) flown at the model speeds
+        ``model_mps`` (K,) or (K, N), increasing, floor to v. Made non-decreasing in the
+        model speed."""
+        achieved = np.maximum.accumulate(np.asarray(achieved_mps, float), axis=0)
+        shape = (achieved.shape[0], self.layout.n)
+        model = np.broadcast_to(np.asarray(model_mps, float).reshape(shape[0], -1), shape)
+        if achieved.shape != shape or shape[0] < 2 or np.any(np.diff(model, axis=0) <= 0):
+            raise ValueError(f"meeting law: speed curves of shape {achieved.shape} for "
+                             f"{self.layout.n} drones at {np.shape(model_mps)} model speeds "
+                             "(two or more, increasing)")
+        self.curves = (model, achieved)
+
+    def desired(self, x_bar, x_bar_dot, nb, dt_s: float,
+                rho: np.ndarray | None = None) -> np.ndarray:
+        """x_bar_dot_d [m/s] per drone (the model speed asked of the amplitude law). ``nb``
+        carries the neighbours' ``plan`` estimates (E, COLUMNS) and ``plan_echo``."""
+        if self.curves is None:
+            raise ValueError("meeting law: no speed curves (sim.calibration flies them)")
+        if nb.plan is None:
+            raise ValueError("meeting law: the neighbours' estimates are not relayed here "
+                             "(the batch simulator flies this law; the wire does not)")
+        model, achieved = self.curves
+        top, cap = achieved[-1], achieved[0]
+        self.elapsed_s += dt_s
+        y = x_bar + x_bar_dot * self.lag_s
+        rate = x_bar_dot
+        cand, ok = nb.plan.copy(), ~nb.plan_echo
+        if nb.fresh is not None:
+            ok &= nb.fresh[:, None]
+        # copies of F and R advanced to now at their rate; tau's aged
+        cand[:, F] += cand[:, RATE_F] * dt_s
+        cand[:, R] += cand[:, RATE_R] * dt_s
+        cand[:, TAU] -= dt_s
+        est = self.est
+        own_f = np.column_stack([y, cap, rate])
+        self._take(-y, own_f, -cand[:, F], cand[:, [F, CAP_F, RATE_F]], ok[:, F], F)
+        own_r = np.column_stack([y, top, rate])
+        self._take(y, own_r, cand[:, R], cand[:, [R, TOP_R, RATE_R]], ok[:, R], R)
+        self._take(top, top[:, None], cand[:, V_MIN], cand[:, [V_MIN]], ok[:, V_MIN], V_MIN)
+        f, cap_f, r, top_r = est[:, F], est[:, CAP_F], est[:, R], est[:, TOP_R]
+        own_tau = np.maximum(_time(f - y, top - cap_f), _time(y - r, top_r - cap))
+        self._take(-own_tau, own_tau[:, None], -cand[:, TAU], cand[:, [TAU]], ok[:, TAU], TAU)
+        raw = est[:, TAU]  # the time to meet at the extremes [s]
+        tau = np.maximum(raw, self.horizon_s)
+        lo, hi = y + cap * tau, y + top * tau
+        self._take(-lo, lo[:, None], -cand[:, LO], cand[:, [LO]], ok[:, LO], LO)
+        self._take(hi, hi[:, None], cand[:, HI], cand[:, [HI]], ok[:, HI], HI)
+        centre = 0.5 * (f + r) + est[:, V_MIN] * tau
+        self.meet[:] = np.minimum(np.maximum(centre, est[:, LO]), est[:, HI])
+        self.tau[:] = tau
+        self.e[:] = y - r
+        u = np.clip((self.meet - y) / tau, cap, top)
+        if rho is not None and self.elapsed_s >= self.curve_s:
+            asked = u / rho
+        else:
+            asked = model_speed(u, model, achieved)
+        out = np.minimum(np.maximum(asked, self.floor), self.v)
+        if self.tail is None:
+            return out
+        held = self.tail.desired(x_bar, x_bar_dot, nb, dt_s, rho)
+        return np.where(raw <= TAIL_S, held, out)
+
+    def _take(self, own_key, own, cand_key, cand, ok, col: int) -> None:
+        """Columns ``col``.. of ``est`` (and ``via``): each drone's own row of ``own``
+        (N, m), or the usable (``ok``) neighbour copy of ``cand`` (E, m) whose key is least
+        where it is below the drone's own key (the caller negates keys for a maximum)."""
+        lay = self.layout
+        key = np.where(ok & np.isfinite(cand_key), cand_key, np.inf)
+        best = owner_min(key, lay.owner, lay.starts, lay.with_neighbours, lay.n)
+        pick = np.full(lay.n, -1)
+        if lay.owner.size:
+            hit = np.flatnonzero(np.isfinite(key) & (key == best[lay.owner]))
+            pick[lay.owner[hit]] = hit
+        take = (pick >= 0) & (best < own_key)
+        rows = cand[np.maximum(pick, 0)] if cand.size else own
+        self.est[:, col:col + own.shape[1]] = np.where(take[:, None], rows, own)
+        self.via[:, col:col + own.shape[1]] = np.where(take, pick, -1)[:, None]
+
+
+def model_speed(u_mps: np.ndarray, model_mps: np.ndarray, achieved_mps: np.ndarray):
+    """The model speed [m/s] at which each drone's curve (``achieved_mps`` (K, N),
+    non-decreasing, at ``model_mps`` (K, N)) gives ``u_mps`` (N,): linear between points,
+    the least model speed on a flat stretch, and clamped to the curve's ends."""
+    k = model_mps.shape[0]
+    cols = np.arange(u_mps.size)
+    idx = np.clip((achieved_mps < u_mps).sum(axis=0) - 1, 0, k - 2)
+    a0, a1 = achieved_mps[idx, cols], achieved_mps[idx + 1, cols]
+    span = a1 - a0
+    frac = np.clip(np.where(span > 0, (u_mps - a0) / np.where(span > 0, span, 1.0), 0.0), 0, 1)
+    m0, m1 = model_mps[idx, cols], model_mps[idx + 1, cols]
+    # a drone's top speed is asked as v (amplitude 0), also where its curve ends flat
+    return np.where(u_mps >= achieved_mps[-1], model_mps[-1], m0 + frac * (m1 - m0))
+
+
+def _time(distance_m: np.ndarray, closing_mps: np.ndarray) -> np.ndarray:
+    """Time to close ``distance_m`` at ``closing_mps`` [s]: 0 when already met,
+    ``TAU_MAX_S`` when it cannot close."""
+    ok = closing_mps > 0
+    t = np.where(ok, np.maximum(distance_m, 0.0) / np.where(ok, closing_mps, 1.0), TAU_MAX_S)
+    return np.where(distance_m > 0, np.minimum(t, TAU_MAX_S), 0.0)
