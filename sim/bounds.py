@@ -47,6 +47,7 @@ def speed_alone(cfg: FormationConfig, seed: int, desired_mps: float):
     n = sim.paths.n
     sim.layout = sim.guidance.layout = EdgeLayout(n, [])
     sim.guidance.law.desired = lambda *a, **k: np.full(n, desired_mps)
+    sim.needs_curves = False  # no law flies here
     r = sim.run(CALIBRATION_S)
     k0 = np.searchsorted(r.t_s, CALIBRATION_S / 2)
     speed = (r.logs["x"][-1] - r.logs["x"][k0]) / (r.t_s[-1] - r.t_s[k0])

@@ -154,7 +154,9 @@ class Simulation:
         self.dt = cfg.sim.dt_s
         self.kernels = compiled.kernels(self.paths.n) if kernels is None else kernels
         self.guidance = FormationGuidance(self.paths, self.layout, self.gains, self.dt,
-                                          self.kernels)
+                                          self.kernels, relayed=False)
+        # the meeting law plans on each drone's speed curve, flown before the run
+        self.needs_curves = self.guidance.law.name == "meeting"
         drawn = [r.draw(PathSet(r.specs)) for r in runs]
         px, py, theta, offsets = (np.concatenate([d[k] for d in drawn]) for k in range(4))
         winds = [d[4] for d in drawn]
@@ -172,6 +174,9 @@ class Simulation:
         law = g.law
         if law.name == "paper":
             return NeighbourValues(g.x_bar[other])
+        plan = law if law.name == "meeting" else None
+        if plan is not None:
+            law = plan.tail  # the rearmost estimate it holds the formation with
         buf = self._relay
         if buf is None or buf[0] is not lay:
             e = other.size
@@ -183,6 +188,9 @@ class Simulation:
         relay(g.x_bar, law.rear, law.rear_rate, law.rear_age, law.via, other, lay.owner,
               lay.other_ext, self.dt, self.gains.advance_floor, nb.x_bar, nb.rear,
               nb.rear_rate, nb.rear_age, nb.rear_echo)
+        if plan is not None:  # zero-delay too: last tick's estimates
+            echo = lay.other_ext[plan.via[other]] == lay.owner[:, None]
+            return nb._replace(plan=plan.est[other], plan_echo=echo)
         return nb
 
     @property
@@ -203,7 +211,17 @@ class Simulation:
         each with the same metrics and summary a single ``run`` gives."""
         return self._fly(duration_s, log_every, log=False)
 
+    def calibrate(self) -> None:
+        """Fly every run's drones alone for their speed curves (``sim.calibration``) and
+        give them to the meeting law."""
+        from sim.calibration import speed_curves  # (sim.calibration flies Simulations)
+
+        self.guidance.law.set_curves(*speed_curves([(r.cfg, r.seed) for r in self.runs]))
+        self.needs_curves = False
+
     def _fly(self, duration_s, log_every: int, log: bool) -> list[Result]:
+        if self.needs_curves:
+            self.calibrate()
         duration = self.cfg.sim.duration_s if duration_s is None else duration_s
         steps = round(duration / self.dt) + (1 if self._k == 0 else 0)
         n, n_runs = self.paths.n, len(self.runs)
