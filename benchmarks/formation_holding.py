@@ -3,7 +3,9 @@
 Run: ``python benchmarks/formation_holding.py [--seeds N] [--quick]`` (``make bench`` runs it).
 Each scenario is flown by the batch simulator for seeds 0..N-1 under three laws: the paper's
 (the reference, unchanged), ``rearmost`` without speed adaptation, and ``rearmost`` with it
-(``speed_adapt_s``, the product's). Beside every measured time stands the scenario's physical
+(``speed_adapt_s``, the product's), and on wind_mismatch_8 the ``meeting`` law (the bound's
+plan on each drone's calibrated speed curve: batch simulator only). Beside every measured time
+stands the scenario's physical
 bound for that seed (``sim.bounds``: the drone pair that must close the most ground at its
 fastest closing speed, measured on the plant, plus path capture and one window). "Converged"
 is the first time after which every neighbour gap stays below 1 m; the residual is the RMS of
@@ -29,6 +31,8 @@ from sim.bounds import convergence_bound  # noqa: E402
 from sim.simulator import Simulation  # noqa: E402
 
 CONFIGS = ROOT / "configs"
+MEETING = "meeting (batch only, calibrated curves)"
+LAWS = ("paper", "rearmost", "rearmost + speed adaptation")
 
 
 def scenario(name: str, base: str, wind_mps: float = 0.0, offsets: bool | None = None,
@@ -66,6 +70,8 @@ def law(data: dict, which: str, adapted_from: dict, own: dict | None = None) -> 
         c.update(law="paper", speed_adapt_s=0.0, damping_s=0.0)
     elif which == "rearmost":
         c.update(law="rearmost", speed_adapt_s=0.0, damping_s=0.0)
+    elif which == MEETING:
+        c.update(law="meeting")
     else:  # the product's: the scenario's own adaptive settings, else default_8's
         c.update(law="rearmost")
         if not c.get("speed_adapt_s"):
@@ -91,6 +97,7 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=10)
     ap.add_argument("--quick", action="store_true", help="2 seeds, for a smoke run")
     ap.add_argument("--scenario", default="", help="only scenarios whose name contains this")
+    ap.add_argument("--law", default="", help="only laws whose name contains this")
     args = ap.parse_args()
     seeds = range(2 if args.quick else args.seeds)
     product = load_config(CONFIGS / "wind_mismatch_8.yaml").model_dump(mode="json")
@@ -101,7 +108,11 @@ def main() -> None:
         if args.scenario not in name:
             continue
         duration = max(400.0, float(data["sim"]["duration_s"]))
-        for which in ("paper", "rearmost", "rearmost + speed adaptation"):
+        laws = LAWS + ((MEETING,) if data["name"] == "wind_mismatch_8" and own is None and any(
+            d["airspeed_offset_mps"] for d in data["drones"]) else ())
+        for which in laws:
+            if args.law not in which:
+                continue
             runs = [fly(law(data, which, product, own), s, duration) for s in seeds]
             bounds = [b for _, _, b, _ in runs]
             conv = [c for c, _, _, _ in runs]

@@ -304,7 +304,5 @@ def make_consensus(law: str, layout: EdgeLayout, v: float, epsilon: float, floor
         return RearmostConsensus(layout, v, floor, slope, k_i, max_age_s, damping_s,
                                  None if kernels is None else kernels.rearmost_desired)
     if law == "meeting":
-        tail = RearmostConsensus(layout, v, floor, slope, k_i, max_age_s, damping_s,
-                                 None if kernels is None else kernels.rearmost_desired)
-        return MeetingConsensus(layout, v, floor, horizon_s, curve_s, lag_s, tail)
+        return MeetingConsensus(layout, v, floor, horizon_s, curve_s, lag_s)
     raise ValueError(f"unknown consensus law {law!r}; expected one of {CONSENSUS_LAWS}")

@@ -14,24 +14,28 @@ recomputed every tick (``benchmarks/bound_oracle.py`` measured it centralised)::
     tau_j = max((F - y_j) / (top_j - cap_F), (y_j - R) / (top_R - cap_j))   own time to meet
     tau   = max(H, max_j tau_j)
     lo    = max_j (y_j + cap_j tau),    hi = min_j (y_j + top_j tau)
-    meet  = clip((F + R) / 2 + V_min tau, lo, hi)
+    meet  = clip(R' + V_min tau, lo, hi)
     u_j   = clip((meet - y_j) / tau, cap_j, top_j)
+
+with R' = R while apart and, once max_j tau_j <= H, R' = R - T_w / 2 (rate_R - V_min): the
+rear's x_bar extrapolated at the pack's speed rather than its own measured rate.
 
 While the formation is apart, the pair that binds flies at its extremes and every other drone
 arrives at the same point at the same time, so no fast drone from behind overtakes a slow one
 ahead (what costs the ``rearmost`` law up to 2x the bound: ``guidance.consensus``). Within
-``H`` of meeting it is a proportional law of slope 1 / H about the pack's middle moving at the
-slowest drone's top speed, the fastest the formation can hold together. Once the time to meet
-at the extremes (max_j tau_j, before the floor H) is below ``TAIL_S`` the formation has met and
-the ``tail`` law holds it: the ``rearmost`` law, stepped every tick so that its estimate is
-current. Left to the plan's own tail (the pack's middle is two extremes, which change hands)
-the gaps kept a limit cycle of 0.25-0.46 m RMS after converging on wind_mismatch_8; handed to
-the rearmost law they settle (README "Formation holding"). The hand-over is sensitive:
-at 0.5 s instead of 1 s seed 2 took 1.83x its bound instead of 1.29x (handed over with gaps of
-~1 m, the rearmost law's fast rear drew the pack from the slowest drone again), and capping
-the tail at the slowest top speed left 0.30-0.34 m RMS. Only the pairs with the front or the
-rear drone enter tau: centralised against every pair (seeds 1, 5, 7, 8 of wind_mismatch_8,
-H = 15 s) the times were the same or shorter.
+``H`` of meeting it is a proportional law of slope 1 / H about the rear moving at the slowest
+drone's top speed, the fastest the formation can hold together. Measured on wind_mismatch_8
+(seeds 0-9, README "Formation holding"), the tail's reference decides the residual:
+
+- the pack's middle (F + R) / 2, on the extremes' own rates: a limit cycle of 0.25-0.46 m RMS
+  after converging (the extremes change hands, and their measured rates ripple);
+- the same at V_min once met: 0.20-0.31 m; the rear at V_min (this law): 0.21-0.29 m;
+- handing the met formation to the ``rearmost`` law: 0.15-0.29 m, but its reference is the
+  rear's top speed, which drew the pack away from the slowest drone again (seed 7: 1.58x the
+  bound, against 1.35x), and handed over at 0.5 s to meet instead of 1 s, 1.83x on seed 2.
+
+Only the pairs with the front or the rear drone enter tau: centralised against every pair
+(seeds 1, 5, 7, 8, H = 15 s) the times were the same or shorter.
 
 Distributed: F (with cap_F and its rate), R (with top_R and its rate), V_min, tau, lo and hi
 are each a max or a min over the drones, propagated over the graph as the ``rearmost`` law's
@@ -45,7 +49,7 @@ the speed factor rho alone (``guidance.adaptation``, learned in flight) gave up 
 and the wind triangle's curve 2.2x. ``sim.calibration`` flies each drone alone for its curve.
 u is asked through the curve for the first ``curve_s`` seconds and as u / rho afterwards
 (rho has then been measured at the amplitude flown, which the curve, flown alone, misses by a
-few cm/s: left on the curve the formation keeps a steady gap of ~1.5 m).
+few cm/s: the rearmost law asked through the curve alone kept a steady gap of 1.6 m).
 
 Not relayed over MAVLink (``RELAYED_LAWS``): the wire carries the ``rearmost`` estimate only.
 """
@@ -60,7 +64,6 @@ from guidance.graph import EdgeLayout, owner_min
 F, CAP_F, RATE_F, R, TOP_R, RATE_R, V_MIN, TAU, LO, HI = range(10)
 COLUMNS = 10
 TAU_MAX_S = 3600.0  # a pair that cannot close (top <= cap) reads this long
-TAIL_S = 1.0  # the tail law holds the formation once the time to meet is below this [s]
 
 
 class MeetingConsensus:
@@ -69,9 +72,7 @@ class MeetingConsensus:
     name = "meeting"
 
     def __init__(self, layout: EdgeLayout, v: float, floor: float, horizon_s: float,
-                 curve_s: float, lag_s: float, tail=None) -> None:
-        """``tail``: the law that holds the formation once met (a ``RearmostConsensus``,
-        stepped every tick so its estimate is current; None: the plan's own tail)."""
+                 curve_s: float, lag_s: float) -> None:
         if not horizon_s > 0:
             raise ValueError(f"meeting law: horizon_s must be > 0 s, got {horizon_s}")
         n = layout.n
@@ -84,7 +85,6 @@ class MeetingConsensus:
         self.tau = np.zeros(n)  # ... and time left to it [s]
         self.e = np.zeros(n)  # own distance ahead of the rear estimate [m]
         self.elapsed_s = 0.0
-        self.tail = tail
 
     def set_curves(self, model_mps: np.ndarray, achieved_mps: np.ndarray) -> None:
         """Each drone's speed curve: ``achieved_mps`` (K, N) flown at the model speeds
@@ -134,7 +134,10 @@ class MeetingConsensus:
         lo, hi = y + cap * tau, y + top * tau
         self._take(-lo, lo[:, None], -cand[:, LO], cand[:, [LO]], ok[:, LO], LO)
         self._take(hi, hi[:, None], cand[:, HI], cand[:, [HI]], ok[:, HI], HI)
-        centre = 0.5 * (f + r) + est[:, V_MIN] * tau
+        # the rear's lag-free average; once met, extrapolated at the pack's speed, not its own
+        rear = np.where(raw <= self.horizon_s, r + self.lag_s * (est[:, V_MIN] - est[:, RATE_R]),
+                        r)
+        centre = rear + est[:, V_MIN] * tau
         self.meet[:] = np.minimum(np.maximum(centre, est[:, LO]), est[:, HI])
         self.tau[:] = tau
         self.e[:] = y - r
@@ -143,11 +146,7 @@ class MeetingConsensus:
             asked = u / rho
         else:
             asked = model_speed(u, model, achieved)
-        out = np.minimum(np.maximum(asked, self.floor), self.v)
-        if self.tail is None:
-            return out
-        held = self.tail.desired(x_bar, x_bar_dot, nb, dt_s, rho)
-        return np.where(raw <= TAIL_S, held, out)
+        return np.minimum(np.maximum(asked, self.floor), self.v)
 
     def _take(self, own_key, own, cand_key, cand, ok, col: int) -> None:
         """Columns ``col``.. of ``est`` (and ``via``): each drone's own row of ``own``

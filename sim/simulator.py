@@ -174,9 +174,9 @@ class Simulation:
         law = g.law
         if law.name == "paper":
             return NeighbourValues(g.x_bar[other])
-        plan = law if law.name == "meeting" else None
-        if plan is not None:
-            law = plan.tail  # the rearmost estimate it holds the formation with
+        if law.name == "meeting":  # zero-delay too: last tick's estimates
+            echo = lay.other_ext[law.via[other]] == lay.owner[:, None]
+            return NeighbourValues(g.x_bar[other], plan=law.est[other], plan_echo=echo)
         buf = self._relay
         if buf is None or buf[0] is not lay:
             e = other.size
@@ -188,9 +188,6 @@ class Simulation:
         relay(g.x_bar, law.rear, law.rear_rate, law.rear_age, law.via, other, lay.owner,
               lay.other_ext, self.dt, self.gains.advance_floor, nb.x_bar, nb.rear,
               nb.rear_rate, nb.rear_age, nb.rear_echo)
-        if plan is not None:  # zero-delay too: last tick's estimates
-            echo = lay.other_ext[plan.via[other]] == lay.owner[:, None]
-            return nb._replace(plan=plan.est[other], plan_echo=echo)
         return nb
 
     @property

@@ -5,32 +5,29 @@ import pytest
 
 from guidance.consensus import NeighbourValues, make_consensus
 from guidance.graph import EdgeLayout
-from guidance.meeting import COLUMNS, HI, LO, RATE_F, TAIL_S, TAU, V_MIN, F, R, model_speed
+from guidance.meeting import COLUMNS, HI, LO, RATE_F, TAU, V_MIN, F, R, model_speed
 
 CHAIN = [(0, 1), (1, 2), (2, 3)]
 V, FLOOR, H = 8.0, 3.0, 13.0
 
 
-def _law(n, edges, top, cap, horizon_s=H):
+def _law(n, edges, top, cap, horizon_s=H, lag_s=0.0):
     """A meeting law whose drones' curves are straight from ``cap`` (at the floor) to
     ``top`` (at v): achieved = cap + (model - floor) (top - cap) / (v - floor)."""
     lay = EdgeLayout(n, edges)
     law = make_consensus("meeting", lay, V, 2.0, FLOOR, 0.06, damping_s=5.0,
-                         horizon_s=horizon_s, lag_s=0.0)
+                         horizon_s=horizon_s, lag_s=lag_s)
     law.set_curves(np.array([FLOOR, V]), np.vstack([cap, top]))
     return law
 
 
 def _tick(law, x_bar, rate, dt_s=0.01, rho=None):
-    """One tick with the simulator's zero-delay relay (last tick's estimates, split horizon;
-    the tail's rearmost estimate relayed as sim.simulator relays it)."""
-    lay, tail = law.layout, law.tail
+    """One tick with the simulator's zero-delay relay (last tick's estimates, split
+    horizon), as sim.simulator relays them."""
+    lay = law.layout
     other = lay.other
     echo = lay.other_ext[law.via[other]] == lay.owner[:, None]
-    nb = NeighbourValues(x_bar[other], None, tail.rear[other] + tail.rear_rate[other] * dt_s,
-                         tail.rear_rate[other], tail.rear_age[other] + dt_s,
-                         lay.other_ext[tail.via[other]] == lay.owner,
-                         plan=law.est[other], plan_echo=echo)
+    nb = NeighbourValues(x_bar[other], plan=law.est[other], plan_echo=echo)
     return law.desired(x_bar, rate, nb, dt_s, rho)
 
 
@@ -94,17 +91,18 @@ def test_a_front_that_falls_back_is_forgotten_within_the_graphs_diameter():
     assert law.est[:, R] == pytest.approx([-50.0] * 4)
 
 
-def test_once_met_the_rearmost_law_holds_the_formation():
+def test_once_met_the_pack_closes_on_the_rear_moving_at_the_slowest_top_speed():
     top, cap = np.array([6.0, 7.0]), np.array([4.0, 5.0])
-    law = _law(2, [(0, 1)], top, cap)
-    x_bar, rate = np.array([0.3, 0.0]), np.array([V, V])
-    for _ in range(3):
-        out = _tick(law, x_bar, rate, rho=np.ones(2))
-    raw = max(0.3 / (7.0 - 4.0), 0.0)
-    assert raw < TAIL_S and law.tau == pytest.approx([H, H])
-    # the tail's own output: drone 1 is its rear and flies straight (v), drone 0 closes on it
-    assert out[1] == V
-    assert out[0] < V
+    law = _law(2, [(0, 1)], top, cap, lag_s=5.0)
+    x_bar, rate = np.array([1.3, 0.0]), np.array([6.0, 6.2])
+    for _ in range(5):
+        out = _tick(law, x_bar, rate, dt_s=1e-9)
+    # y = x_bar + 5 rate = 31.3, 31.0: 0.1 s to meet, so tau is the floor H
+    assert law.tau == pytest.approx([H, H])
+    # the rear's x_bar extrapolated at V_min (6.0 m/s), not at its own 6.2: 30 m
+    assert law.meet == pytest.approx([30.0 + 6.0 * H] * 2)
+    # slope 1 / H about it: each drone V_min less its own y ahead of that point over H
+    assert _achieved(law, out) == pytest.approx([6.0 - 1.3 / H, 6.0 - 1.0 / H])
 
 
 def test_model_speed_inverts_each_drones_curve_and_clamps_to_its_ends():
