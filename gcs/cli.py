@@ -19,7 +19,7 @@ import sys
 import warnings
 from pathlib import Path
 
-from formation.config import ConfigError, FormationConfig, load_config
+from formation.config import ConfigError, FormationConfig, load_config, relayable
 from gcs.cli_errors import FIGURES, WEB, MissingExtraError, UsageError, needs_station
 from gcs.cli_records import _export, _replay, _report, _sessions
 from gcs.cli_sweep import add_sweep_parser
@@ -63,7 +63,7 @@ def _agent(args: argparse.Namespace) -> int:
     from airborne.stock.serve import serve_agent
     from wire.urls import parse_link
 
-    cfg = load_config(args.config)
+    cfg = relayable(load_config(args.config), args.config)
     for flag, url in (("--autopilot", args.autopilot), ("--station", args.station)):
         try:
             parse_link(url)
@@ -83,7 +83,7 @@ def _station(args: argparse.Namespace) -> int:
     from gcs.core.headless import serve
     from wire.urls import parse_link
 
-    cfg = load_config(args.config)
+    cfg = relayable(load_config(args.config), args.config)
     st = cfg.station
     links = [("--link", u) for u in args.link] or [
         (f"station.links[{k}]", u) for k, u in enumerate(st.links)]
@@ -121,7 +121,7 @@ def _swarm(args: argparse.Namespace) -> int:
     from sim.swarm import run_swarm
     from wire.urls import parse_drones, parse_link
 
-    cfg = load_config(args.config)
+    cfg = relayable(load_config(args.config), args.config)
     try:
         link = parse_link(args.gcs)
         only = parse_drones(args.drones) if args.drones else None
@@ -156,7 +156,8 @@ def _serve(args: argparse.Namespace, demo: bool = False) -> int:
     from wire.urls import parse_link
 
     config = Path(args.config) if getattr(args, "config", None) else DEFAULT_CONFIG
-    cfg = load_config(config)  # a bad config exits 2 here, before the server starts
+    # a bad config exits 2 here, before the server starts
+    cfg = relayable(load_config(config), str(config))
     links = getattr(args, "link", None) or None
     if demo:
         links = ["udpin:127.0.0.1:0"]  # the demo swarm finds the port it gets

@@ -68,6 +68,21 @@ def test_invalid_config_exits_2_naming_the_field(tmp_path):
     assert r.stdout == ""  # nothing ran
 
 
+def test_a_batch_only_law_flies_in_simulate_and_is_refused_by_the_live_commands(tmp_path):
+    cfg = tmp_path / "meeting.yaml"
+    cfg.write_text((ROOT / "configs/delta_3.yaml").read_text().replace(
+        "law: rearmost", "law: meeting"))
+    assert "law: meeting" in cfg.read_text()
+    r = fgcs("simulate", str(cfg), "--duration", "60")
+    assert r.returncode == 0, r.stderr
+    for args in (["station", "--config", str(cfg), "--duration", "1"],
+                 ["sim", "swarm", str(cfg), "--duration", "1"],
+                 ["demo", "--config", str(cfg)]):
+        r = fgcs(*args)
+        assert r.returncode == 2, (args, r.stderr)
+        assert "gains.consensus.law: 'meeting' is flown by the batch simulator only" in r.stderr
+
+
 @pytest.mark.parametrize("args", [["--log-every", "0"], ["--duration", "-5"]])
 def test_bad_arguments_exit_2(args):
     r = fgcs("simulate", "configs/delta_3.yaml", *args)

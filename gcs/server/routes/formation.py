@@ -16,7 +16,7 @@ import yaml
 from fastapi import APIRouter, HTTPException, Request
 from pydantic import BaseModel
 
-from formation.config import ConfigError, FormationConfig, parse_config
+from formation.config import ConfigError, FormationConfig, parse_config, relayable
 from gcs.core.formation_ops import ApplyRefusedError, diff
 from gcs.server.auth import Reader, Writer
 from gcs.server.deps import Live, LiveManager, Manager, Station, Who
@@ -86,7 +86,7 @@ def _load(raw: bytes, is_json: bool, source: str) -> FormationConfig:
                                   f"config (more than {MAX_NODES} values or nested deeper "
                                   f"than {MAX_DEPTH})", "problems": []})
     try:
-        return parse_config(data, source)
+        return relayable(parse_config(data, source), source)
     except ConfigError as exc:
         raise _problems(exc) from None
 
@@ -136,7 +136,7 @@ def _variant(station, **changes) -> FormationConfig:
         else:
             data[key] = value
     try:
-        return parse_config(data, "edit")
+        return relayable(parse_config(data, "edit"), "edit")
     except ConfigError as exc:
         raise _problems(exc) from None
 

@@ -115,6 +115,19 @@ def test_a_broken_config_is_refused_with_field_paths_and_changes_nothing(client)
     assert client.get("/api/formation", headers=R).json() == before
 
 
+def test_a_batch_only_law_is_refused_for_the_live_formation(client):
+    # the wire carries the rearmost estimate only: the meeting law is the batch simulator's
+    cfg = yaml.safe_load(DELTA.read_text())
+    cfg["gains"]["consensus"]["law"] = "meeting"
+    before = client.get("/api/formation", headers=R).json()
+    r = client.post("/api/formation/apply",
+                    files={"file": ("meeting.yaml", yaml.safe_dump(cfg))}, headers=W)
+    assert r.status_code == 422
+    locs = {p["loc"]: p["msg"] for p in r.json()["detail"]["problems"]}
+    assert "batch simulator only" in locs["gains.consensus.law"]
+    assert client.get("/api/formation", headers=R).json() == before
+
+
 @pytest.mark.parametrize(("where", "literal", "loc"), [
     (("gains", "v_mps"), ".inf", "gains.v_mps"),
     (("gains", "v_mps"), "1e308", "gains.v_mps"),
