@@ -24,9 +24,9 @@ import numpy as np
 
 from formation.config import FormationConfig
 from guidance.graph import EdgeLayout
+from sim.calibration import CALIBRATION_S
 from sim.simulator import Simulation
 
-CALIBRATION_S = 80.0  # each drone alone; speeds averaged over the last half
 CAPTURED_M = 2.0
 
 

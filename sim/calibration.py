@@ -4,37 +4,39 @@ A curve is the average path speed a drone achieves [m/s] at each of ``CURVE_POIN
 speeds asked of its amplitude law, from the cap's (``Gains.floor``) to v: the plan asks each
 drone for an achieved speed, and only the drone's own curve says which model speed gives it
 (``guidance.meeting``: in a crosswind the oscillation costs more than the model says, and not
-in proportion). Here every drone is flown alone through the same plant, wind and guidance as
-its flight, for ``sim.bounds.CALIBRATION_S`` at each point, as a calibration leg would fly it
-on a real airframe; the speed is the distance covered over the last half, over that time
-(as ``sim.bounds.speed_alone`` measures the bound's two ends). All runs of a batch and all
-drones are flown at once: the drones are alone (no edges), the runs side by side.
+in proportion). Every drone is flown alone through the same plant, wind and guidance as its
+flight, for ``CALIBRATION_S`` at each point, as a calibration leg would fly it on a real
+airframe; the speed is the distance covered over the last half, over that time (as
+``sim.bounds`` measures the bound's two ends). All runs of a batch and all drones are flown at
+once: the drones are alone (no edges), the runs side by side.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from guidance.graph import EdgeLayout
-from sim.bounds import CALIBRATION_S
 
+CALIBRATION_S = 80.0  # each drone alone at each point; speeds over the last half
 CURVE_POINTS = 9
 
 
-def speed_curves(runs, points: int = CURVE_POINTS) -> tuple[np.ndarray, np.ndarray]:
-    """(model speeds (K, N), achieved speeds (K, N)) [m/s] of every drone of ``runs``
-    ((config, seed) pairs of one ``sim.batch.structure_key``), N the drones of all runs in
-    order; each drone's model speeds run from its floor to its v."""
-    from sim.batch import batch  # (sim.batch builds on the simulator, which calls us)
-
-    probe = batch(runs)
-    g = probe.gains
-    n = probe.paths.n
-    lo, hi = np.broadcast_to(g.floor, (n,)), np.broadcast_to(g.v, (n,))
-    model = lo + np.linspace(0.0, 1.0, points)[:, None] * (hi - lo)
-    achieved = np.empty((points, n))
+def speed_curves(fresh: Callable[[], object],
+                 points: int = CURVE_POINTS) -> tuple[np.ndarray, np.ndarray]:
+    """(model speeds (K, N), achieved speeds (K, N)) [m/s] of every drone of the simulation
+    that ``fresh`` builds anew at each call (``sim.simulator.Simulation`` of the runs to
+    calibrate, before its first tick); each drone's model speeds run from its floor to v."""
+    model = achieved = None
     for k in range(points):
-        sim = batch(runs)
+        sim = fresh()
+        n = sim.paths.n
+        if model is None:
+            g = sim.gains
+            lo, hi = np.broadcast_to(g.floor, (n,)), np.broadcast_to(g.v, (n,))
+            model = lo + np.linspace(0.0, 1.0, points)[:, None] * (hi - lo)
+            achieved = np.empty((points, n))
         sim.needs_curves = False  # no law flies here
         sim.layout = sim.guidance.layout = EdgeLayout(n, [])
         sim.guidance.law.desired = lambda *a, m=model[k], **kw: m

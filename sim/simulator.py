@@ -19,6 +19,7 @@ from guidance.graph import EdgeLayout
 from guidance.kernels import Kernels
 from guidance.pathset import PathSet, PathSpec
 from sim import compiled
+from sim.calibration import speed_curves
 from sim.dynamics import Unicycles, Wind, unicycle_step
 
 LOG_FIELDS = ("x_m", "y_m", "heading_rad", "x", "x_bar", "phi", "gamma", "amplitude", "e",
@@ -140,7 +141,7 @@ class Simulation:
                kernels: Kernels | None = None) -> None:
         """``gains`` (per-drone for a batch) and ``wind_of`` (the runs' winds as one) come
         from ``sim.batch``; a single run uses its config's gains and its own wind."""
-        self.runs = runs
+        self.runs, self._made_with = runs, (gains, wind_of)
         cfg = runs[0].cfg
         self.cfg, self.ids, self.seed = cfg, runs[0].ids, runs[0].seed
         sizes = [len(r.specs) for r in runs]
@@ -211,9 +212,14 @@ class Simulation:
     def calibrate(self) -> None:
         """Fly every run's drones alone for their speed curves (``sim.calibration``) and
         give them to the meeting law."""
-        from sim.calibration import speed_curves  # (sim.calibration flies Simulations)
+        runs, (gains, wind_of) = self.runs, self._made_with
 
-        self.guidance.law.set_curves(*speed_curves([(r.cfg, r.seed) for r in self.runs]))
+        def fresh() -> Simulation:
+            sim = Simulation.__new__(Simulation)
+            sim._setup(runs, gains, wind_of, self.kernels)
+            return sim
+
+        self.guidance.law.set_curves(*speed_curves(fresh))
         self.needs_curves = False
 
     def _fly(self, duration_s, log_every: int, log: bool) -> list[Result]:

@@ -13,6 +13,7 @@ from formation.config import load_config, parse_config
 from sim.batch import batch
 from sim.bounds import convergence_bound
 from sim.calibration import speed_curves
+from sim.simulator import Simulation
 from tests import CONFIGS
 
 SEEDS = range(5)
@@ -44,7 +45,7 @@ def test_the_meeting_law_converges_within_one_and_a_half_bounds(seed, flights):
 def test_each_drones_curve_ends_at_the_bounds_own_speeds():
     # the calibration flies what sim.bounds flies at its two ends (v and the cap's speed)
     cfg = _meeting_config()
-    model, achieved = speed_curves([(cfg, 3)])
+    model, achieved = speed_curves(lambda: Simulation(cfg, 3))
     bound = convergence_bound(cfg, 3)
     assert np.allclose(model[[0, -1]], [[cfg.gains.gains().floor], [8.0]])
     assert achieved[-1] == pytest.approx(bound.top_mps, abs=0.02)
