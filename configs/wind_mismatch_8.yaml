@@ -4,7 +4,10 @@
 # the amplitude cap: every gap a model-based law leaves is Delta v / slope (15-20 m here, and
 # the rear role hunts between drones). The rearmost law with speed adaptation learns each
 # drone's achieved / model speed and closes them all: README "Formation holding" measures it
-# (bound, convergence time and residual per seed; `benchmarks/formation_holding.py`).
+# (bound, convergence time and residual per seed; `benchmarks/formation_holding.py`). With
+# `law: meeting` the batch simulator (`fgcs simulate`, `fgcs sweep`) flies the bound's own plan
+# on each drone's calibrated speed curve: 1.13-1.39x the bound where rearmost needs up to 2x;
+# the wire does not carry it, so the station and agents refuse it (README, Limitations).
 name: wind_mismatch_8
 description: default_8 in a 4 m/s crosswind with airspeed offsets of up to +-1 m/s.
 home: {lat_deg: 37.1773, lon_deg: -3.5986, alt_m: 720.0}
@@ -33,7 +36,7 @@ gains:
     a_max_m: 12.933              # 0.97 v/w
     filter_radps: 2.0            # A follows A_d smoothly (never jumps)
   consensus:
-    law: rearmost
+    law: rearmost                # meeting: batch only (see the top of this file)
     slope_mps_per_m: 0.06        # lower than still air's 0.12: the approach is slower in wind
     k_i_mps_per_m_s: 0.0
     max_age_s: 5.0
