@@ -49,7 +49,13 @@ the speed factor rho alone (``guidance.adaptation``, learned in flight) gave up 
 and the wind triangle's curve 2.2x. ``sim.calibration`` flies each drone alone for its curve.
 u is asked through the curve for the first ``curve_s`` seconds and as u / rho afterwards
 (rho has then been measured at the amplitude flown, which the curve, flown alone, misses by a
-few cm/s: the rearmost law asked through the curve alone kept a steady gap of 1.6 m).
+few cm/s: the rearmost law asked through the curve alone kept a steady gap of 1.6 m). A curve
+measured wrong is caught where it matters most, at the top: a drone that has flown at
+amplitude 0 for ``TOP_HELD_S`` knows its top exactly (rho v), and takes it where it reads
+``TOP_WRONG_MPS`` below the curve's. On paper_flight_2, whose curves are flown in 0.8 m/s
+gusts, the slowest drone's top read a few tenths high and left steady gaps of up to 7 m
+(``horizon_s`` x the error); corrected, 0.08-0.26 m. Taken at once instead of after 10 s at
+A = 0, rho's lag after a change of amplitude moved seed 7 of wind_mismatch_8 to 0.32 m RMS.
 
 Not relayed over MAVLink (``RELAYED_LAWS``): the wire carries the ``rearmost`` estimate only.
 """
@@ -64,6 +70,8 @@ from guidance.graph import EdgeLayout, owner_min
 F, CAP_F, RATE_F, R, TOP_R, RATE_R, V_MIN, TAU, LO, HI = range(10)
 COLUMNS = 10
 TAU_MAX_S = 3600.0  # a pair that cannot close (top <= cap) reads this long
+TOP_HELD_S = 10.0  # at amplitude 0 this long, a drone's rho v is its top speed [s]
+TOP_WRONG_MPS = 0.1  # ... which replaces the curve's once this much lower [m/s]
 
 
 class MeetingConsensus:
@@ -85,6 +93,9 @@ class MeetingConsensus:
         self.tau = np.zeros(n)  # ... and time left to it [s]
         self.e = np.zeros(n)  # own distance ahead of the rear estimate [m]
         self.elapsed_s = 0.0
+        self.asked = np.full(n, v)  # the model speed asked last tick [m/s]
+        self.top: np.ndarray | None = None  # top speeds in use [m/s] (the curve's at first)
+        self._held = np.zeros(n)  # time asked v without a break [s]
 
     def set_curves(self, model_mps: np.ndarray, achieved_mps: np.ndarray) -> None:
         """Each drone's speed curve: ``achieved_mps`` (K, N) flown at the model speeds
@@ -109,7 +120,7 @@ class MeetingConsensus:
             raise ValueError("meeting law: the neighbours' estimates are not relayed here "
                              "(the batch simulator flies this law; the wire does not)")
         model, achieved = self.curves
-        top, cap = achieved[-1], achieved[0]
+        top, cap = self._top_speed(rho, dt_s), achieved[0]
         self.elapsed_s += dt_s
         y = x_bar + x_bar_dot * self.lag_s
         rate = x_bar_dot
@@ -146,7 +157,21 @@ class MeetingConsensus:
             asked = u / rho
         else:
             asked = model_speed(u, model, achieved)
-        return np.minimum(np.maximum(asked, self.floor), self.v)
+        self.asked = np.minimum(np.maximum(asked, self.floor), self.v)
+        return self.asked
+
+    def _top_speed(self, rho, dt_s: float) -> np.ndarray:
+        """Each drone's top speed [m/s]: its curve's, or rho v where the drone has flown at
+        amplitude 0 for ``TOP_HELD_S`` after ``curve_s`` and rho v reads ``TOP_WRONG_MPS``
+        lower (the curve was measured wrong, e.g. in gusts; rho's own lag is over by then)."""
+        if self.top is None:
+            self.top = self.curves[1][-1].copy()
+        if rho is None or self.elapsed_s < self.curve_s:
+            return self.top
+        self._held = np.where(self.asked >= self.v - 1e-9, self._held + dt_s, 0.0)
+        wrong = (self._held >= TOP_HELD_S) & (rho * self.v < self.curves[1][-1] - TOP_WRONG_MPS)
+        self.top = np.where(wrong, rho * self.v, self.top)
+        return self.top
 
     def _take(self, own_key, own, cand_key, cand, ok, col: int) -> None:
         """Columns ``col``.. of ``est`` (and ``via``): each drone's own row of ``own``

@@ -105,6 +105,27 @@ def test_once_met_the_pack_closes_on_the_rear_moving_at_the_slowest_top_speed():
     assert _achieved(law, out) == pytest.approx([6.0 - 1.3 / H, 6.0 - 1.0 / H])
 
 
+def test_a_top_speed_the_curve_reads_too_high_is_replaced_by_what_the_drone_flies_at_a_0():
+    # drone 1's curve says 7 m/s at the top; flown at A = 0 (asked v) it makes rho v = 6.6
+    top, cap = np.array([6.0, 7.0]), np.array([4.0, 5.0])
+    law = _law(2, [(0, 1)], top, cap)
+    law.curve_s = 1.0
+    rho = np.array([6.0 / V, 6.6 / V])
+    x_bar, rate = np.array([0.0, -400.0]), np.array([4.0, 6.6])  # drone 1 far behind: at its top
+    seen = []
+    for _ in range(1200):  # 12 s of 10 ms ticks, each drone where its rate takes it
+        out = _tick(law, x_bar, rate, dt_s=0.01, rho=rho)
+        seen.append(law.top.copy())
+        x_bar = x_bar + rate * 0.01
+    assert out[1] == pytest.approx(V)  # it flies at A = 0 throughout
+    seen = np.array(seen)
+    # the curve's top until 10 s at A = 0 after curve_s (1 s), then rho v; drone 0's, within
+    # 0.1 m/s of its curve, is never touched
+    assert seen[1050, 1] == 7.0 and seen[-1, 1] == pytest.approx(6.6)
+    assert np.all(seen[:, 0] == 6.0)
+    assert law.est[:, V_MIN] == pytest.approx([6.0, 6.0])
+
+
 def test_model_speed_inverts_each_drones_curve_and_clamps_to_its_ends():
     model = np.array([[4.0, 4.0], [6.0, 6.0], [8.0, 8.0]])
     achieved = np.array([[3.0, 3.5], [5.0, 5.0], [7.0, 5.0]])  # drone 1 flat above 6 m/s
