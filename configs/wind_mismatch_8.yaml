@@ -6,7 +6,7 @@
 # drone's achieved / model speed and closes them all: README "Formation holding" measures it
 # (bound, convergence time and residual per seed; `benchmarks/formation_holding.py`). With
 # `law: meeting` the batch simulator (`fgcs simulate`, `fgcs sweep`) flies the bound's own plan
-# on each drone's calibrated speed curve: 1.13-1.39x the bound where rearmost needs up to 2x;
+# on each drone's calibrated speed curve: 1.13-1.45x the bound where rearmost needs up to 2x;
 # the wire does not carry it, so the station and agents refuse it (README, Limitations).
 name: wind_mismatch_8
 description: default_8 in a 4 m/s crosswind with airspeed offsets of up to +-1 m/s.
