@@ -64,7 +64,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from guidance.graph import EdgeLayout, owner_min
+from guidance.graph import EdgeLayout
 
 # the estimates each drone keeps and relays, one column each (``est``, ``via``)
 F, CAP_F, RATE_F, R, TOP_R, RATE_R, V_MIN, TAU, LO, HI = range(10)
@@ -177,15 +177,10 @@ class MeetingConsensus:
         """Columns ``col``.. of ``est`` (and ``via``): each drone's own row of ``own``
         (N, m), or the usable (``ok``) neighbour copy of ``cand`` (E, m) whose key is least
         where it is below the drone's own key (the caller negates keys for a maximum)."""
-        lay = self.layout
         key = np.where(ok & np.isfinite(cand_key), cand_key, np.inf)
-        best = owner_min(key, lay.owner, lay.starts, lay.with_neighbours, lay.n)
-        pick = np.full(lay.n, -1)
-        if lay.owner.size:
-            hit = np.flatnonzero(np.isfinite(key) & (key == best[lay.owner]))
-            pick[lay.owner[hit]] = hit
-        take = (pick >= 0) & (best < own_key)
-        rows = cand[np.maximum(pick, 0)] if cand.size else own
+        best, pick = self.layout.neighbour_argmin(key)  # inf, and entry 0, with none usable
+        take = best < own_key
+        rows = cand[pick] if cand.size else own
         self.est[:, col:col + own.shape[1]] = np.where(take[:, None], rows, own)
         self.via[:, col:col + own.shape[1]] = np.where(take, pick, -1)[:, None]
 
