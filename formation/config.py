@@ -25,7 +25,7 @@ from pydantic import (
 )
 
 from formation.gains import GAIN_TABLE, at_path
-from guidance.consensus import RELAYED_LAWS
+from guidance.consensus import not_relayed
 from guidance.formation import Gains
 from guidance.graph import components, has_cycle
 from guidance.pathset import EllipseSpec, LineSpec, PathSpec
@@ -386,12 +386,9 @@ def relayable(cfg: FormationConfig, source: str) -> FormationConfig:
     """``cfg`` if the wire can fly it, else ``ConfigError``: the station, the agents and the
     simulated swarm relay the laws of ``guidance.consensus.RELAYED_LAWS`` only (the
     ``meeting`` law is the batch simulator's)."""
-    law = cfg.gains.consensus.law
-    if law not in RELAYED_LAWS:
-        raise ConfigError(source, [("gains.consensus.law", (
-            f"{law!r} is flown by the batch simulator only (fgcs simulate, fgcs sweep): the "
-            f"wire does not carry its estimates; a live formation flies one of "
-            f"{', '.join(RELAYED_LAWS)}"))])
+    refused = not_relayed(cfg.gains.consensus.law)
+    if refused:
+        raise ConfigError(source, [("gains.consensus.law", refused)])
     return cfg
 
 

@@ -113,6 +113,16 @@ REAR_HYSTERESIS_M = 2.0  # speed adaptation: how far a faster drone may overshoo
 SAME_SPEED_MPS = 0.05  # speed adaptation: top speeds closer than this count as equal
 
 
+def not_relayed(law: str) -> str | None:
+    """Why the wire cannot fly ``law`` (None: it can: ``RELAYED_LAWS``). The one reason the
+    agents (``guidance.formation``) and the station's configs (``formation.config``) give."""
+    if law in RELAYED_LAWS:
+        return None
+    return (f"{law!r} is flown by the batch simulator only (fgcs simulate, fgcs sweep): the "
+            f"wire does not carry its estimates; a live formation flies one of "
+            f"{', '.join(RELAYED_LAWS)}")
+
+
 def semi_line(s, tau_l: float, tau_h: float, r: float) -> np.ndarray:
     """Non-negative linear saturation, paper ``semi_line`` (``tau_l`` <= output <= ``tau_h``)."""
     return np.minimum(np.maximum((tau_h - tau_l) / r * np.asarray(s) + tau_l, tau_l), tau_h)

@@ -25,7 +25,7 @@ import numpy as np
 from guidance import amplitude as amp
 from guidance.adaptation import SpeedFactor
 from guidance.averaging import MovingAverage
-from guidance.consensus import RELAYED_LAWS, NeighbourValues, make_consensus
+from guidance.consensus import NeighbourValues, make_consensus, not_relayed
 from guidance.graph import EdgeLayout
 from guidance.kernels import NUMPY, Kernels
 from guidance.oscillation import AmplitudeFilter
@@ -101,11 +101,10 @@ class FormationGuidance:
                  relayed: bool = True) -> None:
         """``kernels``: how the per-tick arithmetic runs (``guidance.kernels``).
         ``relayed``: neighbour values come over the wire, which carries the laws of
-        ``RELAYED_LAWS`` only (the batch simulator passes False)."""
-        if relayed and gains.consensus_law not in RELAYED_LAWS:
-            raise ValueError(f"consensus law {gains.consensus_law!r} is flown by the batch "
-                             "simulator only: the wire does not carry its estimates (one of "
-                             f"{RELAYED_LAWS})")
+        ``guidance.consensus.RELAYED_LAWS`` only (the batch simulator passes False)."""
+        refused = not_relayed(gains.consensus_law) if relayed else None
+        if refused:
+            raise ValueError(refused)
         n = paths.n
         self.paths, self.layout, self.gains = paths, layout, gains
         self.kernels, self.relayed = kernels, relayed
