@@ -36,9 +36,9 @@ LAWS = ("paper", "rearmost", "rearmost + speed adaptation")
 
 
 def scenario(name: str, base: str, wind_mps: float = 0.0, offsets: bool | None = None,
-             product: str | None = None):
+             product: str | None = None, laws: tuple[str, ...] = LAWS):
     """``product``: a config of the same flight whose gains the product's row flies (else the
-    scenario's own adaptive settings, else wind_mismatch_8's)."""
+    scenario's own adaptive settings, else wind_mismatch_8's); ``laws``: the rows flown."""
     data = load_config(CONFIGS / base).model_dump(mode="json")
     if wind_mps:
         data["sim"]["wind"] = {"east_mps": 0.0, "north_mps": wind_mps}
@@ -46,13 +46,14 @@ def scenario(name: str, base: str, wind_mps: float = 0.0, offsets: bool | None =
         for d in data["drones"]:
             d["airspeed_offset_mps"] = 0.0
     own = load_config(CONFIGS / product).model_dump(mode="json") if product else None
-    return name, data, own
+    return name, data, own, laws
 
 
 SCENARIOS = [
     scenario("default_8", "default_8.yaml"),
     scenario("4 m/s crosswind, equal airspeeds", "wind_mismatch_8.yaml", offsets=False),
-    scenario("wind_mismatch_8 (4 m/s crosswind, ±1 m/s)", "wind_mismatch_8.yaml"),
+    scenario("wind_mismatch_8 (4 m/s crosswind, ±1 m/s)", "wind_mismatch_8.yaml",
+             laws=(*LAWS, MEETING)),
     scenario("paper_flight_2 (3.5 m/s crosswind, gusts, ±0.1 m/s)", "paper_flight_2.yaml",
              product="paper_flight_2_holding.yaml"),
 ]
@@ -104,12 +105,10 @@ def main() -> None:
     print("| law | scenario | bound [s] | converged (< 1 m for good) [s] | / bound (worst) | "
           "residual RMS after [m] (worst) | mean gap, last 100 s [m] (worst) |")
     print("|---|---|---:|---:|---:|---:|---:|")
-    for name, data, own in SCENARIOS:
+    for name, data, own, laws in SCENARIOS:
         if args.scenario not in name:
             continue
         duration = max(400.0, float(data["sim"]["duration_s"]))
-        laws = LAWS + ((MEETING,) if data["name"] == "wind_mismatch_8" and own is None and any(
-            d["airspeed_offset_mps"] for d in data["drones"]) else ())
         for which in laws:
             if args.law not in which:
                 continue
