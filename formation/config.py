@@ -25,7 +25,7 @@ from pydantic import (
 )
 
 from formation.gains import GAIN_TABLE, at_path
-from guidance.consensus import not_relayed
+from guidance.consensus import needs_curve
 from guidance.formation import Gains
 from guidance.graph import components, has_cycle
 from guidance.pathset import EllipseSpec, LineSpec, PathSpec
@@ -141,7 +141,7 @@ class AmplitudeGains(Strict):
 class ConsensusGains(Strict):
     law: Literal["paper", "rearmost", "meeting"] = Field(
         "paper", description="paper (the reference), rearmost (the product's), meeting (the "
-        "bound's plan: batch simulator only, each drone's speed curve flown first)")
+        "bound's plan: simulated drones only, each drone's speed curve flown first)")
     slope_mps_per_m: Gain = Field(0.07, description="d x_bar_dot_d / d e")
     k_i_mps_per_m_s: float = Field(0.0, ge=0, le=100,
         description="integral gain (rearmost law)")
@@ -156,7 +156,7 @@ class ConsensusGains(Strict):
         description="with speed adaptation: the gap's rate (own x_bar_dot minus the "
         "reference) times this is added to the gap, which damps the approach")
     horizon_s: float = Field(
-        13.0, gt=0, le=600,
+        14.0, gt=0, le=600,
         description="meeting law: the plan's least time to meet, 1 / the slope once close")
     curve_s: float = Field(
         60.0, ge=0, le=3600,
@@ -382,13 +382,15 @@ def _loc(loc: tuple) -> str:
     return out
 
 
-def relayable(cfg: FormationConfig, source: str) -> FormationConfig:
-    """``cfg`` if the wire can fly it, else ``ConfigError``: the station, the agents and the
-    simulated swarm relay the laws of ``guidance.consensus.RELAYED_LAWS`` only (the
-    ``meeting`` law is the batch simulator's)."""
-    refused = not_relayed(cfg.gains.consensus.law)
-    if refused:
-        raise ConfigError(source, [("gains.consensus.law", refused)])
+def relayable(cfg: FormationConfig, source: str, agent: bool = False) -> FormationConfig:
+    """``cfg`` if its agents can fly it, else ``ConfigError``: a law that plans on speed
+    curves (``guidance.consensus.CURVE_LAWS``) flies on simulated drones only, so it is
+    refused for a config with a stock autopilot, and for a standalone agent (``agent``)."""
+    refused = needs_curve(cfg.gains.consensus.law)
+    stock = [k for k, d in enumerate(cfg.drones) if d.autopilot is not None]
+    if refused and (agent or stock):
+        where = "" if agent else f" (drones[{stock[0]}] flies a stock autopilot)"
+        raise ConfigError(source, [("gains.consensus.law", refused + where)])
     return cfg
 
 

@@ -63,7 +63,7 @@ def _agent(args: argparse.Namespace) -> int:
     from airborne.stock.serve import serve_agent
     from wire.urls import parse_link
 
-    cfg = relayable(load_config(args.config), args.config)
+    cfg = relayable(load_config(args.config), args.config, agent=True)
     for flag, url in (("--autopilot", args.autopilot), ("--station", args.station)):
         try:
             parse_link(url)

@@ -108,19 +108,19 @@ from guidance.graph import EdgeLayout, owner_argmin, owner_min
 from guidance.meeting import MeetingConsensus
 
 CONSENSUS_LAWS = ("paper", "rearmost", "meeting")
-RELAYED_LAWS = ("paper", "rearmost")  # the laws whose neighbour values the wire carries
+CURVE_LAWS = ("meeting",)  # the laws that plan on each drone's speed curve
 REAR_HYSTERESIS_M = 2.0  # speed adaptation: how far a faster drone may overshoot the rear
 SAME_SPEED_MPS = 0.05  # speed adaptation: top speeds closer than this count as equal
 
 
-def not_relayed(law: str) -> str | None:
-    """Why the wire cannot fly ``law`` (None: it can: ``RELAYED_LAWS``). The one reason the
-    agents (``guidance.formation``) and the station's configs (``formation.config``) give."""
-    if law in RELAYED_LAWS:
+def needs_curve(law: str) -> str | None:
+    """Why a drone without its speed curve cannot fly ``law`` (None: it can). The one reason
+    the agents (``airborne.agent``) and the station's configs (``formation.config``) give."""
+    if law not in CURVE_LAWS:
         return None
-    return (f"{law!r} is flown by the batch simulator only (fgcs simulate, fgcs sweep): the "
-            f"wire does not carry its estimates; a live formation flies one of "
-            f"{', '.join(RELAYED_LAWS)}")
+    return (f"{law!r} plans on each drone's speed curve, which only the simulator measures "
+            "(sim.calibration): fgcs simulate, fgcs sweep and the simulated swarm fly it; a "
+            "stock autopilot's agent flies paper or rearmost")
 
 
 def semi_line(s, tau_l: float, tau_h: float, r: float) -> np.ndarray:
@@ -139,6 +139,7 @@ class NeighbourValues(NamedTuple):
     rear_echo: np.ndarray | None = None  # bool: that neighbour took its estimate from us
     plan: np.ndarray | None = None  # (E, COLUMNS) estimates (meeting law: guidance.meeting)
     plan_echo: np.ndarray | None = None  # (E, COLUMNS) bool: taken from us
+    plan_age: np.ndarray | None = None  # (E,) [s] of drone time (None: one tick, the batch's)
 
 
 class PaperConsensus:
@@ -302,7 +303,7 @@ def advance_estimate(rear, rate, age, dt_s, v: float):
 
 def make_consensus(law: str, layout: EdgeLayout, v: float, epsilon: float, floor: float,
                    slope: float, k_i: float = 0.0, max_age_s: float = 5.0,
-                   damping_s: float = 0.0, kernels=None, horizon_s: float = 13.0,
+                   damping_s: float = 0.0, kernels=None, horizon_s: float = 14.0,
                    curve_s: float = 60.0, lag_s: float = 0.0):
     """Construct a consensus law by name (``CONSENSUS_LAWS``); ``kernels`` a
     ``guidance.kernels.Kernels`` table (None: the numpy functions); ``horizon_s``,

@@ -25,7 +25,7 @@ import numpy as np
 from guidance import amplitude as amp
 from guidance.adaptation import SpeedFactor
 from guidance.averaging import MovingAverage
-from guidance.consensus import NeighbourValues, make_consensus, not_relayed
+from guidance.consensus import NeighbourValues, make_consensus
 from guidance.graph import EdgeLayout
 from guidance.kernels import NUMPY, Kernels
 from guidance.oscillation import AmplitudeFilter
@@ -58,7 +58,7 @@ class Gains:
     omega_max: float | None = None  # controller clip [rad/s]
     speed_adapt_s: float = 0.0  # speed-factor time constant [s] (rearmost law); 0: off
     damping_s: float = 0.0  # gap-rate term [s] (rearmost law with speed adaptation)
-    horizon_s: float = 13.0  # meeting law: the plan's least time to meet [s]
+    horizon_s: float = 14.0  # meeting law: the plan's least time to meet [s]
     curve_s: float = 60.0  # meeting law: speeds asked through the curve this long [s]
 
     @property
@@ -97,17 +97,11 @@ class FormationGuidance:
     """Stateful guidance of N drones: moving averages, consensus state, amplitude filters."""
 
     def __init__(self, paths: PathSet, layout: EdgeLayout, gains: Gains,
-                 dt_hint_s: float | None = None, kernels: Kernels = NUMPY,
-                 relayed: bool = True) -> None:
-        """``kernels``: how the per-tick arithmetic runs (``guidance.kernels``).
-        ``relayed``: neighbour values come over the wire, which carries the laws of
-        ``guidance.consensus.RELAYED_LAWS`` only (the batch simulator passes False)."""
-        refused = not_relayed(gains.consensus_law) if relayed else None
-        if refused:
-            raise ValueError(refused)
+                 dt_hint_s: float | None = None, kernels: Kernels = NUMPY) -> None:
+        """``kernels``: how the per-tick arithmetic runs (``guidance.kernels``)."""
         n = paths.n
         self.paths, self.layout, self.gains = paths, layout, gains
-        self.kernels, self.relayed = kernels, relayed
+        self.kernels = kernels
         window = gains.window_periods * gains.period_s
         kw = kernels.window_update
         self.average = (MovingAverage.for_rate(n, window, dt_hint_s, kw) if dt_hint_s
@@ -138,8 +132,7 @@ class FormationGuidance:
         jumps), the moving average when the window length is unchanged (else it refills),
         and the consensus law's state when the law is unchanged. ``self`` is left untouched,
         so a caller can swap the new guidance in whole."""
-        new = FormationGuidance(self.paths, self.layout, gains, dt_hint_s, self.kernels,
-                                self.relayed)
+        new = FormationGuidance(self.paths, self.layout, gains, dt_hint_s, self.kernels)
         new.x = None if self.x is None else self.x.copy()
         f = new.filter
         f.a, f.a_dot, f.a_ddot = self.filter.a.copy(), self.filter.a_dot.copy(), \

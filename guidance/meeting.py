@@ -38,10 +38,17 @@ Only the pairs with the front or the rear drone enter tau: centralised against e
 (seeds 1, 5, 7, 8, H = 15 s) the times were the same or shorter.
 
 Distributed: F (with cap_F and its rate), R (with top_R and its rate), V_min, tau, lo and hi
-are each a max or a min over the drones, propagated over the graph as the ``rearmost`` law's
-estimate is: each drone takes the extreme of its own value and its neighbours' copies, with
-split horizon (a copy taken from itself is ignored); F and R copies are advanced at their rate,
-tau copies age at 1 s/s, lo and hi are points in x that stay put as the plan is flown.
+(each with its rate) are each a max or a min over the drones, propagated over the graph as the
+``rearmost`` law's estimate is: each drone takes the extreme of its own value and its
+neighbours' copies, with split horizon (a copy taken from itself is ignored); tau copies age at
+1 s/s, and F, R, lo and hi copies are advanced at their rate by their age (one tick in the
+batch simulator; relayed, ``plan_age``). A drone's lo moves at
+x_bar_dot - cap d tau / dt: it stays put while tau counts down (the plan being flown), and moves
+with the drone once tau is held at H. Relayed at 5 Hz, 0.2 s late, lo and hi copies left where
+they were sent sat up to u x 0.4 s = 3 m behind within H, and the pack, each drone's meeting
+point clipped to a different stale hi, never came within 1 m (wind_mismatch_8, seed 0).
+With the rates the batch's residual moved (seed 4: 0.29 -> 0.30 m at H = 13 s); H = 14 s,
+the default, keeps 1.46x the bound and 0.25 m at worst over seeds 0-9 (README).
 
 Speeds: the plan needs each drone's speed curve, the achieved speed at each model speed asked
 of the amplitude law (``curves``), before the approach: measured against a centralised plan,
@@ -57,7 +64,9 @@ gusts, the slowest drone's top read a few tenths high and left steady gaps of up
 (``horizon_s`` x the error); corrected, 0.08-0.26 m. Taken at once instead of after 10 s at
 A = 0, rho's lag after a change of amplitude moved seed 7 of wind_mismatch_8 to 0.32 m RMS.
 
-Not relayed over MAVLink (``RELAYED_LAWS``): the wire carries the ``rearmost`` estimate only.
+Relayed over MAVLink in FORMATION_STATUS.plan / FORMATION_NEIGHBOR.plan (``wire.messages``):
+an agent advances each copy by its age as it does the ``rearmost`` estimate (``plan_age``),
+and needs its drone's speed curve before it engages (``airborne.agent``).
 """
 
 from __future__ import annotations
@@ -67,8 +76,9 @@ import numpy as np
 from guidance.graph import EdgeLayout
 
 # the estimates each drone keeps and relays, one column each (``est``, ``via``)
-F, CAP_F, RATE_F, R, TOP_R, RATE_R, V_MIN, TAU, LO, HI = range(10)
-COLUMNS = 10
+F, CAP_F, RATE_F, R, TOP_R, RATE_R, V_MIN, TAU, LO, RATE_LO, HI, RATE_HI = range(12)
+COLUMNS = 12
+POSITIONS = (F, R, LO, HI)  # the columns that are points in x [m] (the others are rates, s)
 TAU_MAX_S = 3600.0  # a pair that cannot close (top <= cap) reads this long
 TOP_HELD_S = 10.0  # at amplitude 0 this long, a drone's rho v is its top speed [s]
 TOP_WRONG_MPS = 0.1  # ... which replaces the curve's once this much lower [m/s]
@@ -117,8 +127,8 @@ class MeetingConsensus:
         if self.curves is None:
             raise ValueError("meeting law: no speed curves (sim.calibration flies them)")
         if nb.plan is None:
-            raise ValueError("meeting law: the neighbours' estimates are not relayed here "
-                             "(the batch simulator flies this law; the wire does not)")
+            raise ValueError("meeting law: no neighbour plan estimates given "
+                             "(NeighbourValues.plan)")
         model, achieved = self.curves
         top, cap = self._top_speed(rho, dt_s), achieved[0]
         self.elapsed_s += dt_s
@@ -127,10 +137,11 @@ class MeetingConsensus:
         cand, ok = nb.plan.copy(), ~nb.plan_echo
         if nb.fresh is not None:
             ok &= nb.fresh[:, None]
-        # copies of F and R advanced to now at their rate; tau's aged
-        cand[:, F] += cand[:, RATE_F] * dt_s
-        cand[:, R] += cand[:, RATE_R] * dt_s
-        cand[:, TAU] -= dt_s
+        # copies of F and R advanced to now at their rate; tau's aged (relayed: by their age)
+        age = dt_s if nb.plan_age is None else nb.plan_age
+        for col, rate_col in ((F, RATE_F), (R, RATE_R), (LO, RATE_LO), (HI, RATE_HI)):
+            cand[:, col] += cand[:, rate_col] * age
+        cand[:, TAU] -= age
         est = self.est
         own_f = np.column_stack([y, cap, rate])
         self._take(-y, own_f, -cand[:, F], cand[:, [F, CAP_F, RATE_F]], ok[:, F], F)
@@ -143,8 +154,12 @@ class MeetingConsensus:
         raw = est[:, TAU]  # the time to meet at the extremes [s]
         tau = np.maximum(raw, self.horizon_s)
         lo, hi = y + cap * tau, y + top * tau
-        self._take(-lo, lo[:, None], -cand[:, LO], cand[:, [LO]], ok[:, LO], LO)
-        self._take(hi, hi[:, None], cand[:, HI], cand[:, [HI]], ok[:, HI], HI)
+        # ... and their rates: x_bar_dot, less the speed times tau's countdown while apart
+        counting = raw > self.horizon_s
+        own_lo = np.column_stack([lo, rate - np.where(counting, cap, 0.0)])
+        own_hi = np.column_stack([hi, rate - np.where(counting, top, 0.0)])
+        self._take(-lo, own_lo, -cand[:, LO], cand[:, [LO, RATE_LO]], ok[:, LO], LO)
+        self._take(hi, own_hi, cand[:, HI], cand[:, [HI, RATE_HI]], ok[:, HI], HI)
         # the rear's lag-free average; once met, extrapolated at the pack's speed, not its own
         rear = np.where(raw <= self.horizon_s, r + self.lag_s * (est[:, V_MIN] - est[:, RATE_R]),
                         r)

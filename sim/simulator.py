@@ -155,7 +155,7 @@ class Simulation:
         self.dt = cfg.sim.dt_s
         self.kernels = compiled.kernels(self.paths.n) if kernels is None else kernels
         self.guidance = FormationGuidance(self.paths, self.layout, self.gains, self.dt,
-                                          self.kernels, relayed=False)
+                                          self.kernels)
         # the meeting law plans on each drone's speed curve, flown before the run
         self.needs_curves = self.guidance.law.name == "meeting"
         drawn = [r.draw(PathSet(r.specs)) for r in runs]

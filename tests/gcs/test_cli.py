@@ -68,19 +68,20 @@ def test_invalid_config_exits_2_naming_the_field(tmp_path):
     assert r.stdout == ""  # nothing ran
 
 
-def test_a_batch_only_law_flies_in_simulate_and_is_refused_by_the_live_commands(tmp_path):
+def test_a_curve_law_is_refused_where_a_stock_autopilot_or_a_lone_agent_would_fly_it(tmp_path):
+    # the meeting law needs each drone's speed curve, which only the simulator measures: the
+    # stock path (arduplane_3's drones, the standalone agent) refuses it before starting
     cfg = tmp_path / "meeting.yaml"
-    cfg.write_text((ROOT / "configs/delta_3.yaml").read_text().replace(
+    cfg.write_text((ROOT / "configs/arduplane_3.yaml").read_text().replace(
         "law: rearmost", "law: meeting"))
     assert "law: meeting" in cfg.read_text()
-    r = fgcs("simulate", str(cfg), "--duration", "60")
-    assert r.returncode == 0, r.stderr
     for args in (["station", "--config", str(cfg), "--duration", "1"],
                  ["sim", "swarm", str(cfg), "--duration", "1"],
-                 ["demo", "--config", str(cfg)]):
+                 ["agent", "--config", str(cfg), "--sysid", "1", "--autopilot",
+                  "udpin:127.0.0.1:0", "--station", "udpout:127.0.0.1:9"]):
         r = fgcs(*args)
         assert r.returncode == 2, (args, r.stderr)
-        assert "gains.consensus.law: 'meeting' is flown by the batch simulator only" in r.stderr
+        assert "gains.consensus.law: 'meeting' plans on each drone's speed curve" in r.stderr
 
 
 @pytest.mark.parametrize("args", [["--log-every", "0"], ["--duration", "-5"]])

@@ -115,17 +115,25 @@ def test_a_broken_config_is_refused_with_field_paths_and_changes_nothing(client)
     assert client.get("/api/formation", headers=R).json() == before
 
 
-def test_a_batch_only_law_is_refused_for_the_live_formation(client):
-    # the wire carries the rearmost estimate only: the meeting law is the batch simulator's
-    cfg = yaml.safe_load(DELTA.read_text())
+def test_a_curve_law_is_refused_for_a_formation_with_a_stock_autopilot(client):
+    # the meeting law plans on each drone's speed curve, which a stock autopilot's agent has
+    # not got (only the simulator measures one): refused before anything is sent; simulated
+    # drones may fly it, so delta_3 with it validates
+    cfg = yaml.safe_load((CONFIGS / "arduplane_3.yaml").read_text())
     cfg["gains"]["consensus"]["law"] = "meeting"
     before = client.get("/api/formation", headers=R).json()
     r = client.post("/api/formation/apply",
                     files={"file": ("meeting.yaml", yaml.safe_dump(cfg))}, headers=W)
     assert r.status_code == 422
     locs = {p["loc"]: p["msg"] for p in r.json()["detail"]["problems"]}
-    assert "batch simulator only" in locs["gains.consensus.law"]
+    assert "speed curve" in locs["gains.consensus.law"]
+    assert "drones[0] flies a stock autopilot" in locs["gains.consensus.law"]
     assert client.get("/api/formation", headers=R).json() == before
+    delta = yaml.safe_load(DELTA.read_text())
+    delta["gains"]["consensus"]["law"] = "meeting"
+    r = client.post("/api/formation/validate", content=yaml.safe_dump(delta),
+                    headers={**W, "content-type": "application/yaml"})
+    assert r.status_code == 200, r.text
 
 
 @pytest.mark.parametrize(("where", "literal", "loc"), [
