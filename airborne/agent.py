@@ -12,7 +12,12 @@ v, ``guidance.consensus.advance_estimate``). Clocks of different drones are neve
 a neighbour's ``measured_time_boot_ms`` only orders its own values (older ones within
 ``REORDER_WINDOW_MS`` are dropped; a jump further back means it rebooted, and is accepted). A
 neighbour silent for ``stale_after_s`` is stale: left out of the consensus and flagged; with
-every neighbour stale the amplitude is held. An assignment is validated, then applied whole
+every neighbour stale the amplitude is held. The ``meeting`` law's plan (``guidance.meeting``)
+is relayed the same way: each neighbour's copy is advanced by its age (front and rear at their
+rate, the time to meet counted down), and an entry it took from this drone is ignored (split
+horizon, per entry). That law plans on the drone's speed curve (``curves``: the achieved average
+speed at each model speed asked), which only the simulator measures; an agent without one
+refuses the law, at construction and on a PARAM_SET. An assignment is validated, then applied whole
 (new path, neighbour set and guidance state) or not at all. Gains are parameters
 (``wire.params``): a set is validated as a config would be, then the guidance is
 retuned in flight (A, the window and the law's state carry over), or nothing changes.
@@ -24,9 +29,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from guidance.consensus import NeighbourValues, advance_estimate
+from guidance.consensus import NeighbourValues, advance_estimate, needs_curve
 from guidance.formation import FormationGuidance, Gains
 from guidance.graph import EdgeLayout
+from guidance.meeting import COLUMNS
 from guidance.pathset import PathSet, PathSpec
 from wire import params
 from wire.messages import Assignment, AssignmentAck, Flags, FormationStatus, NeighborState
@@ -46,9 +52,14 @@ class FormationAgent:
 
     def __init__(self, sysid: int, gains: Gains, path: PathSpec, neighbours: tuple[int, ...],
                  revision: int = 0, stale_after_s: float = DEFAULT_STALE_AFTER_S,
-                 dt_hint_s: float | None = None) -> None:
+                 dt_hint_s: float | None = None,
+                 curves: tuple[np.ndarray, np.ndarray] | None = None) -> None:
+        """``curves``: the drone's speed curve, (model speeds, achieved speeds) [m/s] (K,)
+        each, for the ``meeting`` law (``guidance.meeting.MeetingConsensus.set_curves``)."""
         self.sysid, self.gains, self.stale_after_s = sysid, gains, stale_after_s
         self._dt_hint = dt_hint_s
+        self.curves = curves
+        self._check_curve(gains)
         self.heard: dict[int, _Heard] = {}
         self._install(path, tuple(neighbours), revision)
         self.engaged = True
@@ -57,6 +68,8 @@ class FormationAgent:
     def _install(self, path: PathSpec, neighbours: tuple[int, ...], revision: int) -> None:
         guidance = FormationGuidance(PathSet([path]), EdgeLayout.single(len(neighbours)),
                                      self.gains, self._dt_hint)
+        if guidance.law.name == "meeting":
+            guidance.law.set_curves(*(np.asarray(c, float)[:, None] for c in self.curves))
         # built completely before anything is swapped in: never half a formation
         self.path, self.neighbours, self.revision, self.guidance = (path, neighbours, revision,
                                                                     guidance)
@@ -99,11 +112,19 @@ class FormationAgent:
                 self.stale_after_s = params.check_stale(value)
                 return None
             gains = params.apply(self.gains, name, value)
+            self._check_curve(gains)
             guidance = self.guidance.retuned(gains, self._dt_hint)
+            if guidance.law.name == "meeting" and guidance.law.curves is None:  # a new law
+                guidance.law.set_curves(*(np.asarray(c, float)[:, None] for c in self.curves))
         except ValueError as exc:
             return str(exc)
         self.gains, self.guidance = gains, guidance
         return None
+
+    def _check_curve(self, gains: Gains) -> None:
+        refused = needs_curve(gains.consensus_law) if self.curves is None else None
+        if refused:
+            raise ValueError(f"drone {self.sysid}: {refused}")
 
     # -- each control tick -------------------------------------------------------------------
     def _neighbour_values(self, now_s: float):
@@ -111,6 +132,7 @@ class FormationAgent:
         x_bar, x_rate, dt = np.zeros(k), np.zeros(k), np.zeros(k)
         fresh, echo = np.zeros(k, bool), np.zeros(k, bool)
         rear, rate, age = np.full(k, np.inf), np.zeros(k), np.zeros(k)
+        plan, plan_echo = np.full((k, COLUMNS), np.nan), np.zeros((k, COLUMNS), bool)
         for j, sysid in enumerate(self.neighbours):
             h = self.heard.get(sysid)
             if h is None:
@@ -121,11 +143,14 @@ class FormationAgent:
             x_bar[j], x_rate[j] = s.x_bar_m, s.x_bar_dot_mps
             rear[j], rate[j], age[j] = s.rear_m, s.rear_rate_mps, s.rear_age_s
             echo[j] = s.rear_via == self.sysid
+            if s.plan:
+                plan[j], plan_echo[j] = s.plan, np.equal(s.plan_via, self.sysid)
         rear[~np.isfinite(rear)] = np.inf  # a neighbour without an estimate offers none
         rear, age = advance_estimate(rear, rate, age, dt, self.gains.advance_floor)
         x_bar = x_bar + x_rate * dt
         self.stale = tuple(n for n, f in zip(self.neighbours, fresh, strict=True) if not f)
-        return NeighbourValues(x_bar, fresh, rear, rate, age, echo), bool(fresh.any())
+        return (NeighbourValues(x_bar, fresh, rear, rate, age, echo, plan, plan_echo, dt),
+                bool(fresh.any()))
 
     def step(self, t_s: float, dt_s: float, px: float, py: float, vx: float,
              vy: float) -> float:
@@ -164,8 +189,22 @@ class FormationAgent:
             float(g.e[0]), float(g.x_bar_dot_d[0]),
             rear if np.isfinite(rear) else float("nan"),
             float(getattr(law, "rear_rate", [0.0])[0]), float(getattr(law, "rear_age", [0.0])[0]),
-            self._via_sysid(), law.name, flags)
+            self._via_sysid(), law.name, flags, *self._plan())
+
+    def _sysid(self, via: int) -> int:
+        return 0 if via < 0 else self.neighbours[via]
 
     def _via_sysid(self) -> int:
-        via = int(getattr(self.guidance.law, "via", [-1])[0])
-        return 0 if via < 0 else self.neighbours[via]
+        if self.guidance.law.name == "meeting":
+            return 0
+        return self._sysid(int(getattr(self.guidance.law, "via", [-1])[0]))
+
+    def _plan(self) -> tuple[tuple[float, ...], tuple[int, ...]]:
+        """The meeting law's estimates and the sysid each came from; () otherwise, and
+        while disengaged (out of the consensus, as the rearmost estimate) or before the
+        first tick."""
+        law = self.guidance.law
+        if law.name != "meeting" or not self.engaged or not np.isfinite(law.est[0]).all():
+            return (), ()
+        return (tuple(float(v) for v in law.est[0]),
+                tuple(self._sysid(int(v)) for v in law.via[0]))

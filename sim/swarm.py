@@ -81,6 +81,10 @@ def build_drones(cfg: FormationConfig, seed: int | None = None,
     home = (cfg.home.lat_deg, cfg.home.lon_deg, cfg.home.alt_m)
     w = cfg.sim.wind
     rng = np.random.default_rng(sim.seed + 1)
+    curves = None
+    if sim.needs_curves:  # the meeting law: each drone's curve, flown alone as the batch's
+        sim.calibrate()
+        curves = sim.guidance.law.curves
     drones = []
     for k, d in enumerate(cfg.drones):
         if only is not None and d.id not in only:
@@ -89,7 +93,9 @@ def build_drones(cfg: FormationConfig, seed: int | None = None,
             drones.append(_stock(cfg, d, sim, k, home, rng))
             continue
         nbrs = tuple(sorted(ids[j] for j in lay.other[lay.owner == k]))
-        agent = FormationAgent(d.id, sim.gains, d.path.spec(), nbrs, dt_hint_s=sim.dt)
+        mine = None if curves is None else (curves[0][:, k], curves[1][:, k])
+        agent = FormationAgent(d.id, sim.gains, d.path.spec(), nbrs, dt_hint_s=sim.dt,
+                               curves=mine)
         wind = Wind(1, w.east_mps, w.north_mps, w.gust_std_mps, w.gust_tau_s, rng)
         p = sim.plant
         plant = Unicycles(p.px[k:k + 1], p.py[k:k + 1], p.theta[k:k + 1], p.airspeed[k:k + 1],

@@ -57,6 +57,9 @@
       <entry value="1" name="FORMATION_LAW_REARMOST">
         <description>Track a distributed estimate of the rearmost drone's x_bar.</description>
       </entry>
+      <entry value="2" name="FORMATION_LAW_MEETING">
+        <description>Fly the physical bound's plan to one meeting point (guidance.meeting): twelve min/max estimates travel in plan and plan_via.</description>
+      </entry>
     </enum>
     <enum name="FORMATION_ASSIGNMENT_RESULT">
       <description>Answer of a drone to an assignment.</description>
@@ -96,6 +99,9 @@
       <field type="uint8_t" name="rear_via">Neighbour the estimate was taken from (0: own x_bar); a neighbour ignores an estimate that came from itself (split horizon).</field>
       <field type="uint8_t" name="law" enum="FORMATION_LAW">Consensus law.</field>
       <field type="uint8_t" name="flags" enum="FORMATION_STATUS_FLAGS" display="bitmask">State bits.</field>
+      <extensions/>
+      <field type="float[12]" name="plan">MEETING law: the drone's estimates, in the order front [m], cap speed at the front [m/s], front rate [m/s], rear [m], top speed at the rear [m/s], rear rate [m/s], slowest top speed [m/s], time to meet [s], nearest reachable point [m] and its rate [m/s], farthest reachable point [m] and its rate [m/s]. Positions are relative to x_bar (float32 stays mm-exact far from home). A plan whose slowest top speed is not &gt; 0 is none: the other laws send zeros (MAVLink 2 truncates them), as does a sender whose dialect lacks the extension.</field>
+      <field type="uint8_t[12]" name="plan_via">Neighbour each plan entry was taken from (0: the drone's own); a neighbour ignores an entry that came from itself (split horizon).</field>
     </message>
     <message id="36201" name="FORMATION_NEIGHBOR">
       <description>One neighbour's state, station to the one drone that uses it (never broadcast).</description>
@@ -113,6 +119,9 @@
       <field type="float" name="rear_rate" units="m/s">Rate carried with it.</field>
       <field type="float" name="rear_age" units="s">Its age at the measurement.</field>
       <field type="uint8_t" name="rear_via">Neighbour the estimate was taken from (0: its own x_bar).</field>
+      <extensions/>
+      <field type="float[12]" name="plan">Neighbour's MEETING-law estimates, as FORMATION_STATUS.plan (positions relative to x_bar).</field>
+      <field type="uint8_t[12]" name="plan_via">Neighbour each entry was taken from, as FORMATION_STATUS.plan_via.</field>
     </message>
     <message id="36202" name="FORMATION_ASSIGNMENT">
       <description>Path and neighbour set of one drone, station to drone; answered by FORMATION_ASSIGNMENT_ACK and applied atomically.</description>

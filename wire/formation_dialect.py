@@ -397,8 +397,10 @@ FORMATION_LAW_PAPER = 0
 enums["FORMATION_LAW"][0] = EnumEntry("FORMATION_LAW_PAPER", """The published saturated consensus (flown sign).""")
 FORMATION_LAW_REARMOST = 1
 enums["FORMATION_LAW"][1] = EnumEntry("FORMATION_LAW_REARMOST", """Track a distributed estimate of the rearmost drone's x_bar.""")
-FORMATION_LAW_ENUM_END = 2
-enums["FORMATION_LAW"][2] = EnumEntry("FORMATION_LAW_ENUM_END", """""")
+FORMATION_LAW_MEETING = 2
+enums["FORMATION_LAW"][2] = EnumEntry("FORMATION_LAW_MEETING", """Fly the physical bound's plan to one meeting point (guidance.meeting): twelve min/max estimates travel in plan and plan_via.""")
+FORMATION_LAW_ENUM_END = 3
+enums["FORMATION_LAW"][3] = EnumEntry("FORMATION_LAW_ENUM_END", """""")
 
 # FORMATION_ASSIGNMENT_RESULT
 enums["FORMATION_ASSIGNMENT_RESULT"] = Enum()
@@ -8266,22 +8268,22 @@ class MAVLink_formation_status_message(MAVLink_message):
 
     id = MAVLINK_MSG_ID_FORMATION_STATUS
     msgname = "FORMATION_STATUS"
-    fieldnames = ["time_boot_ms", "revision", "x", "x_bar", "x_bar_dot", "phi", "gamma", "amplitude", "e", "x_bar_dot_d", "rear", "rear_rate", "rear_age", "rear_via", "law", "flags"]
-    ordered_fieldnames = ["x", "x_bar", "rear", "time_boot_ms", "revision", "x_bar_dot", "phi", "gamma", "amplitude", "e", "x_bar_dot_d", "rear_rate", "rear_age", "rear_via", "law", "flags"]
-    fieldtypes = ["uint32_t", "uint32_t", "double", "double", "float", "float", "float", "float", "float", "float", "double", "float", "float", "uint8_t", "uint8_t", "uint8_t"]
+    fieldnames = ["time_boot_ms", "revision", "x", "x_bar", "x_bar_dot", "phi", "gamma", "amplitude", "e", "x_bar_dot_d", "rear", "rear_rate", "rear_age", "rear_via", "law", "flags", "plan", "plan_via"]
+    ordered_fieldnames = ["x", "x_bar", "rear", "time_boot_ms", "revision", "x_bar_dot", "phi", "gamma", "amplitude", "e", "x_bar_dot_d", "rear_rate", "rear_age", "rear_via", "law", "flags", "plan", "plan_via"]
+    fieldtypes = ["uint32_t", "uint32_t", "double", "double", "float", "float", "float", "float", "float", "float", "double", "float", "float", "uint8_t", "uint8_t", "uint8_t", "float", "uint8_t"]
     fielddisplays_by_name: Dict[str, str] = {"flags": "bitmask"}
     fieldenums_by_name: Dict[str, str] = {"law": "FORMATION_LAW", "flags": "FORMATION_STATUS_FLAGS"}
     fieldunits_by_name: Dict[str, str] = {"time_boot_ms": "ms", "x": "m", "x_bar": "m", "x_bar_dot": "m/s", "phi": "m", "gamma": "m", "amplitude": "m", "e": "m", "x_bar_dot_d": "m/s", "rear": "m", "rear_rate": "m/s", "rear_age": "s"}
-    native_format = bytearray(b"<dddIIffffffffBBB")
-    orders = [3, 4, 0, 1, 5, 6, 7, 8, 9, 10, 2, 11, 12, 13, 14, 15]
-    lengths = [1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1]
-    array_lengths = [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0]
+    native_format = bytearray(b"<dddIIffffffffBBBfB")
+    orders = [3, 4, 0, 1, 5, 6, 7, 8, 9, 10, 2, 11, 12, 13, 14, 15, 16, 17]
+    lengths = [1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 12, 12]
+    array_lengths = [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 12, 12]
     crc_extra = 147
-    unpacker = struct.Struct("<dddIIffffffffBBB")
+    unpacker = struct.Struct("<dddIIffffffffBBB12f12B")
     instance_field = None
     instance_offset = -1
 
-    def __init__(self, time_boot_ms: int, revision: int, x: float, x_bar: float, x_bar_dot: float, phi: float, gamma: float, amplitude: float, e: float, x_bar_dot_d: float, rear: float, rear_rate: float, rear_age: float, rear_via: int, law: int, flags: int):
+    def __init__(self, time_boot_ms: int, revision: int, x: float, x_bar: float, x_bar_dot: float, phi: float, gamma: float, amplitude: float, e: float, x_bar_dot_d: float, rear: float, rear_rate: float, rear_age: float, rear_via: int, law: int, flags: int, plan: Sequence[float] = (0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0), plan_via: Sequence[int] = (0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0)):
         MAVLink_message.__init__(self, MAVLink_formation_status_message.id, MAVLink_formation_status_message.msgname)
         self._fieldnames = MAVLink_formation_status_message.fieldnames
         self._instance_field = MAVLink_formation_status_message.instance_field
@@ -8302,9 +8304,11 @@ class MAVLink_formation_status_message(MAVLink_message):
         self.rear_via = rear_via
         self.law = law
         self.flags = flags
+        self.plan = plan
+        self.plan_via = plan_via
 
     def pack(self, mav: "MAVLink", force_mavlink1: bool = False) -> bytes:
-        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.x, self.x_bar, self.rear, self.time_boot_ms, self.revision, self.x_bar_dot, self.phi, self.gamma, self.amplitude, self.e, self.x_bar_dot_d, self.rear_rate, self.rear_age, self.rear_via, self.law, self.flags), force_mavlink1=force_mavlink1)
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.x, self.x_bar, self.rear, self.time_boot_ms, self.revision, self.x_bar_dot, self.phi, self.gamma, self.amplitude, self.e, self.x_bar_dot_d, self.rear_rate, self.rear_age, self.rear_via, self.law, self.flags, self.plan[0], self.plan[1], self.plan[2], self.plan[3], self.plan[4], self.plan[5], self.plan[6], self.plan[7], self.plan[8], self.plan[9], self.plan[10], self.plan[11], self.plan_via[0], self.plan_via[1], self.plan_via[2], self.plan_via[3], self.plan_via[4], self.plan_via[5], self.plan_via[6], self.plan_via[7], self.plan_via[8], self.plan_via[9], self.plan_via[10], self.plan_via[11]), force_mavlink1=force_mavlink1)
 
 
 # Define name on the class for backwards compatibility (it is now msgname).
@@ -8320,22 +8324,22 @@ class MAVLink_formation_neighbor_message(MAVLink_message):
 
     id = MAVLINK_MSG_ID_FORMATION_NEIGHBOR
     msgname = "FORMATION_NEIGHBOR"
-    fieldnames = ["target_system", "target_component", "neighbor_sysid", "revision", "measured_time_boot_ms", "held_ms", "transit_ms", "sent_time_us", "x_bar", "x_bar_dot", "rear", "rear_rate", "rear_age", "rear_via"]
-    ordered_fieldnames = ["sent_time_us", "x_bar", "rear", "revision", "measured_time_boot_ms", "x_bar_dot", "rear_rate", "rear_age", "held_ms", "transit_ms", "target_system", "target_component", "neighbor_sysid", "rear_via"]
-    fieldtypes = ["uint8_t", "uint8_t", "uint8_t", "uint32_t", "uint32_t", "uint16_t", "uint16_t", "uint64_t", "double", "float", "double", "float", "float", "uint8_t"]
+    fieldnames = ["target_system", "target_component", "neighbor_sysid", "revision", "measured_time_boot_ms", "held_ms", "transit_ms", "sent_time_us", "x_bar", "x_bar_dot", "rear", "rear_rate", "rear_age", "rear_via", "plan", "plan_via"]
+    ordered_fieldnames = ["sent_time_us", "x_bar", "rear", "revision", "measured_time_boot_ms", "x_bar_dot", "rear_rate", "rear_age", "held_ms", "transit_ms", "target_system", "target_component", "neighbor_sysid", "rear_via", "plan", "plan_via"]
+    fieldtypes = ["uint8_t", "uint8_t", "uint8_t", "uint32_t", "uint32_t", "uint16_t", "uint16_t", "uint64_t", "double", "float", "double", "float", "float", "uint8_t", "float", "uint8_t"]
     fielddisplays_by_name: Dict[str, str] = {}
     fieldenums_by_name: Dict[str, str] = {}
     fieldunits_by_name: Dict[str, str] = {"measured_time_boot_ms": "ms", "held_ms": "ms", "transit_ms": "ms", "sent_time_us": "us", "x_bar": "m", "x_bar_dot": "m/s", "rear": "m", "rear_rate": "m/s", "rear_age": "s"}
-    native_format = bytearray(b"<QddIIfffHHBBBB")
-    orders = [10, 11, 12, 3, 4, 8, 9, 0, 1, 5, 2, 6, 7, 13]
-    lengths = [1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1]
-    array_lengths = [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0]
+    native_format = bytearray(b"<QddIIfffHHBBBBfB")
+    orders = [10, 11, 12, 3, 4, 8, 9, 0, 1, 5, 2, 6, 7, 13, 14, 15]
+    lengths = [1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 12, 12]
+    array_lengths = [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 12, 12]
     crc_extra = 242
-    unpacker = struct.Struct("<QddIIfffHHBBBB")
+    unpacker = struct.Struct("<QddIIfffHHBBBB12f12B")
     instance_field = None
     instance_offset = -1
 
-    def __init__(self, target_system: int, target_component: int, neighbor_sysid: int, revision: int, measured_time_boot_ms: int, held_ms: int, transit_ms: int, sent_time_us: int, x_bar: float, x_bar_dot: float, rear: float, rear_rate: float, rear_age: float, rear_via: int):
+    def __init__(self, target_system: int, target_component: int, neighbor_sysid: int, revision: int, measured_time_boot_ms: int, held_ms: int, transit_ms: int, sent_time_us: int, x_bar: float, x_bar_dot: float, rear: float, rear_rate: float, rear_age: float, rear_via: int, plan: Sequence[float] = (0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0), plan_via: Sequence[int] = (0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0)):
         MAVLink_message.__init__(self, MAVLink_formation_neighbor_message.id, MAVLink_formation_neighbor_message.msgname)
         self._fieldnames = MAVLink_formation_neighbor_message.fieldnames
         self._instance_field = MAVLink_formation_neighbor_message.instance_field
@@ -8354,9 +8358,11 @@ class MAVLink_formation_neighbor_message(MAVLink_message):
         self.rear_rate = rear_rate
         self.rear_age = rear_age
         self.rear_via = rear_via
+        self.plan = plan
+        self.plan_via = plan_via
 
     def pack(self, mav: "MAVLink", force_mavlink1: bool = False) -> bytes:
-        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.sent_time_us, self.x_bar, self.rear, self.revision, self.measured_time_boot_ms, self.x_bar_dot, self.rear_rate, self.rear_age, self.held_ms, self.transit_ms, self.target_system, self.target_component, self.neighbor_sysid, self.rear_via), force_mavlink1=force_mavlink1)
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.sent_time_us, self.x_bar, self.rear, self.revision, self.measured_time_boot_ms, self.x_bar_dot, self.rear_rate, self.rear_age, self.held_ms, self.transit_ms, self.target_system, self.target_component, self.neighbor_sysid, self.rear_via, self.plan[0], self.plan[1], self.plan[2], self.plan[3], self.plan[4], self.plan[5], self.plan[6], self.plan[7], self.plan[8], self.plan[9], self.plan[10], self.plan[11], self.plan_via[0], self.plan_via[1], self.plan_via[2], self.plan_via[3], self.plan_via[4], self.plan_via[5], self.plan_via[6], self.plan_via[7], self.plan_via[8], self.plan_via[9], self.plan_via[10], self.plan_via[11]), force_mavlink1=force_mavlink1)
 
 
 # Define name on the class for backwards compatibility (it is now msgname).
@@ -23195,7 +23201,7 @@ class MAVLink(object):
         m._header = MAVLink_header(msgId, incompat_flags, compat_flags, mlen, seq, srcSystem, srcComponent)
         return m
 
-    def formation_status_encode(self, time_boot_ms: int, revision: int, x: float, x_bar: float, x_bar_dot: float, phi: float, gamma: float, amplitude: float, e: float, x_bar_dot_d: float, rear: float, rear_rate: float, rear_age: float, rear_via: int, law: int, flags: int) -> MAVLink_formation_status_message:
+    def formation_status_encode(self, time_boot_ms: int, revision: int, x: float, x_bar: float, x_bar_dot: float, phi: float, gamma: float, amplitude: float, e: float, x_bar_dot_d: float, rear: float, rear_rate: float, rear_age: float, rear_via: int, law: int, flags: int, plan: Sequence[float] = (0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0), plan_via: Sequence[int] = (0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0)) -> MAVLink_formation_status_message:
         """
         Formation guidance state of one drone, drone to station, at 5 Hz or
         more.
@@ -23216,11 +23222,13 @@ class MAVLink(object):
         rear_via                  : Neighbour the estimate was taken from (0: own x_bar); a neighbour ignores an estimate that came from itself (split horizon). (type:uint8_t)
         law                       : Consensus law. (type:uint8_t, values:FORMATION_LAW)
         flags                     : State bits. (type:uint8_t, values:FORMATION_STATUS_FLAGS)
+        plan                      : MEETING law: the drone's estimates, in the order front [m], cap speed at the front [m/s], front rate [m/s], rear [m], top speed at the rear [m/s], rear rate [m/s], slowest top speed [m/s], time to meet [s], nearest reachable point [m] and its rate [m/s], farthest reachable point [m] and its rate [m/s]. Positions are relative to x_bar (float32 stays mm-exact far from home). A plan whose slowest top speed is not > 0 is none: the other laws send zeros (MAVLink 2 truncates them), as does a sender whose dialect lacks the extension. (type:float)
+        plan_via                  : Neighbour each plan entry was taken from (0: the drone's own); a neighbour ignores an entry that came from itself (split horizon). (type:uint8_t)
 
         """
-        return MAVLink_formation_status_message(time_boot_ms, revision, x, x_bar, x_bar_dot, phi, gamma, amplitude, e, x_bar_dot_d, rear, rear_rate, rear_age, rear_via, law, flags)
+        return MAVLink_formation_status_message(time_boot_ms, revision, x, x_bar, x_bar_dot, phi, gamma, amplitude, e, x_bar_dot_d, rear, rear_rate, rear_age, rear_via, law, flags, plan, plan_via)
 
-    def formation_status_send(self, time_boot_ms: int, revision: int, x: float, x_bar: float, x_bar_dot: float, phi: float, gamma: float, amplitude: float, e: float, x_bar_dot_d: float, rear: float, rear_rate: float, rear_age: float, rear_via: int, law: int, flags: int, force_mavlink1: bool = False) -> None:
+    def formation_status_send(self, time_boot_ms: int, revision: int, x: float, x_bar: float, x_bar_dot: float, phi: float, gamma: float, amplitude: float, e: float, x_bar_dot_d: float, rear: float, rear_rate: float, rear_age: float, rear_via: int, law: int, flags: int, plan: Sequence[float] = (0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0), plan_via: Sequence[int] = (0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0), force_mavlink1: bool = False) -> None:
         """
         Formation guidance state of one drone, drone to station, at 5 Hz or
         more.
@@ -23241,34 +23249,13 @@ class MAVLink(object):
         rear_via                  : Neighbour the estimate was taken from (0: own x_bar); a neighbour ignores an estimate that came from itself (split horizon). (type:uint8_t)
         law                       : Consensus law. (type:uint8_t, values:FORMATION_LAW)
         flags                     : State bits. (type:uint8_t, values:FORMATION_STATUS_FLAGS)
+        plan                      : MEETING law: the drone's estimates, in the order front [m], cap speed at the front [m/s], front rate [m/s], rear [m], top speed at the rear [m/s], rear rate [m/s], slowest top speed [m/s], time to meet [s], nearest reachable point [m] and its rate [m/s], farthest reachable point [m] and its rate [m/s]. Positions are relative to x_bar (float32 stays mm-exact far from home). A plan whose slowest top speed is not > 0 is none: the other laws send zeros (MAVLink 2 truncates them), as does a sender whose dialect lacks the extension. (type:float)
+        plan_via                  : Neighbour each plan entry was taken from (0: the drone's own); a neighbour ignores an entry that came from itself (split horizon). (type:uint8_t)
 
         """
-        self.send(self.formation_status_encode(time_boot_ms, revision, x, x_bar, x_bar_dot, phi, gamma, amplitude, e, x_bar_dot_d, rear, rear_rate, rear_age, rear_via, law, flags), force_mavlink1=force_mavlink1)
+        self.send(self.formation_status_encode(time_boot_ms, revision, x, x_bar, x_bar_dot, phi, gamma, amplitude, e, x_bar_dot_d, rear, rear_rate, rear_age, rear_via, law, flags, plan, plan_via), force_mavlink1=force_mavlink1)
 
-    def formation_neighbor_encode(self, target_system: int, target_component: int, neighbor_sysid: int, revision: int, measured_time_boot_ms: int, held_ms: int, transit_ms: int, sent_time_us: int, x_bar: float, x_bar_dot: float, rear: float, rear_rate: float, rear_age: float, rear_via: int) -> MAVLink_formation_neighbor_message:
-        """
-        One neighbour's state, station to the one drone that uses it (never
-        broadcast).
-
-        target_system             : Drone that uses this value. (type:uint8_t)
-        target_component          : Its formation agent's component. (type:uint8_t)
-        neighbor_sysid            : Drone whose state this is. (type:uint8_t)
-        revision                  : Config revision the neighbour reported. (type:uint32_t)
-        measured_time_boot_ms        : Neighbour's clock at the measurement. [ms] (type:uint32_t)
-        held_ms                   : How long the station held the value before sending. [ms] (type:uint16_t)
-        transit_ms                : Station's estimate of the value's time in transit, neighbour to station plus station to this drone (half the TIMESYNC round trips), in drone time. [ms] (type:uint16_t)
-        sent_time_us              : Station's Unix time at sending (latency measurement against synchronised clocks; 0 if unknown). [us] (type:uint64_t)
-        x_bar                     : Neighbour's x_bar. [m] (type:double)
-        x_bar_dot                 : Its rate, for extrapolation to now. [m/s] (type:float)
-        rear                      : Neighbour's rearmost estimate (NaN if none). [m] (type:double)
-        rear_rate                 : Rate carried with it. [m/s] (type:float)
-        rear_age                  : Its age at the measurement. [s] (type:float)
-        rear_via                  : Neighbour the estimate was taken from (0: its own x_bar). (type:uint8_t)
-
-        """
-        return MAVLink_formation_neighbor_message(target_system, target_component, neighbor_sysid, revision, measured_time_boot_ms, held_ms, transit_ms, sent_time_us, x_bar, x_bar_dot, rear, rear_rate, rear_age, rear_via)
-
-    def formation_neighbor_send(self, target_system: int, target_component: int, neighbor_sysid: int, revision: int, measured_time_boot_ms: int, held_ms: int, transit_ms: int, sent_time_us: int, x_bar: float, x_bar_dot: float, rear: float, rear_rate: float, rear_age: float, rear_via: int, force_mavlink1: bool = False) -> None:
+    def formation_neighbor_encode(self, target_system: int, target_component: int, neighbor_sysid: int, revision: int, measured_time_boot_ms: int, held_ms: int, transit_ms: int, sent_time_us: int, x_bar: float, x_bar_dot: float, rear: float, rear_rate: float, rear_age: float, rear_via: int, plan: Sequence[float] = (0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0), plan_via: Sequence[int] = (0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0)) -> MAVLink_formation_neighbor_message:
         """
         One neighbour's state, station to the one drone that uses it (never
         broadcast).
@@ -23287,9 +23274,36 @@ class MAVLink(object):
         rear_rate                 : Rate carried with it. [m/s] (type:float)
         rear_age                  : Its age at the measurement. [s] (type:float)
         rear_via                  : Neighbour the estimate was taken from (0: its own x_bar). (type:uint8_t)
+        plan                      : Neighbour's MEETING-law estimates, as FORMATION_STATUS.plan (positions relative to x_bar). (type:float)
+        plan_via                  : Neighbour each entry was taken from, as FORMATION_STATUS.plan_via. (type:uint8_t)
 
         """
-        self.send(self.formation_neighbor_encode(target_system, target_component, neighbor_sysid, revision, measured_time_boot_ms, held_ms, transit_ms, sent_time_us, x_bar, x_bar_dot, rear, rear_rate, rear_age, rear_via), force_mavlink1=force_mavlink1)
+        return MAVLink_formation_neighbor_message(target_system, target_component, neighbor_sysid, revision, measured_time_boot_ms, held_ms, transit_ms, sent_time_us, x_bar, x_bar_dot, rear, rear_rate, rear_age, rear_via, plan, plan_via)
+
+    def formation_neighbor_send(self, target_system: int, target_component: int, neighbor_sysid: int, revision: int, measured_time_boot_ms: int, held_ms: int, transit_ms: int, sent_time_us: int, x_bar: float, x_bar_dot: float, rear: float, rear_rate: float, rear_age: float, rear_via: int, plan: Sequence[float] = (0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0), plan_via: Sequence[int] = (0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0), force_mavlink1: bool = False) -> None:
+        """
+        One neighbour's state, station to the one drone that uses it (never
+        broadcast).
+
+        target_system             : Drone that uses this value. (type:uint8_t)
+        target_component          : Its formation agent's component. (type:uint8_t)
+        neighbor_sysid            : Drone whose state this is. (type:uint8_t)
+        revision                  : Config revision the neighbour reported. (type:uint32_t)
+        measured_time_boot_ms        : Neighbour's clock at the measurement. [ms] (type:uint32_t)
+        held_ms                   : How long the station held the value before sending. [ms] (type:uint16_t)
+        transit_ms                : Station's estimate of the value's time in transit, neighbour to station plus station to this drone (half the TIMESYNC round trips), in drone time. [ms] (type:uint16_t)
+        sent_time_us              : Station's Unix time at sending (latency measurement against synchronised clocks; 0 if unknown). [us] (type:uint64_t)
+        x_bar                     : Neighbour's x_bar. [m] (type:double)
+        x_bar_dot                 : Its rate, for extrapolation to now. [m/s] (type:float)
+        rear                      : Neighbour's rearmost estimate (NaN if none). [m] (type:double)
+        rear_rate                 : Rate carried with it. [m/s] (type:float)
+        rear_age                  : Its age at the measurement. [s] (type:float)
+        rear_via                  : Neighbour the estimate was taken from (0: its own x_bar). (type:uint8_t)
+        plan                      : Neighbour's MEETING-law estimates, as FORMATION_STATUS.plan (positions relative to x_bar). (type:float)
+        plan_via                  : Neighbour each entry was taken from, as FORMATION_STATUS.plan_via. (type:uint8_t)
+
+        """
+        self.send(self.formation_neighbor_encode(target_system, target_component, neighbor_sysid, revision, measured_time_boot_ms, held_ms, transit_ms, sent_time_us, x_bar, x_bar_dot, rear, rear_rate, rear_age, rear_via, plan, plan_via), force_mavlink1=force_mavlink1)
 
     def formation_assignment_encode(self, target_system: int, target_component: int, revision: int, path_type: int, param: Sequence[float], neighbor_count: int, neighbors: Sequence[int]) -> MAVLink_formation_assignment_message:
         """

@@ -9,7 +9,9 @@ Messages are built and read by field name, one spelling: a typed field is the wi
 attribute (``x_bar`` [m] is ``x_bar_m``); ``WIRE`` lists those that differ.
 
 Path parameters travel as float32 (``FORMATION_ASSIGNMENT.param``): about 1 mm at 10 km from
-home, 1e-7 rad of heading. A received assignment is validated whole before anything is applied;
+home, 1e-7 rad of heading. The meeting law's plan (``guidance.meeting``) travels as float32
+too, its positions relative to the message's own x_bar (double), so they stay mm-exact however
+far the drones have flown. A received assignment is validated whole before anything is applied;
 ``ValueError`` names the field at fault.
 """
 
@@ -19,6 +21,7 @@ import math
 from dataclasses import dataclass, fields
 from typing import ClassVar
 
+from guidance.meeting import COLUMNS, POSITIONS, V_MIN
 from guidance.pathset import EllipseSpec, LineSpec, PathSpec
 from wire import formation_dialect as mavlink
 
@@ -27,7 +30,8 @@ STATION_COMPID = mavlink.MAV_COMP_ID_MISSIONPLANNER  # 190, a ground station com
 AGENT_COMPID = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER  # 191
 MAX_NEIGHBOURS = 32
 
-LAWS = {"paper": mavlink.FORMATION_LAW_PAPER, "rearmost": mavlink.FORMATION_LAW_REARMOST}
+LAWS = {"paper": mavlink.FORMATION_LAW_PAPER, "rearmost": mavlink.FORMATION_LAW_REARMOST,
+        "meeting": mavlink.FORMATION_LAW_MEETING}
 LAW_NAMES = {v: k for k, v in LAWS.items()}
 RESULTS = {
     "accepted": mavlink.FORMATION_ASSIGNMENT_RESULT_ACCEPTED,
@@ -68,6 +72,8 @@ class FormationStatus:
     rear_via: int = 0  # sysid the estimate was taken from, 0 = own x_bar
     law: str = "paper"
     flags: int = 0
+    plan: tuple[float, ...] = ()  # meeting law: its COLUMNS estimates, positions absolute [m]
+    plan_via: tuple[int, ...] = ()  # sysid each was taken from, 0 = own; () with no plan
 
     # field -> FORMATION_STATUS field where they differ (the wire's units are attributes)
     WIRE: ClassVar[dict[str, str]] = {
@@ -79,13 +85,16 @@ class FormationStatus:
     def to_message(self) -> mavlink.MAVLink_formation_status_message:
         f = _wire(self)
         f["law"] = LAWS[self.law]
+        f["plan"], f["plan_via"] = _plan_out(self.plan, self.plan_via, self.x_bar_m)
         return mavlink.MAVLink_formation_status_message(**f)
 
     @classmethod
     def from_message(cls, m) -> FormationStatus:
         if m.law not in LAW_NAMES:
             raise ValueError(f"FORMATION_STATUS.law: unknown law {m.law}")
-        return cls(**{**_fields(cls, m), "law": LAW_NAMES[m.law]})
+        plan, via = _plan_in(m.plan, m.plan_via, m.x_bar)
+        return cls(**{**_fields(cls, m), "law": LAW_NAMES[m.law], "plan": plan,
+                      "plan_via": via})
 
 
 @dataclass(frozen=True)
@@ -106,6 +115,8 @@ class NeighborState:
     target_component: int = AGENT_COMPID
     transit_ms: int = 0  # estimated time on the wire, neighbour -> station -> target
     sent_time_us: int = 0  # station's Unix time at sending (0: unknown)
+    plan: tuple[float, ...] = ()  # as FormationStatus.plan
+    plan_via: tuple[int, ...] = ()
 
     WIRE: ClassVar[dict[str, str]] = {
         "x_bar_m": "x_bar", "x_bar_dot_mps": "x_bar_dot", "rear_m": "rear",
@@ -120,7 +131,8 @@ class NeighborState:
                    revision=s.revision, measured_time_boot_ms=s.time_boot_ms, held_ms=held_ms,
                    x_bar_m=s.x_bar_m, x_bar_dot_mps=s.x_bar_dot_mps, rear_m=s.rear_m,
                    rear_rate_mps=s.rear_rate_mps, rear_age_s=s.rear_age_s, rear_via=s.rear_via,
-                   transit_ms=transit_ms, sent_time_us=sent_time_us)
+                   transit_ms=transit_ms, sent_time_us=sent_time_us, plan=s.plan,
+                   plan_via=s.plan_via)
 
     @property
     def age_at_arrival_s(self) -> float:
@@ -130,11 +142,13 @@ class NeighborState:
     def to_message(self) -> mavlink.MAVLink_formation_neighbor_message:
         f = _wire(self)
         f["held_ms"], f["transit_ms"] = _u16(self.held_ms), _u16(self.transit_ms)
+        f["plan"], f["plan_via"] = _plan_out(self.plan, self.plan_via, self.x_bar_m)
         return mavlink.MAVLink_formation_neighbor_message(**f)
 
     @classmethod
     def from_message(cls, m) -> NeighborState:
-        return cls(**_fields(cls, m))
+        plan, via = _plan_in(m.plan, m.plan_via, m.x_bar)
+        return cls(**{**_fields(cls, m), "plan": plan, "plan_via": via})
 
 
 def _wire(msg) -> dict:
@@ -145,6 +159,27 @@ def _wire(msg) -> dict:
 def _fields(cls, m) -> dict:
     """A received FORMATION_* message's fields under the typed message's names."""
     return {f.name: getattr(m, cls.WIRE.get(f.name, f.name)) for f in fields(cls)}
+
+
+def _plan_out(plan, via, x_bar_m: float) -> tuple[list[float], list[int]]:
+    """A plan's wire fields: positions relative to x_bar; zeros with no plan (MAVLink 2
+    truncates trailing zeros, so the other laws' messages keep their length)."""
+    if not plan:
+        return [0.0] * COLUMNS, [0] * COLUMNS
+    if len(plan) != COLUMNS or len(via) != COLUMNS:
+        raise ValueError(f"plan: {COLUMNS} estimates and {COLUMNS} vias, got {len(plan)} and "
+                         f"{len(via)}")
+    return ([v - x_bar_m if k in POSITIONS else v for k, v in enumerate(plan)],
+            [int(v) for v in via])
+
+
+def _plan_in(plan, via, x_bar_m: float) -> tuple[tuple[float, ...], tuple[int, ...]]:
+    """A received plan, positions absolute; () where there is none: a slowest top speed
+    that is not > 0 (NaN, or the zeros of a sender whose dialect lacks the extension)."""
+    if not plan[V_MIN] > 0:
+        return (), ()
+    return (tuple(float(v) + x_bar_m if k in POSITIONS else float(v)
+                  for k, v in enumerate(plan)), tuple(int(v) for v in via))
 
 
 def _u16(ms: int) -> int:

@@ -2,7 +2,7 @@
 
 Names are at most 16 characters, so QGroundControl, MAVProxy or any parameter client lists
 and sets them like an autopilot's. Every value travels as MAV_PARAM_TYPE_REAL32; choices are
-numbered (``FORM_LAW`` 0 = paper, 1 = rearmost; ``FORM_AMPLAW`` 0 = k_a, 1 = exact) and
+numbered (``FORM_LAW`` 0 = paper, 1 = rearmost, 2 = meeting; ``FORM_AMPLAW`` 0 = k_a, 1 = exact) and
 "automatic" is 0 (``FORM_AMAX`` 0 = 0.97 v/w, ``FORM_OMAX`` 0 = no clip).
 
 A set is validated as the whole gain set would be in a config file (``formation.config``'s

@@ -210,3 +210,27 @@ def test_parser_resyncs_after_garbage_within_a_datagram():
     got = rx.decode(noise + HEARTBEAT_FRAME + STATUS_FRAME)
     assert [m.get_type() for m in got] == ["HEARTBEAT", "FORMATION_STATUS"]
     assert rx.stats.bad_frames >= 1
+
+
+def test_the_meeting_plan_travels_as_an_extension_mm_exact_far_from_home():
+    # positions relative to x_bar (double) in float32: 72 km out (an hour at 20 m/s) they stay
+    # within a millimetre, where float32 absolute would be 8 mm; rates, tau and vias as sent
+    x_bar = 72_000.123
+    plan = (x_bar + 10.25, 6.1, 7.3, x_bar - 3.5, 8.4, 7.9, 8.1, 41.5, x_bar + 250.0, 0.2,
+            x_bar + 340.75, -0.4)
+    via = (2, 2, 2, 0, 0, 0, 4, 4, 2, 2, 0, 0)
+    status = FormationStatus(5000, 1, x_bar + 2.0, x_bar, 7.5, 0.0, 0.0, 3.0, 1.0, 7.0,
+                             law="meeting", plan=plan, plan_via=via)
+    (m,) = Codec(255, 190).decode(Codec(3, AGENT_COMPID).encode(status.to_message()))
+    got = FormationStatus.from_message(m)
+    assert got.law == "meeting" and got.plan_via == via
+    assert got.plan == pytest.approx(plan, abs=1e-3)
+    relayed = NeighborState.relaying(got, 4, 3, 100)
+    (m,) = Codec(4, AGENT_COMPID).decode(Codec(255, 190).encode(relayed.to_message()))
+    heard = NeighborState.from_message(m)
+    assert heard.plan == pytest.approx(plan, abs=1e-3) and heard.plan_via == via
+    # the other laws send no plan: zeros, truncated, so their frames keep their length
+    (m,) = Codec(255, 190).decode(STATUS_FRAME)
+    assert FormationStatus.from_message(m).plan == ()  # and its bytes: test_status_wire_bytes
+    with pytest.raises(ValueError, match="plan: 12 estimates and 12 vias"):
+        FormationStatus(0, 0, 0, 0, 0, 0, 0, 0, 0, 0, plan=plan[:10], plan_via=via).to_message()
