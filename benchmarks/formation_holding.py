@@ -4,7 +4,7 @@ Run: ``python benchmarks/formation_holding.py [--seeds N] [--quick]`` (``make be
 Each scenario is flown by the batch simulator for seeds 0..N-1 under three laws: the paper's
 (the reference, unchanged), ``rearmost`` without speed adaptation, and ``rearmost`` with it
 (``speed_adapt_s``, the product's), and on wind_mismatch_8 the ``meeting`` law (the bound's
-plan on each drone's calibrated speed curve: batch simulator only). Beside every measured time
+plan on each drone's calibrated speed curve). Beside every measured time
 stands the scenario's physical
 bound for that seed (``sim.bounds``: the drone pair that must close the most ground at its
 fastest closing speed, measured on the plant, plus path capture and one window). "Converged"
@@ -31,7 +31,7 @@ from sim.bounds import convergence_bound  # noqa: E402
 from sim.simulator import Simulation  # noqa: E402
 
 CONFIGS = ROOT / "configs"
-MEETING = "meeting (batch only, calibrated curves)"
+MEETING = "meeting (calibrated curves)"
 LAWS = ("paper", "rearmost", "rearmost + speed adaptation")
 
 
@@ -99,6 +99,8 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="2 seeds, for a smoke run")
     ap.add_argument("--scenario", default="", help="only scenarios whose name contains this")
     ap.add_argument("--law", default="", help="only laws whose name contains this")
+    ap.add_argument("--per-seed", action="store_true",
+                    help="also each seed's bound, time, ratio and residual (README tables)")
     args = ap.parse_args()
     seeds = range(2 if args.quick else args.seeds)
     product = load_config(CONFIGS / "wind_mismatch_8.yaml").model_dump(mode="json")
@@ -122,6 +124,11 @@ def main() -> None:
             print(f"| {which} | {name} | {min(bounds):.0f}–{max(bounds):.0f} | {conv_txt} | "
                   f"{ratio:.2f} | {max(r for _, r, _, _ in runs):.2f} | "
                   f"{max(m for _, _, _, m in runs):.2f} |", flush=True)
+            if args.per_seed:
+                for s, (c, r, b, m) in zip(seeds, runs, strict=True):
+                    c_txt = "never" if c is None else f"{c:.1f} s ({c / b:.2f}x)"
+                    print(f"  seed {s}: bound {b:.1f} s, converged {c_txt}, residual "
+                          f"{r:.2f} m, mean gap {m:.2f} m", flush=True)
 
 
 if __name__ == "__main__":
