@@ -147,6 +147,6 @@ def test_speed_curves_are_checked_before_any_tick():
     with pytest.raises(ValueError, match="increasing"):
         law.set_curves(np.array([V, FLOOR]), np.ones((2, 2)))
     law.set_curves(np.array([FLOOR, V]), np.ones((2, 2)))
-    with pytest.raises(ValueError, match="not relayed"):
+    with pytest.raises(ValueError, match="no neighbour plan estimates"):
         law.desired(np.zeros(2), np.zeros(2), NeighbourValues(np.zeros(2)), 0.01)
     assert law.est.shape == (2, COLUMNS)
