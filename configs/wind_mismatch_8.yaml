@@ -5,9 +5,10 @@
 # the rear role hunts between drones). The rearmost law with speed adaptation learns each
 # drone's achieved / model speed and closes them all: README "Formation holding" measures it
 # (bound, convergence time and residual per seed; `benchmarks/formation_holding.py`). With
-# `law: meeting` the batch simulator (`fgcs simulate`, `fgcs sweep`) flies the bound's own plan
-# on each drone's calibrated speed curve: 1.13-1.45x the bound where rearmost needs up to 2x;
-# the wire does not carry it, so the station and agents refuse it (README, Limitations).
+# `law: meeting` simulated drones (`fgcs simulate`, `fgcs sweep`, and the swarm over MAVLink)
+# fly the bound's own plan on each drone's calibrated speed curve: 1.15-1.46x the bound where
+# rearmost needs up to 2x; a stock autopilot's agent has no such curve and refuses it (README,
+# Limitations), so this config stays on rearmost.
 name: wind_mismatch_8
 description: default_8 in a 4 m/s crosswind with airspeed offsets of up to +-1 m/s.
 home: {lat_deg: 37.1773, lon_deg: -3.5986, alt_m: 720.0}
@@ -36,7 +37,7 @@ gains:
     a_max_m: 12.933              # 0.97 v/w
     filter_radps: 2.0            # A follows A_d smoothly (never jumps)
   consensus:
-    law: rearmost                # meeting: batch only (see the top of this file)
+    law: rearmost                # meeting: simulated drones only (the top of this file)
     slope_mps_per_m: 0.06        # lower than still air's 0.12: the approach is slower in wind
     k_i_mps_per_m_s: 0.0
     max_age_s: 5.0
