@@ -207,11 +207,12 @@ def test_the_meeting_law_flies_through_a_lossy_slow_relay_of_real_sockets():
     # estimates travel in FORMATION_STATUS / FORMATION_NEIGHBOR.plan, 20 % lost, 200 ms late.
     # The law against the batch, relayed so, is tests/airborne/test_agent.py's; here the
     # station's own timing adds to it. Measured on this 2-core machine: converged at 1.12-1.26x
-    # the batch's time idle, 1.58x beside a benchmark, 0.4-0.75 m RMS after (the batch: 0.39 m
-    # over this flight). Every hop re-extrapolates a copy by an age the station stamps some
-    # 25 ms short (the loop's waits, which the least round trip leaves out), so the rear's
-    # copy drifts back ~0.2 m a hop: the README's limitation
-    cfg, seed, duration_s = _meeting(), 8, 160.0
+    # the batch's time idle, 1.58x beside a benchmark, 1.95x (141.6 s) in a clean clone's full
+    # suite, 0.4-0.75 m RMS after (the batch: 0.39 m over this flight). Every hop
+    # re-extrapolates a copy by an age the station stamps some 25 ms short (the loop's waits,
+    # which the least round trip leaves out), so the rear's copy drifts back ~0.2 m a hop:
+    # the README's limitation. So this flight is long enough to see the slow case converge
+    cfg, seed, duration_s = _meeting(), 8, 200.0
     station, swarm = asyncio.run(_fly(cfg, seed, duration_s, SPEEDUP,
                                       "?loss=0.2&delay_ms=200&fault_seed=1"))
     assert station.links[0].faults.dropped > 0.15 * station.relayed
