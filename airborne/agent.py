@@ -68,8 +68,7 @@ class FormationAgent:
     def _install(self, path: PathSpec, neighbours: tuple[int, ...], revision: int) -> None:
         guidance = FormationGuidance(PathSet([path]), EdgeLayout.single(len(neighbours)),
                                      self.gains, self._dt_hint)
-        if guidance.law.name == "meeting":
-            guidance.law.set_curves(*(np.asarray(c, float)[:, None] for c in self.curves))
+        self._give_curve(guidance)
         # built completely before anything is swapped in: never half a formation
         self.path, self.neighbours, self.revision, self.guidance = (path, neighbours, revision,
                                                                     guidance)
@@ -114,12 +113,18 @@ class FormationAgent:
             gains = params.apply(self.gains, name, value)
             self._check_curve(gains)
             guidance = self.guidance.retuned(gains, self._dt_hint)
-            if guidance.law.name == "meeting" and guidance.law.curves is None:  # a new law
-                guidance.law.set_curves(*(np.asarray(c, float)[:, None] for c in self.curves))
+            self._give_curve(guidance)
         except ValueError as exc:
             return str(exc)
         self.gains, self.guidance = gains, guidance
         return None
+
+    def _give_curve(self, guidance: FormationGuidance) -> None:
+        """The drone's speed curve to a meeting law that has none yet (new, or switched to;
+        a retuned one carries its own)."""
+        law = guidance.law
+        if law.name == "meeting" and law.curves is None:
+            law.set_curves(*(np.asarray(c, float)[:, None] for c in self.curves))
 
     def _check_curve(self, gains: Gains) -> None:
         refused = needs_curve(gains.consensus_law) if self.curves is None else None
