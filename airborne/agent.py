@@ -5,10 +5,12 @@ the last FORMATION_NEIGHBOR the station relayed. Synchronous and socket-free; ti
 in (``t_s``, the drone's own clock), so tests run it faster than real time.
 
 Neighbour values are extrapolated to now before use (without it, 0.1 s of relay delay at 20 m/s
-is a 2 m bias on every gap): the age of a value is the station's hold time, plus the station's
-estimate of its time on the wire (``transit_ms``, from TIMESYNC round trips), plus the time
-since it arrived here, and x_bar advances at its relayed rate (the rearmost estimate at no less than
-v, ``guidance.consensus.advance_estimate``). Clocks of different drones are never compared:
+is a 2 m bias on every gap): the age of a value is the station's hold time, plus its time from
+the station to here in this drone's clock (the station stamps its reckoning of that clock,
+``sent_time_us``; from a station that does not, its estimate ``transit_ms``: see
+``NeighborState.age_at_arrival_s``), plus the time since it arrived, and x_bar advances at
+its relayed rate (the rearmost estimate at no less than v,
+``guidance.consensus.advance_estimate``). Clocks of different drones are never compared here:
 a neighbour's ``measured_time_boot_ms`` only orders its own values (older ones within
 ``REORDER_WINDOW_MS`` are dropped; a jump further back means it rebooted, and is accepted). A
 neighbour silent for ``stale_after_s`` is stale: left out of the consensus and flagged; with
@@ -45,6 +47,7 @@ REORDER_WINDOW_MS = 2000  # an older measurement within this is reordering, beyo
 class _Heard:
     state: NeighborState
     received_s: float  # own clock
+    age_s: float  # the value's age as it arrived [s, own clock]
 
 
 class FormationAgent:
@@ -85,7 +88,7 @@ class FormationAgent:
             if 0 < back_ms <= REORDER_WINDOW_MS:
                 return False  # reordered on the way: keep the newer one
             # a jump further back than any reordering is the neighbour rebooting: accept
-        self.heard[ns.neighbor_sysid] = _Heard(ns, now_s)
+        self.heard[ns.neighbor_sysid] = _Heard(ns, now_s, ns.age_at_arrival_s(now_s))
         return True
 
     def on_assignment(self, a: Assignment, station_sysid: int) -> AssignmentAck:
@@ -143,7 +146,7 @@ class FormationAgent:
             if h is None:
                 continue  # never heard: not fresh, no estimate (inf)
             s = h.state
-            dt[j] = s.age_at_arrival_s + (now_s - h.received_s)
+            dt[j] = h.age_s + (now_s - h.received_s)
             fresh[j] = now_s - h.received_s < self.stale_after_s
             x_bar[j], x_rate[j] = s.x_bar_m, s.x_bar_dot_mps
             rear[j], rate[j], age[j] = s.rear_m, s.rear_rate_mps, s.rear_age_s

@@ -112,7 +112,7 @@
       <field type="uint32_t" name="measured_time_boot_ms" units="ms">Neighbour's clock at the measurement.</field>
       <field type="uint16_t" name="held_ms" units="ms">How long the station held the value before sending.</field>
       <field type="uint16_t" name="transit_ms" units="ms">Station's estimate of the value's time in transit, neighbour to station plus station to this drone (half the TIMESYNC round trips), in drone time.</field>
-      <field type="uint64_t" name="sent_time_us" units="us">Station's Unix time at sending (latency measurement against synchronised clocks; 0 if unknown).</field>
+      <field type="uint64_t" name="sent_time_us" units="us">Station's estimate of the target drone's clock (its time_boot) at sending, from that drone's FORMATION_STATUS stamps; 0 if not known yet. The target measures the value's time in transit in its own clock (arrival minus this), station queueing included; transit_ms is for a target that cannot.</field>
       <field type="double" name="x_bar" units="m">Neighbour's x_bar.</field>
       <field type="float" name="x_bar_dot" units="m/s">Its rate, for extrapolation to now.</field>
       <field type="double" name="rear" units="m">Neighbour's rearmost estimate (NaN if none).</field>

@@ -29,6 +29,10 @@ STATION_SYSID = 255
 STATION_COMPID = mavlink.MAV_COMP_ID_MISSIONPLANNER  # 190, a ground station component
 AGENT_COMPID = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER  # 191
 MAX_NEIGHBOURS = 32
+# A transit measured against sent_time_us outside this [s of the target's clock] is not
+# believed: below, the station's reckoning of our clock is from before we rebooted (or it is
+# another clock, Unix time from an older station); above, older than anything still in use
+TRANSIT_S = (-2.0, 30.0)
 
 LAWS = {"paper": mavlink.FORMATION_LAW_PAPER, "rearmost": mavlink.FORMATION_LAW_REARMOST,
         "meeting": mavlink.FORMATION_LAW_MEETING}
@@ -114,7 +118,7 @@ class NeighborState:
     rear_via: int = 0
     target_component: int = AGENT_COMPID
     transit_ms: int = 0  # estimated time on the wire, neighbour -> station -> target
-    sent_time_us: int = 0  # station's Unix time at sending (0: unknown)
+    sent_time_us: int = 0  # the target's clock at sending, as the station reckons it (0: unknown)
     plan: tuple[float, ...] = ()  # as FormationStatus.plan
     plan_via: tuple[int, ...] = ()
 
@@ -134,10 +138,22 @@ class NeighborState:
                    transit_ms=transit_ms, sent_time_us=sent_time_us, plan=s.plan,
                    plan_via=s.plan_via)
 
-    @property
-    def age_at_arrival_s(self) -> float:
-        """Age of the value when it reaches the target: held + transit [s of drone time]."""
-        return (self.held_ms + self.transit_ms) / 1000.0
+    def age_at_arrival_s(self, received_s: float) -> float:
+        """Age of the value when it reached the target at ``received_s`` [s of the target's
+        clock]: the hold plus its time in transit measured in the target's clock (``received_s``
+        minus ``sent_time_us``), else plus the station's estimate ``transit_ms`` (a station that
+        sends no stamp in our clock: 0, or Unix time from an older one; or one that is off by
+        more than ``TRANSIT_S``). Never negative.
+
+        Measured here, the transit holds whatever the value waited for on the way, the station's
+        own loop and queues included, which a round-trip estimate leaves out (it takes the least
+        round trip, the link's own latency). Its error is the station's error on the target's
+        clock less its error on the neighbour's (``held_ms``): each misses that drone's least
+        uplink latency, so it is exact for drones on alike links."""
+        transit_s = received_s - self.sent_time_us / 1e6
+        if not (self.sent_time_us > 0 and TRANSIT_S[0] <= transit_s <= TRANSIT_S[1]):
+            transit_s = self.transit_ms / 1000.0
+        return max(self.held_ms / 1000.0 + transit_s, 0.0)
 
     def to_message(self) -> mavlink.MAVLink_formation_neighbor_message:
         f = _wire(self)

@@ -2,12 +2,22 @@
 
 Each FORMATION_NEIGHBOR carries j's last FORMATION_STATUS, how long the station held it
 (``held_ms``: its age now in j's clock, estimated from j's least delayed recent arrivals,
-so time a datagram waited in the station's socket counts) and the station's estimate
-of its time on the wire (``transit_ms``): j -> station plus station -> i, each half the least
-of that drone's last 8 TIMESYNC round trips (``Vehicle.one_way_s``). Half a round trip is exact
-for symmetric links; for asymmetric ones the *sum* is still exact when all links share the
-same split (the usual case: one radio type), and off by half the difference in asymmetry
-otherwise.
+so time a datagram waited in the station's socket counts) and i's clock now, as the station
+reckons it the same way (``sent_time_us``): i measures the rest of the value's way in its own
+clock, from that stamp to its arrival, whatever it waited for (this station's loop, a radio's
+queue). The two reckonings each miss their drone's least uplink latency, so the sum is exact
+for drones on alike links, and off by the difference otherwise. Not the wall clock: in one
+loopback process (a swarm, or several SITLs on a loaded machine) the drones' clocks stall and
+run on together, which their difference cancels and a conversion through the wall clock does
+not. Measured (wind_mismatch_8 on the meeting law, eight drones and the station in one process
+at 2x, 20 % loss, 200 ms late): ages 5 ms SD from the truth, against 50-90 ms SD and a 3-20 ms
+bias with ``transit_ms``, and the formation then flies as the batch does.
+
+``transit_ms`` stays for an agent that cannot use the stamp: j -> station plus station -> i,
+each half the least of that drone's last 8 TIMESYNC round trips (``Vehicle.one_way_s``). Half a
+round trip is exact for symmetric links; for asymmetric ones the *sum* is still exact when all
+links share the same split (the usual case: one radio type), and off by half the difference in
+asymmetry otherwise. It leaves out the station's own waits.
 
 It goes out on i's primary route, within that link's byte budget; edges are served least
 recently sent first (a queue in send order), so a budget-limited radio thins every edge alike
@@ -62,8 +72,9 @@ class Relay:
                 continue
             route = vi.primary(now_s)
             transit_ms = round(vj.one_way_drone_ms + vi.one_way_drone_ms)
-            ns = NeighborState.relaying(vj.status, i, j, vj.held_ms(now_s), transit_ms,
-                                         int(time.time() * 1e6))
+            t = time.monotonic()  # as it goes: a large fleet's round takes a while
+            sent_us = max(round(vi.drone_now_s(t) * 1e6), 0) if vi.clock.known else 0
+            ns = NeighborState.relaying(vj.status, i, j, vj.held_ms(t), transit_ms, sent_us)
             if route.link.send(ns.to_message(), route.key, budgeted=True, now_s=now_s):
                 sent += 1
                 vi.messages_out += 1

@@ -121,6 +121,30 @@ def test_neighbour_and_ack_round_trip():
     assert AssignmentAck.from_message(m) == ack
 
 
+def test_a_value_s_transit_is_measured_in_the_target_s_clock_when_the_station_stamps_it():
+    # held 120 ms by the station, which reckoned our clock at 41.000 s as it sent; it arrived
+    # at 41.350 s of our clock: 350 ms on the way (its waits and the radio's), whatever the
+    # station's round-trip estimate (transit_ms) said
+    n = NeighborState(3, 5, 2, 40000, 120, 501.5, 7.9, transit_ms=40, sent_time_us=41_000_000)
+    (m,) = Codec(3, AGENT_COMPID).decode(Codec(255, 190).encode(n.to_message()))
+    got = NeighborState.from_message(m)
+    assert got.sent_time_us == 41_000_000
+    assert got.age_at_arrival_s(41.350) == pytest.approx(0.470)
+    # our clock a little behind the station's reckoning of it: counts against the hold
+    assert got.age_at_arrival_s(40.950) == pytest.approx(0.070)
+
+
+@pytest.mark.parametrize("sent_time_us, why", [
+    (0, "no stamp (no FORMATION_STATUS of ours heard yet)"),
+    (1_765_000_000_000_000, "Unix time, as an older station sent"),
+    (900_000_000, "the station's reckoning from before we rebooted"),
+])
+def test_without_a_stamp_in_our_clock_the_station_s_transit_estimate_is_used(sent_time_us,
+                                                                             why):
+    n = NeighborState(3, 5, 2, 40000, 120, 501.5, 7.9, transit_ms=40, sent_time_us=sent_time_us)
+    assert n.age_at_arrival_s(41.350) == pytest.approx(0.160), why
+
+
 NOW = 1_765_000_000.0  # a Unix time, passed in (codecs read no clock)
 
 
