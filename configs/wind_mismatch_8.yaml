@@ -4,11 +4,11 @@
 # the amplitude cap: every gap a model-based law leaves is Delta v / slope (15-20 m here, and
 # the rear role hunts between drones). The rearmost law with speed adaptation learns each
 # drone's achieved / model speed and closes them all: README "Formation holding" measures it
-# (bound, convergence time and residual per seed; `benchmarks/formation_holding.py`). With
-# `law: meeting` simulated drones (`fgcs simulate`, `fgcs sweep`, and the swarm over MAVLink)
-# fly the bound's own plan on each drone's calibrated speed curve: 1.15-1.46x the bound where
-# rearmost needs up to 2x; a stock autopilot's agent has no such curve and refuses it (README,
-# Limitations), so this config stays on rearmost.
+# (bound, convergence time and residual per seed; `benchmarks/formation_holding.py`).
+# wind_mismatch_8_meeting.yaml is this scenario on the meeting law: simulated drones fly the
+# bound's own plan on each drone's calibrated speed curve, 1.15-1.46x the bound where rearmost
+# needs up to 2x; a stock autopilot's agent has no such curve and refuses it (README,
+# Limitations), so this config stays on rearmost. Keep the two alike (a test checks it).
 name: wind_mismatch_8
 description: default_8 in a 4 m/s crosswind with airspeed offsets of up to +-1 m/s.
 home: {lat_deg: 37.1773, lon_deg: -3.5986, alt_m: 720.0}
@@ -37,7 +37,7 @@ gains:
     a_max_m: 12.933              # 0.97 v/w
     filter_radps: 2.0            # A follows A_d smoothly (never jumps)
   consensus:
-    law: rearmost                # meeting: simulated drones only (the top of this file)
+    law: rearmost                # meeting: wind_mismatch_8_meeting.yaml (the top of this file)
     slope_mps_per_m: 0.06        # lower than still air's 0.12: the approach is slower in wind
     k_i_mps_per_m_s: 0.0
     max_age_s: 5.0

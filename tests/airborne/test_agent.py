@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from airborne.agent import FormationAgent
-from formation.config import load_config, parse_config
+from formation.config import load_config
 from guidance.pathset import LineSpec
 from sim.simulator import Simulation
 from tests import CONFIGS
@@ -152,9 +152,7 @@ def test_the_meeting_law_relayed_at_5_hz_200_ms_late_with_loss_flies_like_the_ba
     # the relay line (20 % loss, 200 ms delay) for the law that meets its batch line:
     # the plan's twelve estimates go through MAVLink bytes (float32, positions relative to
     # x_bar) and each copy is advanced by its age. wind_mismatch_8, seed 8: 71.7 s in the batch
-    data = load_config(CONFIGS / "wind_mismatch_8.yaml").model_dump(mode="json")
-    data["gains"]["consensus"]["law"] = "meeting"
-    cfg, seed, duration_s = parse_config(data), 8, 110.0
+    cfg, seed, duration_s = load_config(CONFIGS / "wind_mismatch_8_meeting.yaml"), 8, 110.0
     batch = Simulation(cfg, seed).run(duration_s, log_every=1)
     conv, agents, gaps = fly_distributed(cfg, seed, duration_s, relay_every=20, delay_ticks=20,
                                          loss=0.2, wire=True)

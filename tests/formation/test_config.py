@@ -30,6 +30,18 @@ def test_expected_configs_are_shipped():
     assert {"paper_sim_8", "paper_flight_2", "delta_3", "ellipses_3", "default_8"} <= names
 
 
+def test_the_meeting_config_is_wind_mismatch_8_on_the_meeting_law():
+    # one scenario, two laws: the README compares them, so nothing else may differ
+    meeting = load_config(CONFIGS / "wind_mismatch_8_meeting.yaml").model_dump(mode="json")
+    rearmost = load_config(CONFIGS / "wind_mismatch_8.yaml").model_dump(mode="json")
+    assert (meeting["gains"]["consensus"]["law"], rearmost["gains"]["consensus"]["law"]) == \
+        ("meeting", "rearmost")
+    rearmost["gains"]["consensus"]["law"] = "meeting"
+    for d in (meeting, rearmost):
+        del d["name"], d["description"]
+    assert meeting == rearmost
+
+
 def test_paper_config_holds_the_authors_values():
     g = load_config(CONFIGS / "paper_sim_8.yaml")
     assert g.graph.edges == [(1, 2), (2, 3), (3, 4), (3, 5), (4, 6), (5, 7), (6, 8)]

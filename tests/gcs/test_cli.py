@@ -82,6 +82,10 @@ def test_a_curve_law_is_refused_where_a_stock_autopilot_or_a_lone_agent_would_fl
         r = fgcs(*args)
         assert r.returncode == 2, (args, r.stderr)
         assert "gains.consensus.law: 'meeting' plans on each drone's speed curve" in r.stderr
+    # and the shipped config of that law, for the lone agent, which has no curve either
+    r = fgcs("agent", "--config", str(ROOT / "configs/wind_mismatch_8_meeting.yaml"), "--sysid",
+             "1", "--autopilot", "udpin:127.0.0.1:0", "--station", "udpout:127.0.0.1:9")
+    assert r.returncode == 2 and "plans on each drone's speed curve" in r.stderr, r.stderr
 
 
 @pytest.mark.parametrize("args", [["--log-every", "0"], ["--duration", "-5"]])

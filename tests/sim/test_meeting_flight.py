@@ -9,7 +9,7 @@ curve flown alone first (``sim.calibration``). The benchmark flies seeds 0-9
 import numpy as np
 import pytest
 
-from formation.config import load_config, parse_config
+from formation.config import load_config
 from sim.batch import batch
 from sim.bounds import convergence_bound
 from sim.calibration import speed_curves
@@ -20,9 +20,7 @@ SEEDS = range(5)
 
 
 def _meeting_config():
-    data = load_config(CONFIGS / "wind_mismatch_8.yaml").model_dump(mode="json")
-    data["gains"]["consensus"]["law"] = "meeting"
-    return parse_config(data)
+    return load_config(CONFIGS / "wind_mismatch_8_meeting.yaml")
 
 
 @pytest.fixture(scope="module")
