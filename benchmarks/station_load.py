@@ -7,8 +7,11 @@ VFR_HUD 4 Hz, HEARTBEAT and SYS_STATUS 1 Hz) on parallel lines over a random spa
 and measures over the window after a warm-up:
 
 - station CPU % of one core (``/proc/PID/stat`` utime + stime over wall time);
-- relay latency: FORMATION_NEIGHBOR's ``sent_time_us`` (station clock, stamped as the relay
-  builds it) to its arrival at the drone's socket (same host, same clock), p50 and p99;
+- relay latency: FORMATION_NEIGHBOR's ``sent_time_us`` (the station's reckoning of the target
+  drone's clock as the relay builds it) to its arrival at the drone's socket, in that clock,
+  p50 and p99. Here a drone's clock is its process's monotonic clock, to which its
+  FORMATION_STATUS stamps are set as they leave (so the station reckons it to the loopback's
+  least latency); the stamps' whole milliseconds add +-0.5 ms to each figure;
 - lost messages: sequence gaps in what the drones receive from the station, and the station's
   own loss figure for what it receives (its status line).
 
@@ -77,15 +80,18 @@ class Radio(asyncio.DatagramProtocol):
         self.transport = transport
 
     def datagram_received(self, data: bytes, addr) -> None:
-        now_us = time.time() * 1e6
+        now_us = self.bench.clock_s() * 1e6
         for msg in self.rx.decode(data, datagram=True):
             self.seq.add(msg.get_seq())
-            if msg.get_type() == "FORMATION_NEIGHBOR" and self.bench.measuring:
+            if (msg.get_type() == "FORMATION_NEIGHBOR" and self.bench.measuring
+                    and msg.sent_time_us > 0):
                 self.bench.latency_us.append(now_us - msg.sent_time_us)
             self.send(self.drone.handle(msg, self.bench.t_s))
 
     def send(self, items) -> None:
         for comp, msg in items:
+            if msg.get_type() == "FORMATION_STATUS":  # stamped as it leaves: the drone's clock
+                msg.time_boot_ms = round(self.bench.clock_s() * 1000)
             self.transport.sendto(self.tx[comp].encode(msg))
 
 
@@ -95,6 +101,11 @@ class Bench:
 
     def __init__(self) -> None:
         self.latency_us: list[float] = []
+        self.start_s = time.monotonic()
+
+    def clock_s(self) -> float:
+        """The drones' clock [s]: this process's monotonic clock since it started."""
+        return time.monotonic() - self.start_s
 
 
 async def fly(cfg, port: int, seconds: float, warmup_s: float, station_pid: int,
