@@ -73,17 +73,19 @@ def steady_gaps(samples, edges, t0: float) -> np.ndarray:
 
 
 def test_the_stock_path_converges_alike_at_two_speedups():
-    """Real time and 2x. The clock bug's share grows as v 2 L (speedup): 0.4 m more on the
-    first edge at 2x than at 1x here (three times that down the chain). Faster pairs (2x and
-    4x, 1.5x and 3x) were tried and dropped: on a machine whose two cores are busy, the
-    command latency that nothing can stamp (the agent's loop waiting for a core) grows with
-    the speedup in the drone's clock as well, and moved the 4x and 3x steady gaps by 0.3-0.5 m
-    (as it would a SITL's), while 1x and 2x agreed to 0.08 m. The steady part is from
-    ``STEADY_FROM_S`` to the end, after the rear role's first hand-back (see there). The approach is
-    the largest gap's integral (``approach_s``): a threshold's crossing time is that swing
-    too, while both must end within 2 m."""
+    """Real time and 4x, the issue's pair. The clock bug's share grows as v 2 L (speedup):
+    1.2 m more on the first edge at 4x than at 1x here (three times that down the chain).
+    Until the agents measured each relayed value's transit in their own clock
+    (``sent_time_us``), this flew 1x and 2x only: on a machine whose two cores were busy, the
+    station's round-trip transit left out the waits for a core, which grow with the speedup
+    in the drone's clock, and moved the 4x and 3x steady gaps by 0.3-0.5 m. Measured since:
+    beside stress-ng --cpu 2, approach 5.1 % apart and steady gaps within 0.05 m; unloaded
+    3.6 % and 0.05 m (8x: 1.0 %, but 0.39 m on the second edge: open). The steady part is from
+    ``STEADY_FROM_S`` to the end, after the rear role's first hand-back (see there). The
+    approach is the largest gap's integral (``approach_s``): a threshold's crossing time is
+    that swing too, while both must end within 2 m."""
     slow_at, slow_gaps = _fly(1.0)
-    fast_at, fast_gaps = _fly(2.0)
+    fast_at, fast_gaps = _fly(4.0)
     assert abs(fast_at - slow_at) <= 0.1 * slow_at, (slow_at, fast_at)
     assert np.all(np.abs(fast_gaps - slow_gaps) <= 0.2), (slow_gaps, fast_gaps)
 

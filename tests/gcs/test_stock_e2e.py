@@ -18,10 +18,11 @@ from tests import CONFIGS
 from tests.gcs.flights import StockFlight, converged_at
 
 CFG = CONFIGS / "arduplane_3.yaml"
-SPEEDUP = 2.0  # at 4x, beside stress-ng --cpu 2, two flights in three failed (RMS 0.66 and
-# 0.73 m, or never within 2 m for good; the landed code too): each wait for a core is four
-# times as long in the drones' clock. At 2x under that load: 0.19-0.21 m, 97-99 s, as at 4x
-# unloaded (2026-12-23)
+SPEEDUP = 4.0  # beside stress-ng --cpu 2 (2026-12-24): biases 97.1-97.6 s, 0.20-0.26 m RMS in
+# three flights; equal airspeeds 116.0-116.9 s, 0.24-0.32 m in two. Until the agents measured
+# each relayed value's transit in their own clock (sent_time_us) these flew at 2x: at 4x under
+# that load two bias flights in three failed (0.66 and 0.73 m, or never within 2 m for good),
+# the station's round-trip transit leaving out each wait for a core
 FLIGHT_S = 200.0  # after engaging: ~100-115 s to converge, the rest to judge the residual
 STEADY_S = 80.0
 

@@ -2,11 +2,12 @@
 
 import asyncio
 import json
+import math
 import statistics
 
 import pytest
 
-from formation.config import load_config, parse_config
+from formation.config import load_config
 from gcs.core.station import Station
 from sim.simulator import Simulation
 from sim.swarm import Pace, Swarm, build_drones
@@ -184,6 +185,7 @@ def test_relay_with_20_percent_loss_and_200_ms_delay_still_converges():
     batch = Simulation(cfg, 0).run(100.0, log_every=10).converged_at()
     assert conv is not None and conv == pytest.approx(batch, rel=0.15)
     assert all(not d.agent.stale for d in swarm.drones)  # loss thins, never silences
+    _assert_ages_true(swarm)  # the delay measured in each drone's clock, not estimated
 
 
 def test_fault_settings_are_validated():
@@ -194,25 +196,22 @@ def test_fault_settings_are_validated():
             Faults(delay_s=bad)
 
 
-def _meeting(name="wind_mismatch_8.yaml"):
-    data = load_config(CONFIGS / name).model_dump(mode="json")
-    data["gains"]["consensus"]["law"] = "meeting"
-    return parse_config(data)
+def _meeting():
+    return load_config(CONFIGS / "wind_mismatch_8_meeting.yaml")
 
 
-def test_the_meeting_law_flies_through_a_lossy_slow_relay_of_real_sockets():
+def test_the_meeting_law_flies_through_a_lossy_slow_relay_of_real_sockets_as_the_batch():
     # wind_mismatch_8 (4 m/s crosswind, +-1 m/s airspeed offsets) on the law that meets the
-    # issue's batch line; seed 8 converges soonest (71.7 s in the batch, bound 51 s). Each
+    # issue's batch line; seed 8 converges soonest (72.5 s in the batch, bound 51 s). Each
     # agent gets its drone's speed curve as the batch does (sim.calibration) and the plan's
-    # estimates travel in FORMATION_STATUS / FORMATION_NEIGHBOR.plan, 20 % lost, 200 ms late.
-    # The law against the batch, relayed so, is tests/airborne/test_agent.py's; here the
-    # station's own timing adds to it. Measured on this 2-core machine: converged at 1.12-1.26x
-    # the batch's time idle, 1.58x beside a benchmark, 1.95x (141.6 s) in a clean clone's full
-    # suite, 0.4-0.75 m RMS after (the batch: 0.39 m over this flight). Every hop
-    # re-extrapolates a copy by an age the station stamps some 25 ms short (the loop's waits,
-    # which the least round trip leaves out), so the rear's copy drifts back ~0.2 m a hop:
-    # the README's limitation. So this flight is long enough to see the slow case converge
-    cfg, seed, duration_s = _meeting(), 8, 200.0
+    # estimates travel in FORMATION_STATUS / FORMATION_NEIGHBOR.plan, 20 % lost, 200 ms late:
+    # the issue's "within 15 % of the batch", on time and on the residual after. Every hop
+    # re-extrapolates the plan's min/max copies by their ages, so it is the sharpest check of
+    # them: while the agents added the station's round-trip transit estimate, which leaves out
+    # the loop's own waits (ages 50-90 ms SD from the truth, 3-20 ms short), this flight
+    # converged at 1.12-1.95x the batch's time; with the transit measured in each drone's
+    # clock (sent_time_us), 1.03-1.09x idle and 1.10x beside stress-ng --cpu 2.
+    cfg, seed, duration_s = _meeting(), 8, 120.0
     station, swarm = asyncio.run(_fly(cfg, seed, duration_s, SPEEDUP,
                                       "?loss=0.2&delay_ms=200&fault_seed=1"))
     assert station.links[0].faults.dropped > 0.15 * station.relayed
@@ -220,7 +219,36 @@ def test_the_meeting_law_flies_through_a_lossy_slow_relay_of_real_sockets():
     assert all(h.state.plan and len(h.state.plan_via) == len(h.state.plan)
                for d in swarm.drones for h in d.agent.heard.values())
     assert all(not d.agent.stale for d in swarm.drones)
-    conv = _converged(station.gap_history)
-    assert conv is not None and conv < duration_s - 20.0  # and < 1 m since
-    batch_conv = Simulation(cfg, seed).run(duration_s, log_every=10).converged_at()
-    print(f"relay {conv:.1f} s against the batch's {batch_conv:.1f} s")
+    _assert_ages_true(swarm)
+    batch = Simulation(cfg, seed).run(duration_s, log_every=10)
+    conv, batch_conv = _converged(station.gap_history), batch.converged_at()
+    print(f"relay {conv} s against the batch's {batch_conv:.1f} s")
+    assert conv is not None and conv <= 1.15 * batch_conv
+    # the residual over the same stretch, from when both have converged to the end
+    since = max(conv, batch_conv)
+    relay_rms = _rms([g for t, g in station.gap_history if t > since])
+    batch_rms = _rms(batch.max_gap_m[batch.gap_t_s > since])
+    print(f"RMS after {since:.1f} s: relay {relay_rms:.3f} m, batch {batch_rms:.3f} m")
+    assert relay_rms <= 1.15 * batch_rms
+
+
+def _rms(gaps) -> float:
+    return math.sqrt(statistics.fmean(g * g for g in gaps))
+
+
+def _assert_ages_true(swarm):
+    """Every agent's age of each neighbour's last value against the truth: the swarm's drones
+    share one clock (swarm.t_s, all booted at 0), so a value's true age on arrival is its
+    arrival time less its measurement time.
+
+    Measured over whole flights (every link, every 20 ms): 5-8 ms SD, 1.2 % beyond 25 ms, the
+    worst 92 ms. The tail is the swarm's own: its clock stalls and catches up against the wall
+    clock, and the station's reckonings of two drones' clocks from arrivals either side of a
+    stall differ by it. With the station's round-trip transit instead of the transit measured
+    in the drone's clock, 50-90 ms SD, 3-20 ms short on average: then hardly one link in three
+    is within 25 ms."""
+    errors = {(d.sysid, n): h.age_s - (h.received_s - h.state.measured_time_boot_ms / 1000)
+              for d in swarm.drones for n, h in d.agent.heard.items()}
+    assert len(errors) == 2 * len(swarm.drones) - 2  # every edge of the tree, both ways
+    off = sorted(abs(e) for e in errors.values())
+    assert statistics.median(off) < 0.010 and off[-3] < 0.025, errors  # all but two
