@@ -58,7 +58,7 @@ import math
 import numpy as np
 import pymap3d
 
-from formation.config import ArduPlaneSim
+from formation.sections import ArduPlaneSim
 from sim.dynamics import Wind
 from sim.vehicle import due, timesync_reply
 from wire import formation_dialect as mavlink

@@ -7,7 +7,7 @@ import math
 
 import pytest
 
-from formation.config import ArduPlaneSim
+from formation.sections import ArduPlaneSim
 from sim.arduplane import ArduPlane
 from sim.dynamics import Wind
 from sim.swarm import Swarm
