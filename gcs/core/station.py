@@ -12,13 +12,14 @@ parameter requests and sets and mode changes they address to a vehicle are passe
 Drone clocks may run faster than the wall clock (a swarm with ``--speedup``): each vehicle's
 clock rate is measured from its time_boot_ms, and the relay period, lost timeout and hold
 stamps follow it. The station sends its HEARTBEAT at 1 Hz and a TIMESYNC request to each
-vehicle at 1 Hz; the round trips give the transit estimates the relay stamps.
+vehicle at 1 Hz; the round trips give the transit estimates (``transit_ms``) an agent falls
+back on when a relayed value carries no stamp in its clock (``gcs.core.relay``). Making,
+adding and removing links, forward outputs and the signing state: ``gcs.core.linkset``.
 """
 
 from __future__ import annotations
 
 import asyncio
-import json
 import logging
 import statistics
 import time
@@ -30,31 +31,21 @@ from gcs.core.alerts import AlertBoard, alerts
 from gcs.core.fleet import Fleet, Vehicle
 from gcs.core.handlers import Handlers
 from gcs.core.history import History
+from gcs.core.linkset import LinkSet
 from gcs.core.monitor import GroundMonitor
 from gcs.core.relay import Relay
 from gcs.core.requests import Requests
 from gcs.core.statustext import TextInbox
 from wire import formation_dialect as mavlink
-from wire.links import REMOTE, Link, UdpLink, make_link
-from wire.messages import (
-    STATION_COMPID,
-    STATION_SYSID,
-    Flags,
-)
-from wire.signing import SigningState, refused_causes
+from wire.links import REMOTE, Link, UdpLink
+from wire.messages import STATION_SYSID, Flags
+from wire.signing import refused_causes
 from wire.urls import LinkUrl, parse_link
 
-SIGNING_STATE = "signing_timestamps.json"
-
-
-
-# what a ground station on a forward output with control=1 may send on to a vehicle
-FORWARDED = {"COMMAND_LONG", "COMMAND_INT", "PARAM_SET", "PARAM_REQUEST_READ",
-             "PARAM_REQUEST_LIST", "SET_MODE"}
 GAP_MEDIAN_OF = 3  # relay rounds whose edge gaps make one measurement (see _record_gap)
 
 
-class Station(Handlers):
+class Station(Handlers, LinkSet):
     """Registry + relay + monitor over any number of links."""
 
     def __init__(self, cfg: FormationConfig, links: list[LinkUrl | str] | None = None,
@@ -158,25 +149,6 @@ class Station(Handlers):
                 fn(v, msg, now_s)
             except ValueError as exc:  # a well-formed frame with a bad value: say which
                 self.fleet.event("bad_value", v.sysid, f"{msg.get_type()} from {v.sysid}: {exc}")
-
-    def _on_forward_frame(self, msg, link: Link, key, now_s: float) -> None:
-        """What a ground station on a forward output sends: dropped and counted (watch-only),
-        or with ``control=1`` passed on to the vehicle it addresses (``FORWARDED``)."""
-        target = getattr(msg, "target_system", None)
-        v = self.vehicles.get(target) if target else None
-        if not link.url.control or msg.get_type() not in FORWARDED or v is None or v.lost:
-            self.forward_ignored += 1
-            return
-        route = v.primary(now_s)
-        if route is None:
-            self.forward_ignored += 1
-            return
-        route.link.send(msg, route.key)  # re-encoded (and signed) for the vehicle's link
-        self.forward_passed += 1
-        what = msg.get_type() + (f" {msg.param_id}={msg.param_value:g}"
-                                 if msg.get_type() == "PARAM_SET" else
-                                 f" {msg.command}" if hasattr(msg, "command") else "")
-        self.fleet.event("forward_command", v.sysid, f"{link.name} -> drone {v.sysid}: {what}")
 
     # -- periodic ----------------------------------------------------------------------------
     def relay_once(self, now_s: float) -> int:
@@ -308,13 +280,6 @@ class Station(Handlers):
                 f"clock x{self.fleet_clock_rate():.2f}{extra}")
 
     # -- running -----------------------------------------------------------------------------
-    def _new_link(self, url: LinkUrl, forward: bool = False) -> Link:
-        """A link (or a watch-only forward output) as this station makes them all."""
-        return make_link(url, self._on_forward_frame if forward else self._on_frame, self.sysid,
-                         STATION_COMPID, record_dir=self.record_dir,
-                         time_scale=self.fleet.clock_rate,
-                         signing_timestamps=self._signing_stamps)
-
     async def start(self) -> tuple[str, int]:
         """Open every link; returns the first link's bound address (a udpin's real port)."""
         for link in self.links + self.forwards:
@@ -333,32 +298,6 @@ class Station(Handlers):
         first = self.links[0]
         return first.bound if isinstance(first, UdpLink) and first.url.scheme == "udpin" else (
             first.url.host, first.url.port)
-
-    async def add_link(self, url: str | LinkUrl, forward: bool = False) -> Link:
-        """Open one more link (or forward output) while running; ``ValueError``/``OSError``
-        say why it cannot, and nothing is added then."""
-        u = parse_link(url) if isinstance(url, str) else url
-        if str(u) in {link.name for link in self.links + self.forwards} and u.port != 0:
-            raise ValueError(f"link {u} is already open")
-        link = self._new_link(u, forward)
-        await link.open()
-        (self.forwards if forward else self.links).append(link)
-        if self.recorder is not None:
-            self.recorder.record_link(link.describe(), str(link.tlog.path) if link.tlog else None)
-        return link
-
-    def remove_link(self, name: str) -> Link:
-        """Close a link by name; its vehicles' routes on it go with it."""
-        for group in (self.links, self.forwards):
-            for link in group:
-                if name in (link.name, link.describe()):
-                    group.remove(link)
-                    link.close()
-                    for v in self.vehicles.values():
-                        v.routes = {k: r for k, r in v.routes.items() if r.link is not link}
-                    return link
-        raise KeyError(f"no link {name!r}: open are "
-                       f"{[link.describe() for link in self.links + self.forwards]}")
 
     async def run(self, stop: asyncio.Event) -> None:
         """Relay at ``relay_hz`` of the drones' clocks, 1 Hz housekeeping, until ``stop``.
@@ -390,29 +329,9 @@ class Station(Handlers):
             except TimeoutError:
                 pass
 
-    def _load_signing(self) -> dict[str, dict | int]:
-        if self.state_dir is None or not (self.state_dir / SIGNING_STATE).is_file():
-            return {}
-        try:
-            data = json.loads((self.state_dir / SIGNING_STATE).read_text())
-            for v in data.values():
-                SigningState.from_json(v)  # each entry must read back
-            return {str(k): v for k, v in data.items()}
-        except (ValueError, TypeError, AttributeError, KeyError) as exc:
-            raise ValueError(f"{self.state_dir / SIGNING_STATE}: not a signing-timestamp file"
-                             f" ({exc})") from None
-
     def close(self) -> None:
         for link in self.links + self.forwards:
             link.close()
         if self.recorder is not None:
             self.recorder.close()
-        signed = {link.name: link.signing_state() for link in self.links + self.forwards
-                  if link.signed}  # the newest stamp and the replay table, per link
-        if signed and self.state_dir is not None:
-            self.state_dir.mkdir(parents=True, exist_ok=True)
-            old = self._load_signing()
-            old.update(signed)
-            tmp = self.state_dir / (SIGNING_STATE + ".tmp")
-            tmp.write_text(json.dumps(old, indent=1))
-            tmp.replace(self.state_dir / SIGNING_STATE)
+        self._save_signing()

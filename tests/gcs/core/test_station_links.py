@@ -10,7 +10,8 @@ import time
 import pytest
 
 from formation.config import load_config
-from gcs.core.station import SIGNING_STATE, Station
+from gcs.core.linkset import SIGNING_STATE
+from gcs.core.station import Station
 from sim.swarm import Swarm, build_drones
 from tests import CONFIGS
 from wire import formation_dialect as mavlink
