@@ -26,6 +26,8 @@ LOG_FIELDS = ("x_m", "y_m", "heading_rad", "x", "x_bar", "phi", "gamma", "amplit
               "x_bar_dot_d", "omega")  # the CSV's columns after t_s, drone
 EXTRA_FIELDS = ("x_bar_dot",)  # logged for figures, not in the CSV
 CONVERGED_GAP_M = 1.0
+CURVES_KEPT = 8  # single configs' speed curves kept by Simulation.calibrate
+_CURVES: dict[tuple[str, int, str], tuple[np.ndarray, np.ndarray]] = {}
 
 
 @dataclass
@@ -211,7 +213,11 @@ class Simulation:
 
     def calibrate(self) -> None:
         """Fly every run's drones alone for their speed curves (``sim.calibration``) and
-        give them to the meeting law."""
+        give them to the meeting law.
+
+        A single config's curves are kept for the process, by the config, the seed and the
+        kernels, which decide the legs entirely: a swarm and the batch it is compared with,
+        built from one config, fly them once (wind_mismatch_8: 22 s on this machine)."""
         runs, (gains, wind_of) = self.runs, self._made_with
 
         def fresh() -> Simulation:
@@ -219,7 +225,17 @@ class Simulation:
             sim._setup(runs, gains, wind_of, self.kernels)
             return sim
 
-        self.guidance.law.set_curves(*speed_curves(fresh))
+        key = None
+        if len(runs) == 1 and runs[0].configured and gains is None and wind_of is None:
+            key = (runs[0].cfg.model_dump_json(), runs[0].seed, self.kernels.name)
+        curves = _CURVES.get(key) if key is not None else None
+        if curves is None:
+            curves = speed_curves(fresh)
+            if key is not None:
+                while len(_CURVES) >= CURVES_KEPT:
+                    del _CURVES[next(iter(_CURVES))]  # the oldest
+                _CURVES[key] = curves
+        self.guidance.law.set_curves(*(c.copy() for c in curves))
         self.needs_curves = False
 
     def _fly(self, duration_s, log_every: int, log: bool) -> list[Result]:

@@ -50,3 +50,27 @@ def test_each_drones_curve_ends_at_the_bounds_own_speeds():
     assert achieved[0] == pytest.approx(bound.at_cap_mps, abs=0.02)
     # non-decreasing in the model speed asked, to within the flights' noise
     assert np.all(np.diff(achieved, axis=0) > -0.05)
+
+
+def test_a_config_and_seed_fly_their_calibration_legs_once_per_process(monkeypatch):
+    # a swarm and the batch it is compared with (one config, one seed) calibrate alike: the
+    # second is given the first's curves, a copy, and another seed flies its own legs
+    monkeypatch.setattr("sim.calibration.CALIBRATION_S", 2.0)  # short legs: this is the memo
+    monkeypatch.setattr("sim.simulator._CURVES", {})
+    flown = []
+
+    def counted(fresh, *args):
+        flown.append(1)
+        return speed_curves(fresh, *args)
+
+    monkeypatch.setattr("sim.simulator.speed_curves", counted)
+    cfg = _meeting_config()
+    first, again, other = Simulation(cfg, 1), Simulation(cfg, 1), Simulation(cfg, 2)
+    first.calibrate()
+    first.guidance.law.curves[1][:] = 0.0  # the law's copy, not the one kept
+    again.calibrate()
+    assert len(flown) == 1 and again.guidance.law.curves[1].min() > 0
+    fresh = speed_curves(lambda: Simulation(cfg, 1))
+    assert np.array_equal(again.guidance.law.curves[1], np.maximum.accumulate(fresh[1]))
+    other.calibrate()
+    assert len(flown) == 2
