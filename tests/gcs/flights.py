@@ -12,12 +12,13 @@ MAX_LAG_WALL_S = 0.25  # a flight that falls further behind the wall clock slows
 
 
 async def fly(cfg, duration_s, speedup, seed=0, link="udpin:127.0.0.1:0", station_cls=Station,
-              **station_kw):
+              watch=None, **station_kw):
     """Fly ``cfg``'s drones for ``duration_s`` of drone time through a station (``station_cls``)
     listening on ``link`` (a free loopback port by default); returns (station, swarm), closed
     and stamped with ``ended_s``, the flight's end, for snapshots read later; the drones' clock
     ran at ``swarm.t_s / (station.ended_s - swarm.started_wall_s)`` (the speedup, or less on a
-    machine that could not keep up)."""
+    machine that could not keep up). ``watch(swarm)`` is called between the swarm's ticks, at
+    most every 50 ms of wall time: every drone is then at the same instant of its clock."""
     station = station_cls(cfg, [link], **station_kw)
     addr = await station.start()
     stop = asyncio.Event()
@@ -30,7 +31,12 @@ async def fly(cfg, duration_s, speedup, seed=0, link="udpin:127.0.0.1:0", statio
         # on a settled heap, as `fgcs station` and `fgcs sim swarm` run (a full collection
         # of the test suite's heap stalls the loop ~150 ms)
         with settled_heap():
-            await swarm.run(addr, duration_s, speedup, max_lag_wall_s=MAX_LAG_WALL_S)
+            flight = asyncio.create_task(
+                swarm.run(addr, duration_s, speedup, max_lag_wall_s=MAX_LAG_WALL_S))
+            while watch is not None and not flight.done():
+                watch(swarm)
+                await asyncio.wait([flight], timeout=0.05)
+            await flight
     finally:
         station.ended_s = time.monotonic()
         stop.set()
@@ -85,7 +91,7 @@ class StockFlight:
                            autopilot_latency_wall_s=self.latency_s)
         self.planes = {d.sysid: d for d in self.swarm.drones}
         self.fly = asyncio.create_task(self.swarm.run(addr, self.duration_s, self.speedup,
-                                                      self.stop))
+                                                      self.stop, max_lag_wall_s=MAX_LAG_WALL_S))
         self.heap = settled_heap()  # as the processes it stands for run (wire.loop)
         self.heap.__enter__()
         return self
