@@ -85,6 +85,22 @@ def arrival_s(sock: socket.socket | None, now_s: float) -> float:
     return now_s - age_s if 0.0 <= age_s <= MAX_QUEUED_S else now_s
 
 
+FIONREAD = 0x541B  # Linux ioctl: bytes waiting unread (a datagram socket: the next one's size)
+_INT = struct.Struct("@i")
+
+
+def unread(sock: socket.socket | None) -> bool:
+    """Whether something waits unread in ``sock``: its arrivals are newer than the last one
+    read, so a silence measured from that one may be this process's lateness, not the
+    peer's. False where the kernel cannot say (not Linux, no socket)."""
+    if sock is None or not _KERNEL_STAMPS:
+        return False
+    try:
+        return _INT.unpack(fcntl.ioctl(sock.fileno(), FIONREAD, bytes(_INT.size)))[0] > 0
+    except OSError:
+        return False
+
+
 class PeerClock:
     """Estimate of a peer's clock [s] at a local monotonic time [s]."""
 

@@ -28,7 +28,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from wire.clock import arrival_s, stamp_arrivals
+from wire.clock import arrival_s, stamp_arrivals, unread
 from wire.codec import Codec, signing_key
 from wire.faults import Faults
 from wire.linkstats import Budget, LinkStats
@@ -198,6 +198,10 @@ class Link:
     def describe(self) -> str:
         return self.name
 
+    def behind(self) -> bool:
+        """Frames wait unread here: what this process last read is older than what came."""
+        return False
+
     def _start_tlog(self) -> None:
         if self.record_dir is not None and self.tlog is None:
             self.tlog = TlogWriter(Path(self.record_dir) / tlog_name(time.time(),
@@ -264,6 +268,9 @@ class UdpLink(Link):
         else:
             t.sendto(data)
         return True
+
+    def behind(self) -> bool:
+        return unread(self.sock)
 
     def close(self) -> None:
         if self.transport is not None:

@@ -303,15 +303,25 @@ class Fleet:
         return statistics.median(rates) if rates else 1.0
 
     def check_lost(self, now_s: float) -> list[int]:
-        """Mark vehicles silent for ``lost_after_s`` of drone time lost; returns new ones."""
+        """Mark vehicles silent for ``lost_after_s`` of drone time lost; returns new ones.
+
+        Not while frames wait unread on a link the vehicle is heard on (``Link.behind``),
+        up to twice that silence: the station is then late reading, and the vehicle's newer
+        frames may be among them. A swarm at 8x on a machine that could not keep up backed
+        the station's socket up past the 0.4 s of wall time that is, and live drones flapped
+        lost and found (README, "Clock-true stock path")."""
         limit = self.lost_after_s / self.clock_rate()
         newly = []
         for v in self.vehicles.values():
-            if not v.lost and now_s - v.last_wall_s > limit:
-                v.lost = True
-                newly.append(v.sysid)
-                self.event("lost", v.sysid, f"drone {v.sysid} silent for "
-                            f"{self.lost_after_s:g} s: lost")
+            silent_s = now_s - v.last_wall_s
+            if v.lost or silent_s <= limit:
+                continue
+            if silent_s <= 2 * limit and any(r.link.behind() for r in v.routes.values()):
+                continue  # judged once the station has read what waits
+            v.lost = True
+            newly.append(v.sysid)
+            self.event("lost", v.sysid, f"drone {v.sysid} silent for "
+                        f"{self.lost_after_s:g} s: lost")
         return newly
 
     def evaluate(self, now_s: float) -> list[int]:

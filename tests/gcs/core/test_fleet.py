@@ -1,7 +1,10 @@
 """The vehicle registry on its own: registration, unknown and broadcast sysids, redundant copies
 dropped, lost and rejoined (in drone time), a sysid conflict, and the events' log levels."""
 
+import asyncio
 import logging
+import socket
+import time
 
 from gcs.core.fleet import Fleet
 from wire import formation_dialect as mavlink
@@ -59,6 +62,35 @@ def test_two_senders_of_one_sysid_are_a_conflict_not_a_redundant_pair():
     v = fleet.vehicles[1]
     assert v.conflict is not None and not v.redundant
     assert ("conflict", 1) in [(k, s) for k, s, _ in fleet.events]
+
+
+def test_a_station_behind_reading_its_socket_does_not_call_a_live_drone_lost():
+    # a real socket with a datagram waiting unread (this loop has not read it yet): drone 1's
+    # newer frames may be in it, so 3.5 s of silence is not judged; 6.5 s (drone 2) is, as is
+    # drone 1 once the station has read what waited
+    async def main():
+        fleet = Fleet([1, 2], lost_after_s=3.0)
+        link = UdpLink(parse_link("udpin:127.0.0.1:0"), lambda *a: None, 255, 190)
+        await link.open()
+        try:
+            fleet.on_frame(_frames(1, 1)[0], link, ("127.0.0.1", 5001), 10.0)
+            fleet.on_frame(_frames(2, 1)[0], link, ("127.0.0.1", 5002), 7.0)
+            assert not link.behind()
+            with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:
+                tx.sendto(b"\xfd waiting", link.bound)
+            deadline = time.monotonic() + 5.0
+            while not link.behind():  # queued by the kernel; no await, so nothing reads it
+                assert time.monotonic() < deadline, "the datagram never arrived"
+                time.sleep(0.001)
+            assert fleet.check_lost(13.5) == [2]
+            while link.behind():
+                assert time.monotonic() < deadline, "the loop never read the datagram"
+                await asyncio.sleep(0.01)
+            assert fleet.check_lost(13.5) == [1]
+        finally:
+            link.close()
+
+    asyncio.run(main())
 
 
 def test_lost_after_its_drone_time_and_rejoined_when_heard_again():
