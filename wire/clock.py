@@ -44,8 +44,9 @@ from collections import deque
 
 try:
     import fcntl
+    import termios
 except ImportError:  # not a Unix: arrivals keep the time they are read
-    fcntl = None
+    fcntl = termios = None
 
 SAMPLES = 30  # recent bounds kept at most
 SPAN_S = 0.1  # local s of arrivals whose bounds count (longer: a peer's stall runs ahead)
@@ -85,8 +86,7 @@ def arrival_s(sock: socket.socket | None, now_s: float) -> float:
     return now_s - age_s if 0.0 <= age_s <= MAX_QUEUED_S else now_s
 
 
-FIONREAD = 0x541B  # Linux ioctl: bytes waiting unread (a datagram socket: the next one's size)
-_INT = struct.Struct("@i")
+_INT = struct.Struct("@i")  # FIONREAD's answer: bytes waiting (a datagram socket: the next one's)
 
 
 def unread(sock: socket.socket | None) -> bool:
@@ -96,7 +96,7 @@ def unread(sock: socket.socket | None) -> bool:
     if sock is None or not _KERNEL_STAMPS:
         return False
     try:
-        return _INT.unpack(fcntl.ioctl(sock.fileno(), FIONREAD, bytes(_INT.size)))[0] > 0
+        return _INT.unpack(fcntl.ioctl(sock.fileno(), termios.FIONREAD, bytes(_INT.size)))[0] > 0
     except OSError:
         return False
 
