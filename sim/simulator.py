@@ -235,7 +235,8 @@ class Simulation:
                 while len(_CURVES) >= CURVES_KEPT:
                     del _CURVES[next(iter(_CURVES))]  # the oldest
                 _CURVES[key] = curves
-        self.guidance.law.set_curves(*(c.copy() for c in curves))
+        # no copy: set_curves keeps achieved speeds of its own and a read-only view of the model
+        self.guidance.law.set_curves(*curves)
         self.needs_curves = False
 
     def _fly(self, duration_s, log_every: int, log: bool) -> list[Result]:

@@ -54,7 +54,8 @@ def test_each_drones_curve_ends_at_the_bounds_own_speeds():
 
 def test_a_config_and_seed_fly_their_calibration_legs_once_per_process(monkeypatch):
     # a swarm and the batch it is compared with (one config, one seed) calibrate alike: the
-    # second is given the first's curves, a copy, and another seed flies its own legs
+    # second is given the first's curves, which a law's edits do not reach, and another seed
+    # flies its own legs
     monkeypatch.setattr("sim.calibration.CALIBRATION_S", 2.0)  # short legs: this is the memo
     monkeypatch.setattr("sim.simulator._CURVES", {})
     flown = []
@@ -67,7 +68,9 @@ def test_a_config_and_seed_fly_their_calibration_legs_once_per_process(monkeypat
     cfg = _meeting_config()
     first, again, other = Simulation(cfg, 1), Simulation(cfg, 1), Simulation(cfg, 2)
     first.calibrate()
-    first.guidance.law.curves[1][:] = 0.0  # the law's copy, not the one kept
+    first.guidance.law.curves[1][:] = 0.0  # the law's own array (set_curves makes it)
+    with pytest.raises(ValueError):  # and the model speeds are a read-only view
+        first.guidance.law.curves[0][:] = 0.0
     again.calibrate()
     assert len(flown) == 1 and again.guidance.law.curves[1].min() > 0
     fresh = speed_curves(lambda: Simulation(cfg, 1))
