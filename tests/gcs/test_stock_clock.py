@@ -80,7 +80,8 @@ def test_the_stock_path_converges_alike_at_two_speedups():
     station's round-trip transit left out the waits for a core, which grow with the speedup
     in the drone's clock, and moved the 4x and 3x steady gaps by 0.3-0.5 m. Measured since:
     beside stress-ng --cpu 2, approach 5.1 % apart and steady gaps within 0.05 m; unloaded
-    3.6 % and 0.05 m (8x: 1.0 %, but 0.39 m on the second edge: open). The steady part is from
+    3.6 % and 0.05 m (8x scatters more, up to 0.5 m: README, "Clock-true stock path"; and one
+    4x flight's steady means sit ~0.1 m SD from the next's). The steady part is from
     ``STEADY_FROM_S`` to the end, after the rear role's first hand-back (see there). The
     approach is the largest gap's integral (``approach_s``): a threshold's crossing time is
     that swing too, while both must end within 2 m."""
