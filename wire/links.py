@@ -84,6 +84,7 @@ class Link:
         self.error: str | None = None  # why the link is down, if it is
         self._logged_error: str | None = None  # the last reason logged (once per reason)
         self.last_refused: tuple[object, float] | None = None  # (source, monotonic s)
+        self.read_through_s = float("-inf")  # arrival [local s] of the newest frame read
 
     @property
     def signed(self) -> bool:
@@ -118,6 +119,7 @@ class Link:
             return
         p = self.peer(key, addr)
         p.last_heard_s = now_s
+        self.read_through_s = max(self.read_through_s, now_s)
         before = p.rx.stats
         b_bad, b_unk, b_ref = before.bad_frames, before.unknown_ids, before.refused_signature
         msgs = p.rx.decode(data, datagram=not self.url.is_stream)
@@ -201,6 +203,15 @@ class Link:
     def behind(self) -> bool:
         """Frames wait unread here: what this process last read is older than what came."""
         return False
+
+    def read_through(self, now_s: float) -> float:
+        """The local time [s] up to which everything that reached this link has been read:
+        ``now_s`` when nothing waits, else the arrival of the newest frame read (a datagram
+        socket is first in, first out). A peer silent since before it is silent; one silent
+        only since is not known to be, its frames may be waiting. On a link shared by many
+        peers (a station's one ``udpin``) the others' frames keep it behind, and this still
+        moves on as they are read."""
+        return self.read_through_s if self.behind() else now_s
 
     def _start_tlog(self) -> None:
         if self.record_dir is not None and self.tlog is None:

@@ -305,19 +305,23 @@ class Fleet:
     def check_lost(self, now_s: float) -> list[int]:
         """Mark vehicles silent for ``lost_after_s`` of drone time lost; returns new ones.
 
-        Not while frames wait unread on a link the vehicle is heard on (``Link.behind``),
-        up to twice that silence: the station is then late reading, and the vehicle's newer
-        frames may be among them. A swarm at 8x on a machine that could not keep up backed
-        the station's socket up past the 0.4 s of wall time that is, and live drones flapped
-        lost and found (README, "Clock-true stock path")."""
+        The silence is counted up to what the station has read (``Link.read_through``), not to
+        now: frames waiting unread on a vehicle's link may be its own. A swarm at 8x on a
+        machine that could not keep up backed the station's socket up past the 0.4 s of wall
+        time that is, and live drones flapped lost and found (README, "Clock-true stock
+        path"). Never more than twice the limit in all, so a station that never catches up
+        still says so. (Waiting while the link was merely behind, as a first try did, kept a
+        killed drone of eight on one socket 6.2 s from being called lost, not 3: the others'
+        frames never let the socket empty on a loaded machine.)"""
         limit = self.lost_after_s / self.clock_rate()
         newly = []
         for v in self.vehicles.values():
-            silent_s = now_s - v.last_wall_s
-            if v.lost or silent_s <= limit:
+            if v.lost or now_s - v.last_wall_s <= limit:
                 continue
-            if silent_s <= 2 * limit and any(r.link.behind() for r in v.routes.values()):
-                continue  # judged once the station has read what waits
+            read_s = min((r.link.read_through(now_s) for r in v.routes.values()),
+                         default=now_s)
+            if read_s - v.last_wall_s <= limit and now_s - v.last_wall_s <= 2 * limit:
+                continue  # its newer frames may wait unread: judged once they are read
             v.lost = True
             newly.append(v.sysid)
             self.event("lost", v.sysid, f"drone {v.sysid} silent for "

@@ -64,29 +64,47 @@ def test_two_senders_of_one_sysid_are_a_conflict_not_a_redundant_pair():
     assert ("conflict", 1) in [(k, s) for k, s, _ in fleet.events]
 
 
-def test_a_station_behind_reading_its_socket_does_not_call_a_live_drone_lost():
-    # a real socket with a datagram waiting unread (this loop has not read it yet): drone 1's
-    # newer frames may be in it, so 3.5 s of silence is not judged; 6.5 s (drone 2) is, as is
-    # drone 1 once the station has read what waited
+def test_a_station_behind_reading_its_socket_counts_silence_up_to_what_it_has_read():
+    # one real socket shared by two drones, with a datagram waiting unread (this loop has not
+    # read it yet). Drone 1 was last heard at 10.0; what was read reaches 12.0, so its known
+    # silence at 13.5 is 2 s, not 3.5: its newer frames may be waiting. Drone 2's frames keep
+    # the socket behind, as a station's one udpin on a loaded machine is, yet once they are
+    # read through 13.5 drone 1's silence is known and it is lost while the link is behind
+    # still (a first try waited while the link was behind at all, and a killed drone of eight
+    # was called lost after 6.2 s, not 3). Drone 3, silent past twice the limit, is lost
+    # whatever waits.
     async def main():
-        fleet = Fleet([1, 2], lost_after_s=3.0)
+        fleet = Fleet([1, 2, 3], lost_after_s=3.0)
         link = UdpLink(parse_link("udpin:127.0.0.1:0"), lambda *a: None, 255, 190)
         await link.open()
+        two = _frames(2, 3)
+
+        def hear(sysid, msg, arrival_s):
+            addr = ("127.0.0.1", 5000 + sysid)
+            link.received(bytes(msg.get_msgbuf()), addr, arrival_s, addr)
+            fleet.on_frame(msg, link, addr, arrival_s)
+
         try:
-            fleet.on_frame(_frames(1, 1)[0], link, ("127.0.0.1", 5001), 10.0)
-            fleet.on_frame(_frames(2, 1)[0], link, ("127.0.0.1", 5002), 7.0)
-            assert not link.behind()
+            hear(3, _frames(3, 1)[0], 7.0)
+            hear(1, _frames(1, 1)[0], 10.0)
+            hear(2, two[0], 12.0)
+            assert not link.behind() and link.read_through(13.5) == 13.5
             with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:
                 tx.sendto(b"\xfd waiting", link.bound)
             deadline = time.monotonic() + 5.0
             while not link.behind():  # queued by the kernel; no await, so nothing reads it
                 assert time.monotonic() < deadline, "the datagram never arrived"
                 time.sleep(0.001)
-            assert fleet.check_lost(13.5) == [2]
+            assert link.read_through(13.5) == 12.0
+            assert fleet.check_lost(13.5) == [3]
+            hear(2, two[1], 13.0)
+            assert fleet.check_lost(13.5) == []  # 3.0 s known: not past the limit
+            hear(2, two[2], 13.5)
+            assert link.behind() and fleet.check_lost(13.6) == [1]
             while link.behind():
                 assert time.monotonic() < deadline, "the loop never read the datagram"
                 await asyncio.sleep(0.01)
-            assert fleet.check_lost(13.5) == [1]
+            assert fleet.check_lost(13.6) == []
         finally:
             link.close()
 

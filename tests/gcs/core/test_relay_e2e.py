@@ -150,6 +150,7 @@ def test_a_killed_drone_is_lost_then_rejoins_and_the_formation_reconverges():
         return station, lost_after_s, stale, old_addr, (restart_t, end_t), rejoined
 
     station, lost_after_s, stale, old_addr, (restart_t, end_t), rejoined = asyncio.run(scenario())
+    print(f"drone 3 called lost {lost_after_s:.2f} s (drone time) after it died")
     assert lost_after_s <= 3.0 + 1.0  # 3 s of drone time, plus one relay period of slack
     for nbr in (2, 4, 5):  # drone 3's neighbours in the tree
         assert 3 in stale[nbr]
