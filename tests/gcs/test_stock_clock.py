@@ -9,6 +9,8 @@ way at 8x, 2.4 / 7.2 m. Judged from the simulated autopilots' own positions.
 """
 
 import asyncio
+import multiprocessing
+from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
@@ -20,8 +22,11 @@ from wire.clock import PeerClock
 CFG = CONFIGS / "arduplane_3.yaml"
 LATENCY_WALL_S = 0.010  # each way, autopilot <-> agent
 OUT_OF_STEP_M = 25.0  # the outer planes start this far ahead of and behind the middle one
-FLIGHT_S = 170.0  # after engaging: ~45 s to converge, ~45 s more for the rear role's first
-# hand-back, then the steady part
+FLIGHT_S = 330.0  # after engaging: ~45 s to converge, ~45 s more for the rear role's first
+# hand-back, then 240 s of the steady part. Its mean wanders with the equal-airspeed limit
+# cycle (the consensus's ~17 s time constant): over 80 s (a 170 s flight) five 4x flights read
+# edge 2 -0.07 to +0.12 m, ~0.08 m SD, so a 1x/4x pair missed 0.2 m about one time in eight
+# by chance alone; three times the window is ~0.05 m SD per flight, a miss then a 3-sigma event
 STEADY_FROM_S = 90.0  # after engaging. From 70 s (the window before) the means held the first
 # hand-back: 25-40 s after the gaps fall below 2 m, drone 2 overshoots to 1.1 m behind drone 3
 # (the rear until then) for ~15 s and the role passes back. That swing made edge 2's mean
@@ -85,8 +90,14 @@ def test_the_stock_path_converges_alike_at_two_speedups():
     ``STEADY_FROM_S`` to the end, after the rear role's first hand-back (see there). The
     approach is the largest gap's integral (``approach_s``): a threshold's crossing time is
     that swing too, while both must end within 2 m."""
-    slow_at, slow_gaps = _fly(1.0)
-    fast_at, fast_gaps = _fly(4.0)
+    # the 4x flight beside the 1x one, in a process of its own (its own loop and GIL): the
+    # pair takes the 1x flight's time, and each flies beside the other's load, as on CI
+    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
+        fast = pool.submit(_fly, 4.0)
+        slow_at, slow_gaps = _fly(1.0)
+        fast_at, fast_gaps = fast.result()
+    print(f"approach 1x {slow_at:.2f} s, 4x {fast_at:.2f} s; steady gaps 1x "
+          f"{slow_gaps.round(3).tolist()} m, 4x {fast_gaps.round(3).tolist()} m")
     assert abs(fast_at - slow_at) <= 0.1 * slow_at, (slow_at, fast_at)
     assert np.all(np.abs(fast_gaps - slow_gaps) <= 0.2), (slow_gaps, fast_gaps)
 
