@@ -156,7 +156,11 @@ class _Radio(asyncio.DatagramProtocol):
 
     def _handle(self, data: bytes) -> None:
         for msg in self.rx.decode(data):
-            self.send(self.drone.handle(msg, self.swarm.t_s))
+            # a TIMESYNC reads the clock as it is answered, as a real autopilot's does; the
+            # last tick's time is up to a tick (20 ms of drone time) older, which hid a 10 ms
+            # link each way from a stock agent at 1x (its round trips read no latency)
+            t_s = self.swarm.clock_s() if msg.get_type() == "TIMESYNC" else self.swarm.t_s
+            self.send(self.drone.handle(msg, t_s))
 
     def _out(self, frame: bytes) -> None:
         self.transport.sendto(frame)
@@ -258,6 +262,16 @@ class Swarm:
     radios: list[_Radio] = field(default_factory=list)
     signing_key: bytes | None = None  # MAVLink 2 signing of every drone's link
     autopilot_latency_wall_s: float = 0.0  # each way, stock autopilots only (see latency_for)
+    pace: Pace | None = None  # the time base it flies on (set by run)
+
+    def clock_s(self) -> float:
+        """The drones' clock now [s], between ticks: the pace's time since this swarm joined,
+        never before the last tick nor past the next (a late ticker's clock is its ticks')."""
+        pace = self.pace
+        if pace is None or pace.origin_wall_s is None:
+            return self.t_s
+        t_s = pace.world_s(time.monotonic()) - self.joined_s
+        return min(max(t_s, self.t_s), self.t_s + self.dt_s)
 
     def latency_for(self, drone) -> float:
         """Wall seconds a stock autopilot's frames spend each way between it and its agent:
@@ -280,6 +294,7 @@ class Swarm:
             pace = Pace(speedup)
         elif pace.speedup != speedup:
             raise ValueError(f"speedup {speedup} differs from the shared pace's {pace.speedup}")
+        self.pace = pace
         loop = asyncio.get_running_loop()
         servers = []
         for d in self.drones:

@@ -52,11 +52,11 @@ def _fly(speedup: float):
             await f.until(t0 + FLIGHT_S)
             assert all(a.in_control for a in f.agents.values()), {
                 i: a.reports[-3:] for i, a in f.agents.items() if not a.in_control}
-            return f.samples, t0
+            return f.samples, t0, [a.command_delay_s for a in f.agents.values()]
 
-    samples, t0 = asyncio.run(main())
+    samples, t0, delays = asyncio.run(main())
     assert converged_at(samples, edges, 2.0) is not None  # within 2 m for good
-    return approach_s(samples, edges, t0), steady_gaps(samples, edges, t0)
+    return approach_s(samples, edges, t0), steady_gaps(samples, edges, t0), delays
 
 
 def approach_s(samples, edges, t0: float) -> float:
@@ -94,10 +94,18 @@ def test_the_stock_path_converges_alike_at_two_speedups():
     # pair takes the 1x flight's time, and each flies beside the other's load, as on CI
     with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
         fast = pool.submit(_fly, 4.0)
-        slow_at, slow_gaps = _fly(1.0)
-        fast_at, fast_gaps = fast.result()
+        slow_at, slow_gaps, slow_delays = _fly(1.0)
+        fast_at, fast_gaps, fast_delays = fast.result()
     print(f"approach 1x {slow_at:.2f} s, 4x {fast_at:.2f} s; steady gaps 1x "
-          f"{slow_gaps.round(3).tolist()} m, 4x {fast_gaps.round(3).tolist()} m")
+          f"{slow_gaps.round(3).tolist()} m, 4x {fast_gaps.round(3).tolist()} m; command "
+          f"delays 1x {np.round(slow_delays, 3).tolist()} s, 4x "
+          f"{np.round(fast_delays, 3).tolist()} s")
+    # each agent measured its command's delay in the autopilot's clock: the link both ways,
+    # scaled by the speedup, plus this machine's scheduling (up to 50 ms of wall time here)
+    for speedup, delays in ((1.0, slow_delays), (4.0, fast_delays)):
+        link_s = 2 * LATENCY_WALL_S * speedup
+        assert all(0.9 * link_s <= d <= link_s + 0.05 * speedup for d in delays), (
+            speedup, delays)
     assert abs(fast_at - slow_at) <= 0.1 * slow_at, (slow_at, fast_at)
     assert np.all(np.abs(fast_gaps - slow_gaps) <= 0.2), (slow_gaps, fast_gaps)
 

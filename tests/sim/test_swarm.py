@@ -14,6 +14,8 @@ import time
 from formation.config import load_config
 from sim.swarm import Pace, Swarm, build_drones
 from tests import CONFIGS
+from wire import formation_dialect as mavlink
+from wire.codec import Codec
 
 CFG = load_config(CONFIGS / "default_8.yaml")
 SPEEDUP = 8.0
@@ -76,3 +78,51 @@ def test_a_pace_refuses_a_swarm_of_another_speedup():
         except ValueError as e:
             return str(e)
     assert "speedup 2.0 differs from the shared pace's 4.0" in asyncio.run(main())
+
+
+def test_a_timesync_is_answered_with_the_clock_between_ticks():
+    """A real autopilot reads its clock as it answers; the swarm answered with its last tick's
+    time, up to a tick (20 ms of drone time) old, so a stock agent's round trips at 1x read no
+    latency on a 10 ms link each way. Each answer now lies between the clock at the request's
+    sending (less a tick, for a late ticker) and at the answer's arrival, and within a tick."""
+    async def main():
+        loop = asyncio.get_running_loop()
+        replies: list[tuple[float, float, float]] = []  # (tc1 s, sent world s, received world s)
+        sent: dict[int, float] = {}
+        rx = Codec(255, 190)
+
+        class Station(asyncio.DatagramProtocol):
+            def datagram_received(self, data, addr):
+                for msg in rx.decode(data):
+                    if msg.get_type() == "TIMESYNC" and msg.ts1 in sent:
+                        replies.append((msg.tc1 / 1e9, sent.pop(msg.ts1), clock()))
+
+        sink, _ = await loop.create_datagram_endpoint(Station, local_addr=("127.0.0.1", 0))
+        swarm = Swarm(build_drones(CFG, 0, {1}), CFG.sim.dt_s)
+        stop = asyncio.Event()
+        task = asyncio.create_task(swarm.run(sink.get_extra_info("sockname"), 1e6, 1.0, stop))
+        while not swarm.radios or swarm.t_s == 0.0:
+            await asyncio.sleep(0.01)
+
+        def clock() -> float:  # the drones' clock from the pace, unclamped
+            return swarm.pace.world_s(time.monotonic()) - swarm.joined_s
+
+        tx = Codec(255, 190)
+        drone = swarm.radios[0].transport.get_extra_info("sockname")
+        for k in range(1, 41):
+            sent[k] = clock()
+            sink.sendto(tx.encode(mavlink.MAVLink_timesync_message(0, k)), drone)
+            await asyncio.sleep(0.0137)  # never in step with the 20 ms ticks
+        await asyncio.sleep(0.1)
+        stop.set()
+        await task
+        sink.close()
+        return replies
+
+    replies = asyncio.run(main())
+    dt = CFG.sim.dt_s
+    assert len(replies) >= 35
+    assert all(t0 - dt - 1e-6 <= tc1 <= t1 + 1e-6 for tc1, t0, t1 in replies), replies
+    # between ticks: not every answer a whole number of ticks (the old answers all were)
+    between = [tc1 for tc1, _, _ in replies if 1e-4 < (tc1 % dt) < dt - 1e-4]
+    assert len(between) > len(replies) // 2, replies
