@@ -12,9 +12,8 @@ signing is on; a restarted drone on a new socket is a new peer); ``udpout``, ``t
 ever sent back to it (3 000 spoofed sources each sending one garbage datagram used to get 7 000
 HEARTBEATs back in 3 s: a reflector). A listener keeps at most ``MAX_PEERS``; a new source past
 that is refused (counted), and peers silent for ``PEER_IDLE_S`` are let go. Stream links (tcp,
-serial) reopen on their own after a drop, once a second, and say why they are down.
-
-Statistics and the relay's byte budget are in ``wire.linkstats``.
+serial) reopen on their own after a drop, once a second, and say why they are down. Statistics
+and the relay's byte budget are in ``wire.linkstats``.
 """
 
 from __future__ import annotations
@@ -38,9 +37,7 @@ from wire.urls import LinkUrl
 
 log = logging.getLogger(__name__)
 
-REMOTE = "remote"
-REOPEN_S = 1.0
-RCVBUF_BYTES = 4 << 20
+REMOTE, REOPEN_S, RCVBUF_BYTES = "remote", 1.0, 4 << 20  # the one peer's key; s; bytes
 MAX_PEERS = 1024  # sources one udpin link keeps (a fleet of 250 drones, each with a companion)
 PEER_IDLE_S = 120.0  # a udpin peer silent this long (station monotonic) is let go
 MAX_PENDING_BYTES = 65536  # serial output queued beyond this is dropped, never blocks the loop
@@ -205,12 +202,9 @@ class Link:
         return False
 
     def read_through(self, now_s: float) -> float:
-        """The local time [s] up to which everything that reached this link has been read:
-        ``now_s`` when nothing waits, else the arrival of the newest frame read (a datagram
-        socket is first in, first out). A peer silent since before it is silent; one silent
-        only since is not known to be, its frames may be waiting. On a link shared by many
-        peers (a station's one ``udpin``) the others' frames keep it behind, and this still
-        moves on as they are read."""
+        """Local s up to which all that reached this link was read: ``now_s`` if nothing
+        waits, else the newest read frame's arrival (datagrams are FIFO). On a link many peers
+        share, the others' frames keep it behind, and this moves on as they are read."""
         return self.read_through_s if self.behind() else now_s
 
     def _start_tlog(self) -> None:

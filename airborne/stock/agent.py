@@ -20,22 +20,18 @@ estimate is to the agent that consumes the relay. Stamping arrivals with the las
 and letting the autopilot answer the station's TIMESYNC had made every neighbour look ahead by
 v (2 L + a fix period) for an autopilot link latency L in wall time: a dead band in the
 consensus that grew with SITL's speedup (1.1 / 4.1 m steady at 4x on the real ArduPlane).
-A roll target reaches the autopilot a fix's age plus the way back after the fix it answers
-(``command_delay_s``: both in the autopilot's clock, so a wall-clock link's grows with the
-speedup); the bank is led by it, as by the roll loop's lag (``roll_tau_s``). Unled, the 60 ms
-more of drone time a 10 ms link each way is at 4x made the formation close 6 % faster there
-than at 1x (approach 27.1 s against 28.9 s); led, 28.70 s against 28.77 s.
+The bank is led by the command's delay (``mapping.CommandDelay``), as by the roll lag.
 
-The guidance runs all the
-time (x_bar and FORMATION_STATUS stay current), commands are sent only *in control*:
-engaged by the operator, autopilot in GUIDED (OFFBOARD on PX4), armed, position fresh, inside
-the safety limits (``stock``: bank, altitude floor/ceiling, distance from its path and from
-home). Engaging a drone that is not ready is refused (COMMAND_ACK DENIED) with a STATUSTEXT
-saying why. Leaving GUIDED (operator, RC or failsafe) disengages at once, seen from the
-HEARTBEAT or from a mode command routed through; a limit breach, lost telemetry or an
+The guidance runs all the time (x_bar and FORMATION_STATUS stay current), commands are sent only
+*in control*: engaged by the operator, autopilot in GUIDED (OFFBOARD on PX4), armed, position
+fresh, inside the safety limits (``stock``: bank, altitude floor/ceiling, distance from its path
+and from home). Engaging a drone that is not ready is refused (COMMAND_ACK DENIED) with a
+STATUSTEXT saying why. Leaving GUIDED (operator, RC or failsafe) disengages at once, seen from
+the HEARTBEAT or from a mode command routed through; a limit breach, lost telemetry or an
 operator disengage while still in GUIDED disengages and sets ``stock.fallback_mode`` (LOITER:
-circle where it is, which also clears GUIDED's heading target, which never times out). The
-agent never arms, takes off or lands.
+circle where it is, which also clears GUIDED's heading target, which never times out). The agent
+never arms, takes off or lands.
+
 """
 
 from __future__ import annotations
@@ -61,8 +57,6 @@ from wire.urls import parse_link
 
 log = logging.getLogger(__name__)
 
-DELAY_GAIN = 0.05  # per fix: the command delay's smoothing (~1 s at 20 Hz)
-MAX_DELAY_S = 0.5  # a longer measured delay (a stall) is not led by more than this
 WATCHDOG_S = 0.1  # agent monotonic s between housekeeping ticks (the telemetry watchdog)
 AP_COMPID = 1
 STREAM_REQUESTS = {"GLOBAL_POSITION_INT": None, "ATTITUDE": None, "VFR_HUD": 4.0,
@@ -107,7 +101,7 @@ class StockAgent:
         self.guided_p = 5000.0
         self.efficiency = mapping.TurnEfficiency()
         self._last_bank = 0.0
-        self.command_delay_s = 0.0  # autopilot s from a fix to its command's arrival there
+        self.delay = mapping.CommandDelay()  # from a fix to its roll target's arrival
         self._last_gamma = 0.0
         self._next_status_s = 0.0
         self._streams_asked_s: float | None = None
@@ -224,10 +218,7 @@ class StockAgent:
         if self.fix is not None and t <= self.fix["t_s"]:
             return  # a repeat or an older fix
         self.clock.stamped(t, wall)
-        # the fix's age here, plus the way back (the round trips' one-way latency): in the
-        # autopilot's clock, so it grows with a SITL speedup as a wall-clock link's does
-        delay_s = max(self.clock.now(wall) - t, 0.0) + self.clock.latency_s
-        self.command_delay_s += DELAY_GAIN * (min(delay_s, MAX_DELAY_S) - self.command_delay_s)
+        self.delay.update(self.clock.now(wall) - t, self.clock.latency_s)
         e, n, _ = pymap3d.geodetic2enu(msg.lat / 1e7, msg.lon / 1e7, self.home[2], *self.home)
         ve, vn = msg.vy / 100.0, msg.vx / 100.0
         course = math.atan2(ve, vn)
@@ -299,7 +290,7 @@ class StockAgent:
         f = self.fix
         max_bank = math.radians(self.limits.max_bank_deg)
         bank = mapping.bank_for_turn(omega, f["speed_mps"], self.efficiency.value, max_bank)
-        lead_s = self.cfg.sim.arduplane.roll_tau_s + self.command_delay_s
+        lead_s = self.cfg.sim.arduplane.roll_tau_s + self.delay.value
         lead = bank + lead_s * (bank - self._last_bank) / dt
         self._last_bank = bank
         bank = max(-max_bank, min(max_bank, lead))

@@ -10,11 +10,11 @@ measured course).
 Mappings (``stock.mapping``):
 
 - ``attitude`` (ArduPlane GUIDED, PX4 offboard): SET_ATTITUDE_TARGET with that roll after a
-  first-order lead for the autopilot's roll lag. ArduPlane reads a roll-only target from the
-  type_mask ``ROLL_ONLY_MASK`` (0b11000110: rates of pitch and yaw, throttle and attitude
-  ignored, roll rate not): the attitude bit must stay set, or pitch and yaw are forced from
-  ``q`` (to 0) and the plane slows to ~12 m/s. It must be re-sent within 3 s; the agent sends
-  one per position fix (``stock.position_hz``).
+  first-order lead for the autopilot's roll lag and the command's delay (``CommandDelay``).
+  ArduPlane reads a roll-only target from the type_mask ``ROLL_ONLY_MASK`` (0b11000110: rates of
+  pitch and yaw, throttle and attitude ignored, roll rate not): the attitude bit must stay set,
+  or pitch and yaw are forced from ``q`` (to 0) and the plane slows to ~12 m/s. It must be
+  re-sent within 3 s; the agent sends one per position fix (``stock.position_hz``).
 - ``heading`` (ArduPlane GUIDED): MAV_CMD_GUIDED_CHANGE_HEADING to a *lead* course: measured
   course + wanted bank / GUIDED_P, so ArduPlane's P-only heading loop (bank = GUIDED_P x error)
   banks exactly as the turn needs. A plain target of the field's course lags ~3 s and cannot
@@ -137,3 +137,20 @@ class TurnEfficiency:
         if self.sxx >= 0.05 ** 2 * self.tau_s * 0.2:  # enough turning to tell
             self._held = max(self.lo, min(self.hi, self.sxy / self.sxx))
         return self._held
+
+
+class CommandDelay:
+    """How long after a fix its roll target reaches the autopilot [s of the autopilot's clock]:
+    the fix's age on arrival here plus the way back (the round trips' one-way latency). Both
+    are in the autopilot's clock, so a wall-clock link's share grows with a SITL speedup (10 ms
+    each way: 20 ms at 1x, 80 ms at 4x; unled, 4x closed 6 % faster than 1x). Smoothed over
+    ~1 s of fixes at 20 Hz; a stall's longer delay is not led by more than ``max_s``."""
+
+    def __init__(self, gain: float = 0.05, max_s: float = 0.5) -> None:
+        self.gain, self.max_s = gain, max_s
+        self.value = 0.0
+
+    def update(self, fix_age_s: float, latency_s: float) -> float:
+        delay_s = min(max(fix_age_s, 0.0) + latency_s, self.max_s)
+        self.value += self.gain * (delay_s - self.value)
+        return self.value

@@ -52,7 +52,7 @@ def _fly(speedup: float):
             await f.until(t0 + FLIGHT_S)
             assert all(a.in_control for a in f.agents.values()), {
                 i: a.reports[-3:] for i, a in f.agents.items() if not a.in_control}
-            return f.samples, t0, [a.command_delay_s for a in f.agents.values()]
+            return f.samples, t0, [a.delay.value for a in f.agents.values()]
 
     samples, t0, delays = asyncio.run(main())
     assert converged_at(samples, edges, 2.0) is not None  # within 2 m for good
