@@ -37,7 +37,9 @@ from wire.urls import LinkUrl
 
 log = logging.getLogger(__name__)
 
-REMOTE, REOPEN_S, RCVBUF_BYTES = "remote", 1.0, 4 << 20  # the one peer's key; s; bytes
+REMOTE = "remote"
+REOPEN_S = 1.0
+RCVBUF_BYTES = 4 << 20
 MAX_PEERS = 1024  # sources one udpin link keeps (a fleet of 250 drones, each with a companion)
 PEER_IDLE_S = 120.0  # a udpin peer silent this long (station monotonic) is let go
 MAX_PENDING_BYTES = 65536  # serial output queued beyond this is dropped, never blocks the loop
@@ -197,15 +199,10 @@ class Link:
     def describe(self) -> str:
         return self.name
 
-    def behind(self) -> bool:
-        """Frames wait unread here: what this process last read is older than what came."""
-        return False
-
     def read_through(self, now_s: float) -> float:
         """Local s up to which all that reached this link was read: ``now_s`` if nothing
-        waits, else the newest read frame's arrival (datagrams are FIFO). On a link many peers
-        share, the others' frames keep it behind, and this moves on as they are read."""
-        return self.read_through_s if self.behind() else now_s
+        waits (all a stream link can say), else the newest read frame's arrival (UdpLink)."""
+        return now_s
 
     def _start_tlog(self) -> None:
         if self.record_dir is not None and self.tlog is None:
@@ -274,8 +271,10 @@ class UdpLink(Link):
             t.sendto(data)
         return True
 
-    def behind(self) -> bool:
-        return unread(self.sock)
+    def read_through(self, now_s: float) -> float:
+        # datagrams are FIFO: while some wait (a station's one udpin, its other peers' frames
+        # on a loaded machine), all before the newest read frame's arrival have been read
+        return self.read_through_s if unread(self.sock) else now_s
 
     def close(self) -> None:
         if self.transport is not None:

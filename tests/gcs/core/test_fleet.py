@@ -8,6 +8,7 @@ import time
 
 from gcs.core.fleet import Fleet
 from wire import formation_dialect as mavlink
+from wire.clock import unread
 from wire.codec import Codec
 from wire.links import UdpLink
 from wire.urls import parse_link
@@ -88,11 +89,11 @@ def test_a_station_behind_reading_its_socket_counts_silence_up_to_what_it_has_re
             hear(3, _frames(3, 1)[0], 7.0)
             hear(1, _frames(1, 1)[0], 10.0)
             hear(2, two[0], 12.0)
-            assert not link.behind() and link.read_through(13.5) == 13.5
+            assert not unread(link.sock) and link.read_through(13.5) == 13.5
             with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:
                 tx.sendto(b"\xfd waiting", link.bound)
             deadline = time.monotonic() + 5.0
-            while not link.behind():  # queued by the kernel; no await, so nothing reads it
+            while not unread(link.sock):  # queued by the kernel; no await, so nothing reads it
                 assert time.monotonic() < deadline, "the datagram never arrived"
                 time.sleep(0.001)
             assert link.read_through(13.5) == 12.0
@@ -100,8 +101,8 @@ def test_a_station_behind_reading_its_socket_counts_silence_up_to_what_it_has_re
             hear(2, two[1], 13.0)
             assert fleet.check_lost(13.5) == []  # 3.0 s known: not past the limit
             hear(2, two[2], 13.5)
-            assert link.behind() and fleet.check_lost(13.6) == [1]
-            while link.behind():
+            assert unread(link.sock) and fleet.check_lost(13.6) == [1]
+            while unread(link.sock):
                 assert time.monotonic() < deadline, "the loop never read the datagram"
                 await asyncio.sleep(0.01)
             assert fleet.check_lost(13.6) == []
